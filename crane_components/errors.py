@@ -1,0 +1,53 @@
+"""Exceptions raised by the crane component cores.
+
+Every exception names the parameter (or variable) that is at fault, so that an
+FMU adapter or the master can turn it into a one-line message.
+"""
+
+from __future__ import annotations
+
+__all__ = ["CraneError", "InputError", "ParameterError"]
+
+
+class CraneError(Exception):
+    """Base class of every error raised by :mod:`crane_components`."""
+
+
+class ParameterError(CraneError, ValueError):
+    """A parameter is out of its valid range (e.g. a rope length <= 0).
+
+    Parameters
+    ----------
+    name : str
+        Name of the offending parameter, e.g. ``"L0"``.
+    value : object
+        The rejected value.
+    reason : str
+        What the value must satisfy, e.g. ``"must be > 0"``.
+    """
+
+    def __init__(self, name: str, value: object, reason: str) -> None:
+        self.name = name
+        self.value = value
+        self.reason = reason
+        super().__init__(f"parameter {name!r} = {value!r}: {reason}")
+
+
+class InputError(CraneError, ValueError):
+    """An input signal is invalid (NaN, infinite, wrong shape).
+
+    Parameters
+    ----------
+    name : str
+        Name of the offending input, e.g. ``"u_x"``.
+    value : object
+        The rejected value.
+    reason : str
+        What the value must satisfy.
+    """
+
+    def __init__(self, name: str, value: object, reason: str) -> None:
+        self.name = name
+        self.value = value
+        self.reason = reason
+        super().__init__(f"input {name!r} = {value!r}: {reason}")

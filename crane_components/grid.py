@@ -1,0 +1,127 @@
+"""Height grid of recognised obstacles: 0.05 m cells over the workspace (paper §2).
+
+Each cell holds a state (``UNKNOWN``, ``FREE`` or ``OCCUPIED``) and a
+recognised top height [m]. Obstacles have flat tops, so an occupied cell is a
+column ``[cell footprint] x [0, height]``. Unknown cells are kept apart from
+free ones; a planner decides how to treat them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._checks import positive
+from .geometry import Workspace
+
+__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "HeightGrid"]
+
+UNKNOWN: int = 0
+FREE: int = 1
+OCCUPIED: int = 2
+
+
+class HeightGrid:
+    """Occupancy and height of the workspace in square cells.
+
+    Parameters
+    ----------
+    workspace : Workspace, optional
+        The transfer space; defaults to the paper's 1.2 x 0.75 x 0.35 m.
+    cell : float, optional
+        Cell edge [m] (paper: 0.05 m, giving 24 x 15 cells).
+
+    Attributes
+    ----------
+    state : ndarray of int8, shape (nx, ny)
+        ``UNKNOWN``, ``FREE`` or ``OCCUPIED`` per cell.
+    height : ndarray of float, shape (nx, ny)
+        Recognised top height per cell [m]; 0 for free and unknown cells.
+    """
+
+    def __init__(self, workspace: Workspace | None = None, cell: float = 0.05) -> None:
+        self.workspace = workspace or Workspace()
+        self.cell = positive("cell", cell)
+        self.nx = max(1, math.ceil(self.workspace.x_size / self.cell - 1e-9))
+        self.ny = max(1, math.ceil(self.workspace.y_size / self.cell - 1e-9))
+        self.state = np.zeros((self.nx, self.ny), dtype=np.int8)
+        self.height = np.zeros((self.nx, self.ny), dtype=float)
+        ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny), indexing="ij")
+        self._lo = np.stack(
+            [ix.ravel() * self.cell, iy.ravel() * self.cell, np.zeros(ix.size)], axis=1
+        )
+        self._hi_xy = np.stack(
+            [
+                np.minimum((ix.ravel() + 1) * self.cell, self.workspace.x_size),
+                np.minimum((iy.ravel() + 1) * self.cell, self.workspace.y_size),
+            ],
+            axis=1,
+        )
+
+    def copy(self) -> HeightGrid:
+        """Return an independent copy."""
+        g = HeightGrid(self.workspace, self.cell)
+        g.state[:] = self.state
+        g.height[:] = self.height
+        return g
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
+        """Indices ``(i, j)`` of the cell holding ``(x, y)`` [m], or None outside."""
+        if not (0.0 <= x <= self.workspace.x_size and 0.0 <= y <= self.workspace.y_size):
+            return None
+        i = min(int(x / self.cell), self.nx - 1)
+        j = min(int(y / self.cell), self.ny - 1)
+        return i, j
+
+    def cell_centre(self, i: int, j: int) -> tuple[float, float]:
+        """Centre ``(x, y)`` of cell ``(i, j)`` [m]."""
+        return (i + 0.5) * self.cell, (j + 0.5) * self.cell
+
+    def occupied_columns(
+        self, unknown_as_height: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Occupied cells as boxes ``(lower, upper)``, arrays of shape (n, 3) [m].
+
+        Parameters
+        ----------
+        unknown_as_height : float, optional
+            If given, unknown cells are included as columns of this height [m]
+            (a pessimistic planner treats the unknown as obstacle).
+        """
+        h = self.height.ravel()
+        st = self.state.ravel()
+        mask = st == OCCUPIED
+        heights = h.copy()
+        if unknown_as_height is not None:
+            unk = st == UNKNOWN
+            heights = np.where(unk, unknown_as_height, heights)
+            mask = mask | unk
+        lo = self._lo[mask]
+        hi = np.column_stack([self._hi_xy[mask], heights[mask]])
+        return lo, hi
+
+    def nearest_obstacle(
+        self, p: np.ndarray, unknown_as_height: float | None = None
+    ) -> tuple[np.ndarray | None, float]:
+        """Nearest point of the recognised obstacle volume to ``p``, and its distance [m].
+
+        Returns ``(None, inf)`` when no cell is occupied.
+        """
+        lo, hi = self.occupied_columns(unknown_as_height)
+        if lo.shape[0] == 0:
+            return None, math.inf
+        p = np.asarray(p, dtype=float)
+        q = np.clip(p, lo, hi)
+        d2 = np.einsum("ij,ij->i", q - p, q - p)
+        k = int(np.argmin(d2))
+        return q[k].copy(), math.sqrt(float(d2[k]))
+
+    def max_height(self) -> float:
+        """Highest recognised top [m] (0 if nothing is occupied)."""
+        occ = self.state == OCCUPIED
+        return float(self.height[occ].max()) if np.any(occ) else 0.0
+
+    def known_fraction(self) -> float:
+        """Share of cells that are no longer unknown (0..1)."""
+        return float(np.count_nonzero(self.state != UNKNOWN)) / self.state.size
