@@ -1,0 +1,220 @@
+"""Transport figures of a crane run, computed from its recorded signals.
+
+The figures are those of ``summary.json`` (issue 4): arrival, transport time,
+peak and residual swing, final error, clearance and collisions. They are
+computed from the results alone (plus the obstacle layout and goal that the
+SSP gives the sensor and the planner), so that the same code rates a run of
+our master, of libcosim or of Ecos.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from crane_components.geometry import Box, cylinder_box_clearance
+
+__all__ = [
+    "Collision",
+    "TransportLayout",
+    "layout_from_parameters",
+    "read_results_csv",
+    "transport_summary",
+]
+
+MAX_OBSTACLES = 8
+
+
+@dataclass(frozen=True)
+class TransportLayout:
+    """What a transport is rated against.
+
+    Parameters
+    ----------
+    goal : tuple of float
+        Goal position of the load (bottom-face centre) [m].
+    boxes : tuple of Box
+        The true obstacles.
+    load_radius, load_height : float
+        Load column geometry [m].
+    goal_tol : float
+        Distance to the goal under which the load has arrived [m].
+    """
+
+    goal: tuple[float, float, float]
+    boxes: tuple[Box, ...]
+    load_radius: float = 0.05
+    load_height: float = 0.03
+    goal_tol: float = 0.005
+
+
+@dataclass(frozen=True)
+class Collision:
+    """A contiguous interval in which the load overlapped an obstacle."""
+
+    start_s: float
+    end_s: float
+    x: float
+    y: float
+    z: float
+    depth_mm: float
+
+
+def layout_from_parameters(
+    sensor: Mapping[str, object], planner: Mapping[str, object], plant: Mapping[str, object]
+) -> TransportLayout:
+    """Build the layout from the parameter bindings of the sensor, planner and plant.
+
+    Parameters
+    ----------
+    sensor, planner, plant : mapping
+        ``{variable: value}`` start values of each instance (SSP bindings).
+        Missing entries take the FMUs' defaults (paper goal, load geometry).
+    """
+    count = int(sensor.get("obstacle_count", 0))
+    boxes = []
+    for i in range(1, min(count, MAX_OBSTACLES) + 1):
+        p = f"obstacle[{i}]."
+        boxes.append(
+            Box(
+                float(sensor[p + "x_min"]),
+                float(sensor[p + "x_max"]),
+                float(sensor[p + "y_min"]),
+                float(sensor[p + "y_max"]),
+                float(sensor[p + "height"]),
+            )
+        )
+    goal = (
+        float(planner.get("x_g", 1.05)),
+        float(planner.get("y_g", 0.65)),
+        float(planner.get("z_g", 0.32)),
+    )
+    return TransportLayout(
+        goal=goal,
+        boxes=tuple(boxes),
+        load_radius=float(plant.get("load_radius", 0.05)),
+        load_height=float(plant.get("load_height", 0.03)),
+        goal_tol=float(planner.get("goal_tol", 0.005)),
+    )
+
+
+def read_results_csv(path: Path) -> dict[str, np.ndarray]:
+    """Read a ``results.csv`` into ``{column: array}`` (floats)."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = [r for r in reader if len(r) == len(header)]
+    data = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    return {name: data[:, k] for k, name in enumerate(header)}
+
+
+def _clearance(x: np.ndarray, y: np.ndarray, z: np.ndarray, layout: TransportLayout) -> np.ndarray:
+    """Smallest load-to-obstacle gap at each sample [m] (inf without obstacles)."""
+    gap = np.full(x.shape, math.inf)
+    for box in layout.boxes:
+        for k in range(x.size):
+            c = cylinder_box_clearance(
+                np.array([x[k], y[k], z[k]]), layout.load_radius, layout.load_height, box
+            )
+            if c < gap[k]:
+                gap[k] = c
+    return gap
+
+
+def transport_summary(
+    cols: Mapping[str, np.ndarray],
+    layout: TransportLayout,
+    plant: str = "plant",
+    planner: str | None = "planner",
+    residual_window_s: float = 2.0,
+) -> dict[str, object]:
+    """Transport figures of one run.
+
+    Parameters
+    ----------
+    cols : mapping
+        Recorded signals: ``time`` and ``<instance>.<variable>`` columns.
+    layout : TransportLayout
+        Goal and obstacles.
+    plant, planner : str
+        Instance names of the plant and the planner (planner may be None).
+    residual_window_s : float
+        Residual swing is the largest swing from this long after arrival on [s];
+        with less recorded time after arrival, from arrival on.
+
+    Returns
+    -------
+    dict
+        ``reached_goal``, ``transport_time_s``, ``max_swing_deg`` (and per axis),
+        ``residual_swing_deg`` (and per axis), ``final_error_mm``,
+        ``min_clearance_mm``, ``collisions`` (count) and ``collision_events``.
+    """
+    t = np.asarray(cols["time"], dtype=float)
+    xl, yl, zl = (np.asarray(cols[f"{plant}.{v}"]) for v in ("x_load", "y_load", "z_load"))
+    alpha = np.asarray(cols[f"{plant}.alpha"])
+    beta = np.asarray(cols[f"{plant}.beta"])
+    g = np.asarray(layout.goal)
+    err = np.sqrt((xl - g[0]) ** 2 + (yl - g[1]) ** 2 + (zl - g[2]) ** 2)
+    inside = err <= layout.goal_tol
+    status_col = f"{planner}.status" if planner else None
+    if status_col and status_col in cols:
+        inside = inside & (np.asarray(cols[status_col]) == 1)
+    # arrival: first sample from which the load stays within the goal tolerance
+    arrived_idx = None
+    if inside.size and inside[-1]:
+        outside = np.flatnonzero(~inside)
+        arrived_idx = int(outside[-1] + 1) if outside.size else 0
+    reached = arrived_idx is not None
+    swing = np.degrees(np.maximum(np.abs(alpha), np.abs(beta)))
+    if reached:
+        t_arr = float(t[arrived_idx])
+        t_from = t_arr + residual_window_s if t[-1] >= t_arr + residual_window_s else t_arr
+        after = t >= t_from
+        res_x = float(np.degrees(np.max(np.abs(alpha[after])))) if after.any() else math.nan
+        res_y = float(np.degrees(np.max(np.abs(beta[after])))) if after.any() else math.nan
+    else:
+        t_arr = math.nan
+        res_x = res_y = math.nan
+    gap = _clearance(xl, yl, zl, layout)
+    events: list[Collision] = []
+    hit = gap < 0.0
+    k = 0
+    while k < hit.size:
+        if hit[k]:
+            j = k
+            while j + 1 < hit.size and hit[j + 1]:
+                j += 1
+            deepest = k + int(np.argmin(gap[k : j + 1]))
+            events.append(
+                Collision(
+                    float(t[k]),
+                    float(t[j]),
+                    float(xl[deepest]),
+                    float(yl[deepest]),
+                    float(zl[deepest]),
+                    float(-gap[deepest] * 1e3),
+                )
+            )
+            k = j + 1
+        else:
+            k += 1
+    min_gap = float(np.min(gap)) if gap.size else math.inf
+    return {
+        "reached_goal": bool(reached),
+        "transport_time_s": t_arr,
+        "max_swing_deg": float(np.max(swing)) if swing.size else math.nan,
+        "max_swing_x_deg": float(np.degrees(np.max(np.abs(alpha)))) if alpha.size else math.nan,
+        "max_swing_y_deg": float(np.degrees(np.max(np.abs(beta)))) if beta.size else math.nan,
+        "residual_swing_deg": max(res_x, res_y) if reached else math.nan,
+        "residual_swing_x_deg": res_x,
+        "residual_swing_y_deg": res_y,
+        "final_error_mm": float(err[-1] * 1e3) if err.size else math.nan,
+        "min_clearance_mm": min_gap * 1e3 if math.isfinite(min_gap) else None,
+        "collisions": len(events),
+        "collision_events": [e.__dict__ for e in events],
+    }
