@@ -1,0 +1,543 @@
+"""The 3-axis overhead crane with a swinging load: linear and nonlinear plant.
+
+Girder X and cart Y are first-order velocity servos (gain ``K_d`` [m/(s·V)], time
+constant ``T_d`` [s]); the hoist Z is a velocity servo too (``K_z``, ``T_z``; a
+positive hoist velocity ``v_z`` lifts the load, the rope length obeys
+``L' = -v_z`` and is held in ``[L_min, L_max]`` by hard stops, ``L_max`` putting
+the load's bottom face on the floor). The load hangs from the trolley at the fixed
+height ``params.suspension_height`` and swings by ``alpha`` (in X) and ``beta``
+(in Y), both positive when the load trails the trolley. Its centre of mass is at::
+
+    r = (x_t - L sin(alpha) cos(beta),  y_t - L sin(beta),  H - L cos(alpha) cos(beta))
+
+Two models share one interface (:class:`CranePlant`):
+
+linear (``linear=True``, paper-faithful)
+    Eq. (12) per axis, exactly the design model
+    :func:`crane_components.model.axis_state_space` with the constant rope length
+    ``L0``, discretised by an exact zero-order hold (``expm`` of the augmented
+    matrix, cached per step size). The hoist moves the load and the reported
+    rope length ``L``, but the swing dynamics keep ``L0``.
+
+nonlinear (``linear=False``)
+    The spherical pendulum with moving suspension point and varying rope length
+    (Lagrange equations, see ``docs/model/plant.md``)::
+
+        alpha'' = (cos(alpha) a_x - g sin(alpha)) / (L cos(beta)) - 2 L' alpha' / L
+                  + 2 tan(beta) alpha' beta' - D_x alpha' / (m L² cos²(beta))
+        beta''  = (cos(beta) a_y - sin(beta) (sin(alpha) a_x + g cos(alpha))) / L
+                  - 2 L' beta' / L - sin(beta) cos(beta) alpha'² - D_y beta' / (m L²)
+
+    with the trolley accelerations ``a_d = (K_d u_d - v_d) / T_d``. The servos
+    (trolley and hoist) are advanced in closed form; the swing by fixed-step RK4
+    sub-steps no longer than ``max_substep``.
+
+The module imports neither pythonfmu nor fmpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ._checks import finite_input, positive
+from .errors import InputError, ParameterError
+from .model import axis_state_space
+from .params import DEFAULT_PARAMETERS, CraneParameters
+
+__all__ = ["STATE_NAMES", "CranePlant", "PlantOutputs"]
+
+STATE_NAMES: tuple[str, ...] = (
+    "t_base",
+    "n_steps",
+    "h_last",
+    "x_t",
+    "vx_t",
+    "alpha",
+    "dalpha",
+    "y_t",
+    "vy_t",
+    "beta",
+    "dbeta",
+    "L",
+    "v_z",
+)
+"""Layout of :meth:`CranePlant.get_state`. Time is ``t_base + n_steps * h_last`` [s]
+(kept as a count of equal steps, not a float sum); positions [m], velocities
+[m/s], angles [rad], rates [rad/s]; ``v_z`` is the hoist velocity (up > 0) [m/s]."""
+
+_N_STATE = len(STATE_NAMES)
+_SUBSTEP_RTOL = 1e-12  # h/max_substep within this of an integer k gives k sub-steps
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """Measured outputs of the crane (SI units, world frame, z up from the floor).
+
+    Attributes
+    ----------
+    x_t, y_t : float
+        Trolley position: girder X and cart Y [m].
+    vx_t, vy_t : float
+        Trolley velocity [m/s].
+    alpha, beta : float
+        Swing angles in X and Y [rad], positive when the load trails the trolley.
+    dalpha, dbeta : float
+        Swing rates [rad/s].
+    L : float
+        Rope length, suspension point to the load's centre of mass [m] (the
+        actual hoist rope length in both models).
+    x_load, y_load, z_load : float
+        Centre of the load column's bottom face [m].
+    """
+
+    x_t: float
+    y_t: float
+    vx_t: float
+    vy_t: float
+    alpha: float
+    beta: float
+    dalpha: float
+    dbeta: float
+    L: float
+    x_load: float
+    y_load: float
+    z_load: float
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[float, ...]:
+    """Exact ZOH of one axis, packed as its 12 structurally non-zero coefficients.
+
+    ``expm([[A, B], [0, 0]] h) = [[Phi, Gamma], [0, I]]``. The position does not
+    feed back and the velocity is driven by the input only, so (exactly, also in
+    floating point) ``Phi`` has the pattern ``[[1, a, 0, 0], [0, b, 0, 0],
+    [0, c, d, e], [0, f, g, k]]``.
+    """
+    M = np.zeros((5, 5))
+    M[:4, :4] = A
+    M[:4, 4] = B[:, 0]
+    E = scipy.linalg.expm(M * h)
+    return (
+        float(E[0, 1]),
+        float(E[1, 1]),
+        float(E[2, 1]),
+        float(E[2, 2]),
+        float(E[2, 3]),
+        float(E[3, 1]),
+        float(E[3, 2]),
+        float(E[3, 3]),
+        float(E[0, 4]),
+        float(E[1, 4]),
+        float(E[2, 4]),
+        float(E[3, 4]),
+    )
+
+
+def _hoist_advance(
+    L: float, v: float, c: float, tau: float, T: float, L_min: float, L_max: float
+) -> tuple[float, float]:
+    """Advance the hoist exactly by ``tau`` for a constant target velocity ``c``.
+
+    ``v' = (c - v) / T``, ``L' = -v``, with hard stops at ``L_min`` (fully up) and
+    ``L_max`` (load on the floor): reaching a stop sets ``v = 0`` and the hoist
+    stays there while its servo pushes outward. Piecewise closed form; the stop
+    time is found by bisection on the (monotone) stretch that contains it.
+
+    Returns
+    -------
+    L, v : float
+        Rope length [m] and hoist velocity [m/s] after ``tau``.
+    """
+    for _ in range(8):  # at most a few stop/leave segments in one interval
+        if L >= L_max and v <= 0.0:
+            if c <= 0.0:
+                return L_max, 0.0
+            L, v = L_max, 0.0
+        elif L <= L_min and v >= 0.0:
+            if c >= 0.0:
+                return L_min, 0.0
+            L, v = L_min, 0.0
+        d = v - c
+        em = math.expm1(-tau / T)
+        L_end = L - c * tau + d * T * em
+        v_end = c + d * (1.0 + em)
+        # L(t) has at most one extremum, where v changes sign.
+        t_ext = -1.0
+        if (v > 0.0 > v_end) or (v < 0.0 < v_end):
+            t_ext = -T * math.log(-c / d)
+            L_ext = L - c * t_ext - c * T - d * T
+            if L_ext > L_max or L_ext < L_min:
+                t_a, t_b = 0.0, t_ext
+                bound = L_max if L_ext > L_max else L_min
+            elif L_end > L_max or L_end < L_min:
+                t_a, t_b = t_ext, tau
+                bound = L_max if L_end > L_max else L_min
+            else:
+                return L_end, v_end
+        elif L_end > L_max or L_end < L_min:
+            t_a, t_b = 0.0, tau
+            bound = L_max if L_end > L_max else L_min
+        else:
+            return L_end, v_end
+        # bisection for the first time L(t) reaches ``bound`` on [t_a, t_b]
+        out_is_above = bound == L_max
+        for _ in range(200):
+            t_m = 0.5 * (t_a + t_b)
+            if t_m <= t_a or t_m >= t_b:
+                break
+            L_m = L - c * t_m + d * T * math.expm1(-t_m / T)
+            if (L_m > bound) == out_is_above and L_m != bound:
+                t_b = t_m
+            else:
+                t_a = t_m
+        L, v = bound, 0.0
+        tau -= t_b
+        if tau <= 0.0:
+            return L, v
+    return L, v
+
+
+class CranePlant:
+    """Overhead crane: trolley X/Y and hoist Z velocity servos with a swinging load.
+
+    Parameters
+    ----------
+    params : CraneParameters, optional
+        The shared parameter set (the controller's design model uses the same).
+    linear : bool, optional
+        ``True`` (default): eq. (12) per axis with the constant rope length ``L0``
+        for the swing, exact ZOH (paper-faithful). ``False``: 3-D spherical
+        pendulum with moving suspension point and varying rope length.
+    max_substep : float, optional
+        Longest internal RK4 sub-step of the nonlinear model [s]; a step ``h``
+        is split into ``ceil(h / max_substep)`` equal sub-steps. Unused by the
+        linear model (exact for any ``h``).
+
+    Raises
+    ------
+    ParameterError
+        If ``max_substep`` is not finite and > 0 (names ``"max_substep"``), or
+        ``params.z0 < 0`` (the load would start below the floor).
+
+    Notes
+    -----
+    Inputs are the servo voltages ``u_x``, ``u_y``, ``u_z`` [V], held constant
+    over a step. At :meth:`reset` the load rests on the floor-level start
+    ``(x0, y0, z0)``, the trolley straight above it, ``L = L0``, all velocities 0.
+    """
+
+    state_names: tuple[str, ...] = STATE_NAMES
+
+    def __init__(
+        self,
+        params: CraneParameters = DEFAULT_PARAMETERS,
+        linear: bool = True,
+        max_substep: float = 1e-3,
+    ) -> None:
+        if not isinstance(params, CraneParameters):
+            raise ParameterError("params", params, "must be a CraneParameters")
+        self._max_substep = positive("max_substep", max_substep)
+        if params.z0 < 0.0:
+            raise ParameterError("z0", params.z0, "must be >= 0 (the load starts on the floor)")
+        self._params = params
+        self._linear = bool(linear)
+        p = params
+        self._H = p.suspension_height
+        self._L_min = p.L_min
+        self._L_max = self._H - 0.5 * p.load_height  # load bottom face at z = 0
+        self._Ax, self._Bx = axis_state_space(p, "x")
+        self._Ay, self._By = axis_state_space(p, "y")
+        self._cache: dict[float, tuple] = {}
+        self._h_coef = math.nan
+        self._coef: tuple = ()
+        self.reset()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def params(self) -> CraneParameters:
+        """The parameter set (read-only)."""
+        return self._params
+
+    @property
+    def linear(self) -> bool:
+        """``True`` for the linear (paper) model, ``False`` for the nonlinear one."""
+        return self._linear
+
+    @property
+    def max_substep(self) -> float:
+        """Longest RK4 sub-step of the nonlinear model [s]."""
+        return self._max_substep
+
+    @property
+    def L_max(self) -> float:
+        """Longest rope length [m]: the load's bottom face on the floor (z = 0)."""
+        return self._L_max
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]: ``t_base + n_steps * h_last``."""
+        return self._t_base + self._n * self._h_last
+
+    # ------------------------------------------------------------------ state
+    def reset(
+        self, *, alpha: float = 0.0, beta: float = 0.0, dalpha: float = 0.0, dbeta: float = 0.0
+    ) -> None:
+        """Return to the start: time 0, load at ``(x0, y0, z0)``, ``L = L0``, at rest.
+
+        Parameters
+        ----------
+        alpha, beta : float, optional
+            Initial swing angles [rad] (default 0).
+        dalpha, dbeta : float, optional
+            Initial swing rates [rad/s] (default 0).
+        """
+        p = self._params
+        self._t_base = 0.0
+        self._n = 0
+        self._h_last = 0.0
+        self._x = p.x0
+        self._vx = 0.0
+        self._al = finite_input("alpha", alpha)
+        self._dal = finite_input("dalpha", dalpha)
+        self._y = p.y0
+        self._vy = 0.0
+        self._be = finite_input("beta", beta)
+        self._dbe = finite_input("dbeta", dbeta)
+        self._L = p.L0
+        self._vz = 0.0
+
+    def get_state(self) -> np.ndarray:
+        """Return a copy of the whole internal state (layout :data:`STATE_NAMES`).
+
+        Returns
+        -------
+        ndarray, shape (13,)
+            Time bookkeeping, trolley, swing and hoist states (SI units).
+        """
+        return np.array(
+            [
+                self._t_base,
+                float(self._n),
+                self._h_last,
+                self._x,
+                self._vx,
+                self._al,
+                self._dal,
+                self._y,
+                self._vy,
+                self._be,
+                self._dbe,
+                self._L,
+                self._vz,
+            ]
+        )
+
+    def set_state(self, s: np.ndarray) -> None:
+        """Restore a state from :meth:`get_state`; stepping on continues bit-identically.
+
+        Parameters
+        ----------
+        s : array_like, shape (13,)
+            A state vector (layout :data:`STATE_NAMES`).
+
+        Raises
+        ------
+        InputError
+            If ``s`` has the wrong shape, non-finite entries, a negative or
+            non-integer step count, or a rope length outside ``[L_min, L_max]``
+            (names ``"state"``).
+        """
+        try:
+            a = np.asarray(s, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError("state", s, "must be a numeric array") from exc
+        if a.shape != (_N_STATE,):
+            raise InputError("state", a.shape, f"must have shape ({_N_STATE},)")
+        if not np.all(np.isfinite(a)):
+            raise InputError("state", a, "must be finite")
+        n = a[1]
+        if n < 0 or n != math.floor(n) or a[2] < 0.0:
+            raise InputError("state", a, "n_steps must be a non-negative integer, h_last >= 0")
+        if not (self._L_min <= a[11] <= self._L_max):
+            raise InputError(
+                "state", a[11], f"rope length must be in [{self._L_min}, {self._L_max}]"
+            )
+        v = [float(x) for x in a]
+        self._t_base = v[0]
+        self._n = int(n)
+        self._h_last = v[2]
+        (self._x, self._vx, self._al, self._dal) = v[3:7]
+        (self._y, self._vy, self._be, self._dbe) = v[7:11]
+        self._L, self._vz = v[11], v[12]
+
+    # ------------------------------------------------------------------ outputs
+    def outputs(self) -> PlantOutputs:
+        """Return the current outputs (see :class:`PlantOutputs`)."""
+        L = self._L
+        sa, ca = math.sin(self._al), math.cos(self._al)
+        sb, cb = math.sin(self._be), math.cos(self._be)
+        return PlantOutputs(
+            x_t=self._x,
+            y_t=self._y,
+            vx_t=self._vx,
+            vy_t=self._vy,
+            alpha=self._al,
+            beta=self._be,
+            dalpha=self._dal,
+            dbeta=self._dbe,
+            L=L,
+            x_load=self._x - L * sa * cb,
+            y_load=self._y - L * sb,
+            z_load=self._H - L * ca * cb - 0.5 * self._params.load_height,
+        )
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, h: float, u_x: float, u_y: float, u_z: float) -> None:
+        """Advance by ``h`` with the servo voltages held constant.
+
+        Parameters
+        ----------
+        h : float
+            Step size [s], finite and > 0.
+        u_x, u_y, u_z : float
+            Voltages of the girder, cart and hoist servos [V].
+
+        Raises
+        ------
+        ParameterError
+            If ``h`` is not finite and > 0 (names ``"h"``).
+        InputError
+            If an input is NaN or infinite (names ``"u_x"``, ``"u_y"`` or ``"u_z"``).
+        """
+        if not (h > 0.0 and h < math.inf):  # also rejects NaN
+            raise ParameterError("h", h, "must be finite and > 0")
+        if not math.isfinite(u_x):
+            raise InputError("u_x", u_x, "must be finite")
+        if not math.isfinite(u_y):
+            raise InputError("u_y", u_y, "must be finite")
+        if not math.isfinite(u_z):
+            raise InputError("u_z", u_z, "must be finite")
+        if h != self._h_coef:
+            self._set_coefficients(h)
+        if self._linear:
+            self._step_linear(h, u_x, u_y, u_z)
+        else:
+            self._step_nonlinear(u_x, u_y, u_z)
+        if h != self._h_last:
+            self._t_base += self._n * self._h_last
+            self._n = 0
+            self._h_last = h
+        self._n += 1
+
+    def _set_coefficients(self, h: float) -> None:
+        coef = self._cache.get(h)
+        if coef is None:
+            if len(self._cache) > 64:
+                self._cache.clear()
+            if self._linear:
+                coef = (_zoh(self._Ax, self._Bx, h), _zoh(self._Ay, self._By, h))
+            else:
+                p = self._params
+                n = max(1, math.ceil(h / self._max_substep * (1.0 - _SUBSTEP_RTOL)))
+                s = h / n
+                per_axis = []
+                for T in (p.T_x, p.T_y):
+                    per_axis.append(
+                        (
+                            math.exp(-0.5 * s / T),  # E(s/2)
+                            math.exp(-s / T),  # E(s)
+                            -T * math.expm1(-s / T),  # T (1 - E(s))
+                        )
+                    )
+                coef = (n, s, per_axis[0], per_axis[1])
+            self._cache[h] = coef
+        self._coef = coef
+        self._h_coef = h
+
+    def _step_linear(self, h: float, u_x: float, u_y: float, u_z: float) -> None:
+        cx, cy = self._coef
+        a, b, c, d, e, f, g, k, G0, G1, G2, G3 = cx
+        v, th, om = self._vx, self._al, self._dal
+        self._x += a * v + G0 * u_x
+        self._vx = b * v + G1 * u_x
+        self._al = c * v + d * th + e * om + G2 * u_x
+        self._dal = f * v + g * th + k * om + G3 * u_x
+        a, b, c, d, e, f, g, k, G0, G1, G2, G3 = cy
+        v, th, om = self._vy, self._be, self._dbe
+        self._y += a * v + G0 * u_y
+        self._vy = b * v + G1 * u_y
+        self._be = c * v + d * th + e * om + G2 * u_y
+        self._dbe = f * v + g * th + k * om + G3 * u_y
+        p = self._params
+        self._L, self._vz = _hoist_advance(
+            self._L, self._vz, p.K_z * u_z, h, p.T_z, self._L_min, self._L_max
+        )
+
+    def _step_nonlinear(self, u_x: float, u_y: float, u_z: float) -> None:
+        p = self._params
+        n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = self._coef
+        Tx, Ty, Tz = p.T_x, p.T_y, p.T_z
+        g = p.g
+        dx = p.D_x / p.m
+        dy = p.D_y / p.m
+        L_min, L_max = self._L_min, self._L_max
+        cx, cy, cz = p.K_x * u_x, p.K_y * u_y, p.K_z * u_z
+        x, vx, y, vy = self._x, self._vx, self._y, self._vy
+        al, dal, be, dbe = self._al, self._dal, self._be, self._dbe
+        L, vz = self._L, self._vz
+        hs = 0.5 * s
+        sin, cos = math.sin, math.cos
+
+        def rhs(al, dal, be, dbe, ax, ay, L, Ld):
+            sa, ca = sin(al), cos(al)
+            sb, cb = sin(be), cos(be)
+            iL = 1.0 / L
+            icb = 1.0 / cb
+            dda = (
+                (ca * ax - g * sa) * iL * icb
+                - 2.0 * Ld * dal * iL
+                + 2.0 * sb * icb * dal * dbe
+                - dx * dal * iL * iL * icb * icb
+            )
+            ddb = (
+                (cb * ay - sb * (sa * ax + g * ca)) * iL
+                - 2.0 * Ld * dbe * iL
+                - sb * cb * dal * dal
+                - dy * dbe * iL * iL
+            )
+            return dda, ddb
+
+        for _ in range(n):
+            # closed-form servos at the stage times 0, s/2, s
+            ex, ey = vx - cx, vy - cy
+            ax0, axh, ax1 = -ex / Tx, -ex * Exh / Tx, -ex * Ex / Tx
+            ay0, ayh, ay1 = -ey / Ty, -ey * Eyh / Ty, -ey * Ey / Ty
+            Lh, vzh = _hoist_advance(L, vz, cz, hs, Tz, L_min, L_max)
+            L1, vz1 = _hoist_advance(L, vz, cz, s, Tz, L_min, L_max)
+            # RK4 on (alpha, alpha', beta, beta')
+            k1a, k1b = rhs(al, dal, be, dbe, ax0, ay0, L, -vz)
+            a2, da2 = al + hs * dal, dal + hs * k1a
+            b2, db2 = be + hs * dbe, dbe + hs * k1b
+            k2a, k2b = rhs(a2, da2, b2, db2, axh, ayh, Lh, -vzh)
+            a3, da3 = al + hs * da2, dal + hs * k2a
+            b3, db3 = be + hs * db2, dbe + hs * k2b
+            k3a, k3b = rhs(a3, da3, b3, db3, axh, ayh, Lh, -vzh)
+            a4, da4 = al + s * da3, dal + s * k3a
+            b4, db4 = be + s * db3, dbe + s * k3b
+            k4a, k4b = rhs(a4, da4, b4, db4, ax1, ay1, L1, -vz1)
+            s6 = s / 6.0
+            al += s6 * (dal + 2.0 * (da2 + da3) + da4)
+            be += s6 * (dbe + 2.0 * (db2 + db3) + db4)
+            dal += s6 * (k1a + 2.0 * (k2a + k3a) + k4a)
+            dbe += s6 * (k1b + 2.0 * (k2b + k3b) + k4b)
+            x += cx * s + ex * Fx
+            vx = cx + ex * Ex
+            y += cy * s + ey * Fy
+            vy = cy + ey * Ey
+            L, vz = L1, vz1
+        self._x, self._vx, self._y, self._vy = x, vx, y, vy
+        self._al, self._dal, self._be, self._dbe = al, dal, be, dbe
+        self._L, self._vz = L, vz
