@@ -1,0 +1,179 @@
+"""The ``crane-cosim`` command line: one short subcommand per task.
+
+Every subcommand only wires library objects together; the Python API can do
+all of it. Errors are one line on stderr and a non-zero exit code, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import MasterError
+
+__all__ = ["main"]
+
+PAPER_TABLES = {
+    "Table 2, Case 1 (2-DOF)": 39.38,
+    "Table 2, Case 2 (2-DOF)": 31.58,
+    "Table 3, feed-forward": 34.19,
+    "Table 3, 2-DOF": 31.51,
+}
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from fmus.build import build_all
+
+    out = Path(args.out) if args.out else None
+    for path in build_all(out):
+        print(path)
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .run import validate_file
+
+    problems = validate_file(Path(args.file))
+    for p in problems:
+        print(p)
+    if not problems:
+        print(f"{args.file}: no problems")
+    return min(len(problems), 255)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .run import RunOptions, run_scenario
+
+    opts = RunOptions(
+        out_dir=Path(args.out) if args.out else None,
+        algorithm=args.algorithm,
+        swaps=tuple(args.swap or ()),
+        stop_time=args.stop_time,
+        step=args.step,
+        progress=not args.quiet,
+        plots=not args.no_plots,
+    )
+    report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
+    s = report.summary
+    print(f"results: {report.out_dir}")
+    print(
+        f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
+        f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
+        f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
+        f"collisions: {s.get('collisions')}"
+    )
+    return 0 if s.get("ended") == "completed" else 1
+
+
+def _fmt(v: object, digits: int = 2) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return "-" if math.isnan(v) else f"{v:.{digits}f}"
+    return str(v)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    rows = []
+    for d in args.dirs:
+        path = Path(d) / "summary.json"
+        try:
+            s = json.loads(path.read_text())
+        except FileNotFoundError as exc:
+            raise MasterError(f"{path}: no such file (run 'crane-cosim run' first)") from exc
+        except json.JSONDecodeError as exc:
+            raise MasterError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
+        rows.append((s.get("scenario", Path(d).name), s))
+    keys = [
+        ("transport time [s]", "transport_time_s"),
+        ("peak swing X [deg]", "max_swing_x_deg"),
+        ("peak swing Y [deg]", "max_swing_y_deg"),
+        ("residual swing X [deg]", "residual_swing_x_deg"),
+        ("residual swing Y [deg]", "residual_swing_y_deg"),
+        ("final error [mm]", "final_error_mm"),
+        ("min clearance [mm]", "min_clearance_mm"),
+        ("collisions", "collisions"),
+        ("reached goal", "reached_goal"),
+    ]
+    names = [name for name, _ in rows]
+    width = max(24, *(len(n) for n in names))
+    print("| figure | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for label, key in keys:
+        print(f"| {label:<{width}} | " + " | ".join(_fmt(s.get(key)) for _, s in rows) + " |")
+    print()
+    print("Paper, transport time: " + ", ".join(f"{k}: {v:.2f} s" for k, v in PAPER_TABLES.items()))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``crane-cosim`` (all subcommands)."""
+    p = argparse.ArgumentParser(
+        prog="crane-cosim",
+        description="FMI co-simulation of the autonomous overhead crane (Kawasaki et al. 2014).",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    b = sub.add_parser("build", help="build the four FMUs", description="Build the four FMUs.")
+    b.add_argument("--out", metavar="DIR", help="output folder (default: fmus/build)")
+    b.set_defaults(func=_cmd_build)
+
+    v = sub.add_parser(
+        "validate",
+        help="validate an FMU or an SSP system",
+        description="List every problem of an FMU or SSP; the exit code is their number.",
+    )
+    v.add_argument("file", metavar="FILE", help="an .fmu, .ssp, .ssd or a folder with an SSD")
+    v.set_defaults(func=_cmd_validate)
+
+    r = sub.add_parser(
+        "run",
+        help="run a scenario (default: the paper's 2-DOF experiment)",
+        description="Run an SSP scenario; writes results.csv, summary.json and figures.",
+    )
+    r.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
+    r.add_argument("--out", metavar="DIR", help="output folder (default: results/<scenario>)")
+    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), help="override")
+    r.add_argument(
+        "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
+    )
+    r.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
+    r.add_argument("--step", type=float, metavar="S", help="base step [s]")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.set_defaults(func=_cmd_run)
+
+    c = sub.add_parser(
+        "compare",
+        help="paper-style tables of several runs side by side",
+        description="Print transport time, peak and residual swing of runs side by side.",
+    )
+    c.add_argument("dirs", nargs="+", metavar="DIR", help="output folders of 'run'")
+    c.set_defaults(func=_cmd_compare)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``crane-cosim``; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except MasterError as exc:
+        print(f"crane-cosim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        print(f"crane-cosim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"crane-cosim {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
