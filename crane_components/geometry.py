@@ -205,7 +205,7 @@ def ray_cast(
         if np.any(zero):
             inside = (o >= lower) & (o <= upper)
             t1 = np.where(zero, np.where(inside, -np.inf, np.inf), t1)
-            t2 = np.where(zero, np.where(inside, np.inf, -np.inf), t2)
+            t2 = np.where(zero, np.where(inside, np.inf, np.inf), t2)
         tmin = np.max(np.minimum(t1, t2), axis=1)
         tmax = np.min(np.maximum(t1, t2), axis=1)
         hit = tmax >= np.maximum(tmin, 0.0)

@@ -303,7 +303,7 @@ def load_clearance(
     h_part = np.where(overlap & (rho > 0.0), 1.0, h_part)
     v_part = np.where(overlap & (rho == 0.0), 1.0, v_part)
     n = np.column_stack([h_part * ux, h_part * uy, v_part])
-    nn = np.linalg.norm(n, axis=1)
+    nn = np.hypot(np.hypot(n[:, 0], n[:, 1]), n[:, 2])  # no underflow for tiny gaps
     n = n / np.where(nn > 0.0, nn, 1.0)[:, None]
     return gap, n
 
