@@ -1,0 +1,132 @@
+"""Exceptions raised by the co-simulation master.
+
+Every message is one line. Classes subclass the fitting builtin so that callers
+may catch ``ValueError`` / ``RuntimeError`` as well as :class:`MasterError`.
+
+- :class:`SystemFileError`: an SSP / SSD / SSV file is missing or malformed.
+- :class:`ValidationError`: a system read fine but is inconsistent; carries the
+  full list of problems (each one line naming file, component and variable).
+- :class:`FmuError`: an FMU call failed during a run.
+- :class:`ConfigError`: bad run configuration (step sizes, stop before start, ...).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+__all__ = [
+    "ConfigError",
+    "FmuError",
+    "MasterError",
+    "SystemFileError",
+    "ValidationError",
+]
+
+
+def _one_line(text: str) -> str:
+    """Collapse ``text`` onto one line (newlines and runs of blanks -> one space)."""
+    return " ".join(str(text).split())
+
+
+class MasterError(Exception):
+    """Base class of every error raised by :mod:`master`.
+
+    Parameters
+    ----------
+    message : str
+        One-line description (newlines are collapsed).
+    problems : iterable of str, optional
+        Individual one-line problems behind this error (default: none).
+    """
+
+    def __init__(self, message: str, problems: Iterable[str] = ()) -> None:
+        self.problems: list[str] = [_one_line(p) for p in problems]
+        self.message = _one_line(message)
+        super().__init__(self.message)
+
+
+class SystemFileError(MasterError, ValueError):
+    """An SSP archive, SSD or SSV file is missing, unsafe or malformed.
+
+    Parameters
+    ----------
+    file : str or Path
+        The offending file (named first in the message).
+    reason : str
+        What is wrong with it.
+    """
+
+    def __init__(self, file: str | Path, reason: str) -> None:
+        self.file = str(file)
+        self.reason = _one_line(reason)
+        super().__init__(f"{self.file}: {self.reason}", [f"{self.file}: {self.reason}"])
+
+
+class ValidationError(MasterError, ValueError):
+    """A system is inconsistent; ``problems`` lists every problem found.
+
+    Parameters
+    ----------
+    problems : iterable of str
+        One line per problem, each naming file, component and variable.
+    source : str or Path, optional
+        The system file, used in the summary message.
+    """
+
+    def __init__(self, problems: Iterable[str], source: str | Path | None = None) -> None:
+        plist = list(problems)
+        where = f"{source}: " if source is not None else ""
+        n = len(plist)
+        first = _one_line(plist[0]) if plist else "no details"
+        more = f" (+{n - 1} more)" if n > 1 else ""
+        super().__init__(f"{where}{n} problem(s): {first}{more}", plist)
+
+
+class FmuError(MasterError, RuntimeError):
+    """An FMU call failed (non-OK FMI status or exception in the FMU).
+
+    Parameters
+    ----------
+    component : str
+        Instance name of the FMU.
+    time : float
+        Simulation time of the failing call [s].
+    status : str
+        FMI status name, e.g. ``"fmi2Error"`` / ``"fmi2Discard"`` / ``"fmi2Fatal"``.
+    log : str, optional
+        The FMU's last log message(s), if any.
+    call : str, optional
+        The FMI function that failed, e.g. ``"fmi2DoStep"``.
+    """
+
+    def __init__(
+        self,
+        component: str,
+        time: float,
+        status: str,
+        log: str = "",
+        call: str = "",
+    ) -> None:
+        self.component = component
+        self.time = float(time)
+        self.status = str(status)
+        self.log = _one_line(log)
+        self.call = call
+        what = f"{call} " if call else ""
+        tail = f": {self.log}" if self.log else ""
+        super().__init__(
+            f"component {component!r} at t={self.time:.9g} s: {what}returned {self.status}{tail}"
+        )
+
+
+class ConfigError(MasterError, ValueError):
+    """Bad run configuration: step sizes, stop before start, unknown algorithm, ...
+
+    Parameters
+    ----------
+    message : str
+        One-line description naming the offending setting.
+    problems : iterable of str, optional
+        Individual problems, if several.
+    """
