@@ -196,16 +196,17 @@ def ray_cast(
     if floor and d[2] < 0.0 and o[2] >= 0.0:
         best = -o[2] / d[2]
     if lower.shape[0]:
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             inv = 1.0 / d
             t1 = (lower - o) * inv
             t2 = (upper - o) * inv
         # a zero direction component: inside the slab -> (-inf, inf), outside -> empty
+        # (entry at +inf: the min/max below must not turn (inf, -inf) into (-inf, inf))
         zero = d == 0.0
         if np.any(zero):
             inside = (o >= lower) & (o <= upper)
             t1 = np.where(zero, np.where(inside, -np.inf, np.inf), t1)
-            t2 = np.where(zero, np.where(inside, np.inf, np.inf), t2)
+            t2 = np.where(zero, np.inf, t2)
         tmin = np.max(np.minimum(t1, t2), axis=1)
         tmax = np.min(np.maximum(t1, t2), axis=1)
         hit = tmax >= np.maximum(tmin, 0.0)

@@ -1,0 +1,600 @@
+"""Ultrasonic sensor array and height-grid obstacle recognition (paper §2).
+
+The paper puts 7 ultrasonic sensors (USS) every 20 degrees in front of the
+cart and turns their readings into the heights of the transfer space on a grid
+of 0.05 m cells. Everything else is a reconstruction, documented in
+``docs/model/uss.md``:
+
+* **Sensor** (HC-SR04 class): a cone of full angle ``beam_deg`` (15°),
+  first-echo semantics (the reported range is the nearest surface inside the
+  cone), range limits ``r_min`` .. ``r_max`` (0.02 .. 4 m), quantisation,
+  optional seeded Gaussian noise and dropouts. The cone is sampled by a fixed
+  set of rays: the axis plus two rings (6 rays at a quarter of the beam angle
+  off axis, 12 rays on the cone's edge), 19 rays per sensor.
+* **Mounting**: a downward-forward fan on the trolley at the suspension-point
+  height (``params.suspension_height`` = 0.665 m by default); sensor ``k``
+  points at bearing ``heading + (k - (count - 1) / 2) * spacing`` and is
+  depressed by ``depression_deg`` (55°) below the horizontal, so its cone
+  meets the floor 0.35 .. 0.51 m ahead of the trolley.
+* **Recognition**: see :class:`ObstacleRecognizer`.
+
+The floor is the infinite plane z = 0 (the lab floor continues beyond the
+workspace); the rope, the load and the crane frame are not reflectors.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import finite, finite_input, nonnegative, positive
+from .errors import InputError, ParameterError
+from .geometry import Box, Workspace, boxes_array
+from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
+from .params import DEFAULT_PARAMETERS, CraneParameters
+
+__all__ = [
+    "DENSE_RINGS",
+    "FREE_RINGS",
+    "SENSOR_RINGS",
+    "ObstacleRecognizer",
+    "SensorConfig",
+    "UltrasonicArray",
+    "cone_directions",
+    "first_hits",
+]
+
+#: Ray pattern of the sensor model: ``(fraction of the cone half-angle, rays)``.
+SENSOR_RINGS: tuple[tuple[float, int], ...] = ((0.0, 1), (0.5, 6), (1.0, 12))
+#: Pattern of the free rays the recognizer traces (its outer ring finds the floor).
+FREE_RINGS: tuple[tuple[float, int], ...] = ((0.0, 1), (0.5, 12), (1.0, 24))
+#: Denser pattern the recognizer uses to cover the cone's cross-section at the echo.
+DENSE_RINGS: tuple[tuple[float, int], ...] = (
+    (0.0, 1),
+    (0.25, 6),
+    (0.5, 12),
+    (0.75, 18),
+    (1.0, 24),
+)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Configuration of the ultrasonic array (SI units unless stated).
+
+    Parameters
+    ----------
+    count : int
+        Number of sensors (paper: 7).
+    spacing_deg : float
+        Bearing step between neighbouring sensors [deg] (paper: 20).
+    heading : float
+        Bearing of the middle sensor [rad]; 0 faces +x (towards the paper's goal).
+    beam_deg : float
+        Full opening angle of each sensor's cone [deg] (HC-SR04: 15).
+    r_min, r_max : float
+        Range limits [m] (HC-SR04: 0.02 and 4). A nearer echo reads ``r_min``; no
+        echo within ``r_max`` (or a dropout) reads exactly ``r_max``.
+    resolution : float
+        Range quantisation step [m] (HC-SR04: about 3 mm); 0 switches it off.
+    noise_std : float
+        Standard deviation of additive Gaussian range noise [m].
+    dropout_prob : float
+        Probability that a reading is lost (reads ``r_max``), 0..1.
+    seed : int
+        Seed of the ``numpy.random.Generator`` of noise and dropouts.
+    depression_deg : float
+        Angle of each cone axis below the horizontal [deg]; at most
+        ``90 - beam_deg / 2``.
+    mount_height : float or None
+        Height of the sensors above the floor [m]; None mounts them at the rope's
+        suspension point, ``params.suspension_height``.
+    mount_offset : float
+        Horizontal offset of the array ahead of the trolley axis along ``heading`` [m].
+    """
+
+    count: int = 7
+    spacing_deg: float = 20.0
+    heading: float = 0.0
+    beam_deg: float = 15.0
+    r_min: float = 0.02
+    r_max: float = 4.0
+    resolution: float = 0.003
+    noise_std: float = 0.0
+    dropout_prob: float = 0.0
+    seed: int = 0
+    depression_deg: float = 55.0
+    mount_height: float | None = None
+    mount_offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.count, bool) or int(self.count) != self.count or self.count < 1:
+            raise ParameterError("count", self.count, "must be an integer >= 1")
+        finite("spacing_deg", self.spacing_deg)
+        finite("heading", self.heading)
+        positive("beam_deg", self.beam_deg)
+        if self.beam_deg >= 180.0:
+            raise ParameterError("beam_deg", self.beam_deg, "must be < 180")
+        nonnegative("r_min", self.r_min)
+        positive("r_max", self.r_max)
+        if self.r_max <= self.r_min:
+            raise ParameterError("r_max", self.r_max, f"must be > r_min = {self.r_min}")
+        nonnegative("resolution", self.resolution)
+        nonnegative("noise_std", self.noise_std)
+        p = finite("dropout_prob", self.dropout_prob)
+        if not 0.0 <= p <= 1.0:
+            raise ParameterError("dropout_prob", self.dropout_prob, "must be in [0, 1]")
+        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
+            raise ParameterError("seed", self.seed, "must be an integer >= 0")
+        d = finite("depression_deg", self.depression_deg)
+        if not -90.0 < d <= 90.0 - 0.5 * self.beam_deg:
+            raise ParameterError(
+                "depression_deg", self.depression_deg, "must be in (-90, 90 - beam_deg/2]"
+            )
+        if self.mount_height is not None:
+            positive("mount_height", self.mount_height)
+        finite("mount_offset", self.mount_offset)
+
+    @property
+    def half_angle(self) -> float:
+        """Half opening angle of the cone [rad]."""
+        return math.radians(0.5 * self.beam_deg)
+
+    @property
+    def steepest(self) -> float:
+        """Depression of the steepest ray of the cone [rad]."""
+        return math.radians(self.depression_deg) + self.half_angle
+
+    def bearings(self, heading: float | None = None) -> np.ndarray:
+        """Bearings of the sensor axes [rad], shape (count,)."""
+        h = self.heading if heading is None else heading
+        k = np.arange(self.count) - 0.5 * (self.count - 1)
+        return h + np.radians(self.spacing_deg) * k
+
+    def height(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
+        """Mounting height of the sensors above the floor [m]."""
+        return params.suspension_height if self.mount_height is None else self.mount_height
+
+
+def cone_directions(
+    bearings: np.ndarray,
+    depression: float,
+    half_angle: float,
+    rings: Sequence[tuple[float, int]] = SENSOR_RINGS,
+) -> np.ndarray:
+    """Unit ray directions sampling each sensor's cone.
+
+    Ring ``(f, n)`` holds ``n`` rays at ``f * half_angle`` off the axis, the first
+    one in the vertical plane of the axis on its lower side (so the outer ring
+    contains the steepest ray of the cone).
+
+    Parameters
+    ----------
+    bearings : ndarray, shape (count,)
+        Axis bearings [rad] (0 = +x, counter-clockwise).
+    depression : float
+        Axis angle below the horizontal [rad].
+    half_angle : float
+        Half opening angle of the cone [rad].
+    rings : sequence of (float, int)
+        The ray pattern.
+
+    Returns
+    -------
+    ndarray, shape (count, n_rays, 3)
+    """
+    b = np.asarray(bearings, dtype=float)[:, None]
+    cd, sd = math.cos(depression), math.sin(depression)
+    cb, sb = np.cos(b), np.sin(b)
+    zeros = np.zeros_like(b)
+    axis = np.stack([cd * cb, cd * sb, -sd * np.ones_like(b)], axis=-1)
+    up = np.stack([sd * cb, sd * sb, cd * np.ones_like(b)], axis=-1)
+    lat = np.stack([-sb, cb, zeros], axis=-1)
+    gam, psi = [], []
+    for frac, n in rings:
+        for j in range(n):
+            gam.append(frac * half_angle)
+            psi.append(2.0 * math.pi * j / n)
+    g = np.asarray(gam)[None, :, None]
+    p = np.asarray(psi)[None, :, None]
+    d = np.cos(g) * axis + np.sin(g) * (-np.cos(p) * up + np.sin(p) * lat)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def first_hits(
+    origin: np.ndarray,
+    directions: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    floor: bool = True,
+) -> np.ndarray:
+    """Distance along many rays from one origin to the first box surface or floor [m].
+
+    Vectorised slab method (the same semantics as :func:`geometry.ray_cast`):
+    ``inf`` where nothing is hit, 0 for an origin inside a box.
+
+    Parameters
+    ----------
+    origin : ndarray, shape (3,)
+        Common ray origin [m].
+    directions : ndarray, shape (m, 3)
+        Unit ray directions.
+    lower, upper : ndarray, shape (n, 3)
+        Box corners [m].
+    floor : bool, optional
+        Also intersect the floor plane z = 0.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    o = np.asarray(origin, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    t = np.full(d.shape[0], np.inf)
+    if floor and o[2] >= 0.0:
+        down = d[:, 2] < 0.0
+        t[down] = -o[2] / d[down, 2]
+    if lower.shape[0]:
+        zero = (d == 0.0)[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            inv = (1.0 / d)[:, None, :]
+            t1 = (lower - o)[None] * inv
+            t2 = (upper - o)[None] * inv
+        if np.any(zero):
+            inside = ((o >= lower) & (o <= upper))[None]
+            t1 = np.where(zero, np.where(inside, -np.inf, np.inf), t1)
+            t2 = np.where(zero, np.inf, t2)  # outside: entry +inf, i.e. empty
+        tmin = np.max(np.minimum(t1, t2), axis=2)
+        tmax = np.min(np.maximum(t1, t2), axis=2)
+        tmin = np.maximum(tmin, 0.0)
+        tb = np.where(tmax >= tmin, tmin, np.inf)
+        t = np.minimum(t, tb.min(axis=1))
+    return t
+
+
+def _origin(config: SensorConfig, params: CraneParameters, x_t: float, y_t: float, h: float):
+    return np.array(
+        [
+            x_t + config.mount_offset * math.cos(h),
+            y_t + config.mount_offset * math.sin(h),
+            config.height(params),
+        ]
+    )
+
+
+class UltrasonicArray:
+    """Simulated array of ultrasonic range sensors on the trolley.
+
+    Parameters
+    ----------
+    obstacles : sequence of Box
+        The true obstacles; each must lie inside the workspace.
+    workspace : Workspace, optional
+        The transfer space (default: the paper's 1.2 x 0.75 x 0.35 m).
+    config : SensorConfig, optional
+        Sensor and mounting configuration.
+    params : CraneParameters, optional
+        Crane parameters (the default mounting height is their suspension height).
+
+    Attributes
+    ----------
+    valid : ndarray of bool, shape (count,)
+        After :meth:`measure`: True where a real echo was reported (not a
+        dropout, not "no echo").
+    """
+
+    def __init__(
+        self,
+        obstacles: Sequence[Box],
+        workspace: Workspace | None = None,
+        config: SensorConfig | None = None,
+        params: CraneParameters = DEFAULT_PARAMETERS,
+    ) -> None:
+        self.workspace = workspace or Workspace()
+        self.config = config or SensorConfig()
+        self.params = params
+        boxes = tuple(obstacles)
+        for b in boxes:
+            if not isinstance(b, Box):
+                raise ParameterError("obstacles", b, "must be Box instances")
+            b.check_inside(self.workspace)
+        self.obstacles = boxes
+        self._lo, self._hi = boxes_array(boxes)
+        self._dirs_cache: dict[float, np.ndarray] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Re-seed the noise generator (the reading sequence starts again)."""
+        self._rng = np.random.default_rng(int(self.config.seed))
+        self.valid = np.zeros(self.config.count, dtype=bool)
+
+    def directions(self, heading: float | None = None) -> np.ndarray:
+        """Sampled ray directions, shape (count, 19, 3) for the default pattern."""
+        h = float(self.config.heading if heading is None else heading)
+        d = self._dirs_cache.get(h)
+        if d is None:
+            c = self.config
+            d = cone_directions(
+                c.bearings(h), math.radians(c.depression_deg), c.half_angle, SENSOR_RINGS
+            )
+            if len(self._dirs_cache) > 64:
+                self._dirs_cache.clear()
+            self._dirs_cache[h] = d
+        return d
+
+    def origin(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
+        """Position of the sensors [m] for trolley position ``(x_t, y_t)``."""
+        h = float(self.config.heading if heading is None else heading)
+        return _origin(self.config, self.params, x_t, y_t, h)
+
+    def true_ranges(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
+        """Exact first-echo distance of each sampled cone [m] (``inf``: nothing hit).
+
+        No range limits, quantisation, noise or dropouts.
+        """
+        x_t = finite_input("x_t", x_t)
+        y_t = finite_input("y_t", y_t)
+        if heading is not None:
+            heading = finite_input("heading", heading)
+        d = self.directions(heading)
+        n, m, _ = d.shape
+        t = first_hits(self.origin(x_t, y_t, heading), d.reshape(n * m, 3), self._lo, self._hi)
+        return t.reshape(n, m).min(axis=1)
+
+    def measure(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
+        """One reading of every sensor [m], shape (count,).
+
+        Order of effects: first echo -> + noise -> quantisation -> clip to
+        ``[r_min, r_max]``; no echo within ``r_max`` and dropouts read ``r_max``.
+        Every call draws the same number of random numbers, so the sequence of
+        readings is reproducible for a given seed and sequence of poses.
+
+        Parameters
+        ----------
+        x_t, y_t : float
+            Trolley position [m].
+        heading : float, optional
+            Bearing of the middle sensor [rad]; defaults to ``config.heading``.
+        """
+        c = self.config
+        t = self.true_ranges(x_t, y_t, heading)
+        noise = self._rng.standard_normal(c.count)
+        drop = self._rng.random(c.count)
+        echo = t <= c.r_max
+        r = np.where(echo, t, c.r_max) + c.noise_std * noise
+        if c.resolution > 0.0:
+            r = np.round(r / c.resolution) * c.resolution
+        r = np.clip(r, c.r_min, c.r_max)
+        valid = echo & (drop >= c.dropout_prob) & (r < c.r_max)
+        self.valid = valid
+        return np.where(valid, r, c.r_max)
+
+
+class ObstacleRecognizer:
+    """Fuses range readings and trolley poses into a :class:`HeightGrid`.
+
+    Fusion rule (conservative; details and numbers in ``docs/model/uss.md``).
+    Evidence is kept on a fine grid (``cell / fine_factor``, 1 cm by default)
+    and summarised into the 0.05 m cells of :attr:`grid`:
+
+    * **Free volume**: the whole cone is empty up to ``r - free_margin``.
+      ``fine_ceiling`` holds the lowest height at which a free ray passed over
+      each fine cell: no column there reaches that high.
+    * **Echo** (``r < r_max``): a surface lies somewhere on the cone's
+      cross-section (the spherical cap) at distance ``r``. Its height is at
+      least ``z_e = max(0, H - r sin(depression + beam/2))``, the height of the
+      steepest ray at ``r``; this is exact for a flat top or the floor under the
+      cone's near edge. Every cap point (up to the workspace top) whose fine
+      cell a free ray has not already passed lower than ``z_e - floor_tol``
+      gets ``z_e`` (max-fused, ``fine_soft``). If the free evidence rules out
+      the whole cap, the echo is trusted anyway and stored for good
+      (``fine_hard``): unexplained echoes err on the side of "occupied".
+    * **No echo** (``r >= r_max``): if the cone would meet the floor within
+      ``r_max`` the reading contradicts the floor and is a lost echo (dropout):
+      ignored. Otherwise the cone is free up to ``r_max - free_margin``.
+    * **Height of a fine cell**: the fused echo height, unless later free
+      evidence refutes it (a free ray passed over that fine cell lower than
+      the attributed height minus ``floor_tol``): a refuted attribution is a
+      hypothesis the echo did not need, and is dropped. Hard echoes are never
+      dropped.
+    * **Cell state**: ``OCCUPIED`` with height ``lower`` (the maximum over its
+      fine cells) where ``lower > floor_tol``; else ``FREE`` where some free
+      ray passed over it at ``<= floor_tol`` (seen down to the floor); else
+      ``UNKNOWN``. Occupation wins over free evidence.
+
+    Parameters
+    ----------
+    workspace : Workspace, optional
+        The transfer space.
+    cell : float, optional
+        Grid cell edge [m] (paper: 0.05).
+    config : SensorConfig, optional
+        The sensors' configuration (must match the array that produced the readings).
+    params : CraneParameters, optional
+        Crane parameters (mounting height).
+    free_margin : float, optional
+        Length cut from the end of each free ray [m]; default
+        ``resolution + 4 * noise_std``.
+    floor_tol : float, optional
+        Heights up to this are floor [m]; default ``0.01 + resolution + 5 * noise_std``.
+        Obstacles lower than this are not recognised.
+    fine_factor : int, optional
+        Fine evidence cells per grid cell edge (default 5: 1 cm).
+
+    Attributes
+    ----------
+    grid : HeightGrid
+        The recognised grid (updated in place; copy it to keep a snapshot).
+    fine_ceiling, fine_soft, fine_hard : ndarray, shape (nx * k, ny * k)
+        Fine evidence [m]: lowest free-beam height (``inf``: none), fused echo
+        heights (``-inf``: none). :attr:`lower` and :attr:`ceiling` summarise
+        them per grid cell.
+    """
+
+    def __init__(
+        self,
+        workspace: Workspace | None = None,
+        cell: float = 0.05,
+        config: SensorConfig | None = None,
+        params: CraneParameters = DEFAULT_PARAMETERS,
+        free_margin: float | None = None,
+        floor_tol: float | None = None,
+        fine_factor: int = 5,
+    ) -> None:
+        self.workspace = workspace or Workspace()
+        self.config = c = config or SensorConfig()
+        self.params = params
+        self.grid = HeightGrid(self.workspace, cell)
+        if free_margin is None:
+            free_margin = c.resolution + 4.0 * c.noise_std
+        if floor_tol is None:
+            floor_tol = 0.01 + c.resolution + 5.0 * c.noise_std
+        self.free_margin = nonnegative("free_margin", free_margin)
+        self.floor_tol = nonnegative("floor_tol", floor_tol)
+        self.H = c.height(params)
+        self._sin_steep = math.sin(c.steepest)
+        # the (sampled) cone reaches the floor within r_max: "no echo" is impossible
+        self.floor_in_range = self._sin_steep > 0.0 and self.H / self._sin_steep <= c.r_max
+        self._k = int(fine_factor)
+        if self._k != fine_factor or self._k < 1:
+            raise ParameterError("fine_factor", fine_factor, "must be an integer >= 1")
+        self._fine = self.grid.cell / self._k
+        self._nxf, self._nyf = self.grid.nx * self._k, self.grid.ny * self._k
+        self._dirs_cache: dict[tuple, np.ndarray] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: all cells UNKNOWN."""
+        shape = (self._nxf, self._nyf)
+        self.fine_ceiling = np.full(shape, np.inf)
+        self.fine_soft = np.full(shape, -np.inf)
+        self.fine_hard = np.full(shape, -np.inf)
+        self.updates = 0
+        self._refresh()
+
+    def _directions(self, heading: float, rings: tuple[tuple[float, int], ...]) -> np.ndarray:
+        key = (heading, rings)
+        d = self._dirs_cache.get(key)
+        if d is None:
+            c = self.config
+            d = cone_directions(
+                c.bearings(heading), math.radians(c.depression_deg), c.half_angle, rings
+            )
+            if len(self._dirs_cache) > 64:
+                self._dirs_cache.clear()
+            self._dirs_cache[key] = d
+        return d
+
+    def _index(
+        self, pts: np.ndarray, cell: float, nx: int, ny: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Flat cell index of points (clipped to the grid) and the in-footprint mask."""
+        ws = self.workspace
+        x, y = pts[..., 0], pts[..., 1]
+        inside = (x >= 0.0) & (x <= ws.x_size) & (y >= 0.0) & (y <= ws.y_size)
+        i = np.clip(np.floor(x / cell), 0, nx - 1).astype(np.intp)
+        j = np.clip(np.floor(y / cell), 0, ny - 1).astype(np.intp)
+        return i * ny + j, inside
+
+    @property
+    def ceiling(self) -> np.ndarray:
+        """Lowest free-beam height over any part of each cell [m], shape (nx, ny)."""
+        g, k = self.grid, self._k
+        return self.fine_ceiling.reshape(g.nx, k, g.ny, k).min(axis=(1, 3))
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Recognised lower bound of each cell's top height [m] (``-inf``: no echo)."""
+        g, k = self.grid, self._k
+        soft = self.fine_soft
+        ceil = self.fine_ceiling
+        soft = np.where(soft > ceil + self.floor_tol, -np.inf, soft)
+        fine = np.maximum(soft, self.fine_hard)
+        return fine.reshape(g.nx, k, g.ny, k).max(axis=(1, 3))
+
+    def _refresh(self) -> None:
+        lower = self.lower
+        occ = lower > self.floor_tol
+        free = ~occ & (self.ceiling <= self.floor_tol)
+        self.grid.state[:] = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN))
+        self.grid.height[:] = np.where(occ, lower, 0.0)
+
+    def update(
+        self, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None = None
+    ) -> HeightGrid:
+        """Fuse one reading of all sensors taken at trolley position ``(x_t, y_t)``.
+
+        Parameters
+        ----------
+        ranges : ndarray, shape (count,)
+            Ranges [m] as produced by :meth:`UltrasonicArray.measure`.
+        x_t, y_t : float
+            Trolley position at the time of the reading [m].
+        heading : float, optional
+            Bearing of the middle sensor [rad]; defaults to ``config.heading``.
+
+        Returns
+        -------
+        HeightGrid
+            :attr:`grid`, updated in place.
+        """
+        c = self.config
+        r = np.asarray(ranges, dtype=float)
+        if r.shape != (c.count,):
+            raise InputError("ranges", r.shape, f"must have shape ({c.count},)")
+        if not np.all(np.isfinite(r)):
+            raise InputError("ranges", ranges, "must be finite")
+        if np.any(r < 0.0):
+            raise InputError("ranges", ranges, "must be >= 0")
+        x_t = finite_input("x_t", x_t)
+        y_t = finite_input("y_t", y_t)
+        h = c.heading if heading is None else finite_input("heading", heading)
+        o = _origin(c, self.params, x_t, y_t, h)
+        zmax = self.workspace.z_size + 1e-9
+
+        echo = r < c.r_max
+        free_end = np.where(echo, r, c.r_max) - self.free_margin
+        use_free = (echo | (not self.floor_in_range)) & (free_end > 0.0)
+
+        # --- free volume: lowest height of the free rays over each fine cell
+        if np.any(use_free):
+            d = self._directions(float(h), FREE_RINGS)[use_free]  # (s, n, 3)
+            fe = free_end[use_free][:, None]  # (s, 1)
+            t0 = np.zeros(d.shape[:2])
+            if o[2] > zmax:  # skip the part of each ray above the workspace top
+                down = d[..., 2] < 0.0
+                t0[down] = (zmax - o[2]) / d[..., 2][down]
+                t0[~down] = np.inf
+            t0 = np.minimum(t0, fe)  # (s, n)
+            step = self._fine
+            nj = int(np.ceil(float(np.max(fe - t0)) / step)) + 1
+            t = np.minimum(t0[..., None] + step * np.arange(nj), fe[..., None])  # (s, n, J)
+            pts = o + t[..., None] * d[:, :, None, :]
+            z = pts[..., 2]
+            fidx, inside = self._index(pts, self._fine, self._nxf, self._nyf)
+            keep = inside & (z <= zmax)
+            np.minimum.at(self.fine_ceiling.reshape(-1), fidx[keep], np.maximum(z[keep], 0.0))
+
+        # --- echoes: the lowest possible reflector height on the cap at r, attributed
+        #     to every cap point that earlier free evidence does not rule out
+        if np.any(echo):
+            re = r[echo]
+            z_e = np.maximum(self.H - re * self._sin_steep, 0.0)
+            cap = o + re[:, None, None] * self._directions(float(h), DENSE_RINGS)[echo]
+            z_rep = np.broadcast_to(z_e[:, None], cap.shape[:2])
+            fidx, inside = self._index(cap, self._fine, self._nxf, self._nyf)
+            keep = inside & (cap[..., 2] <= zmax)
+            ruled_out = self.fine_ceiling.reshape(-1)[fidx] < z_rep - self.floor_tol
+            cand = keep & ~ruled_out
+            np.maximum.at(self.fine_soft.reshape(-1), fidx[cand], z_rep[cand])
+            # the map contradicts the whole cap: trust the echo for good (hard)
+            hard = keep & (keep.any(axis=1) & ~cand.any(axis=1))[:, None]
+            if np.any(hard):
+                np.maximum.at(self.fine_hard.reshape(-1), fidx[hard], z_rep[hard])
+
+        self.updates += 1
+        self._refresh()
+        return self.grid
