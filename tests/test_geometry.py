@@ -161,12 +161,13 @@ def test_point_box_distance_matches_sampling(bs, p) -> None:
 # --------------------------------------------------------------------------- cylinder clearance
 
 
-def _overlap_by_sampling(c: np.ndarray, radius: float, height: float, b: Box, n: int = 60):
+def _overlap_by_sampling(c: np.ndarray, radius: float, height: float, b: Box, n: int = 120):
     """Whether cylinder and box interiors share a sampled point (deep inside both)."""
     # sample the box interior on a grid and test membership in the cylinder interior
     xs = np.linspace(b.x_min, b.x_max, n)[1:-1]
     ys = np.linspace(b.y_min, b.y_max, n)[1:-1]
-    zs = np.linspace(0.0, b.height, 12)[1:-1]
+    # z spacing below the 0.01 m decision band of the test (0.35 / 59 < 0.006 m)
+    zs = np.linspace(0.0, b.height, 60)[1:-1]
     X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
     r2 = (X - c[0]) ** 2 + (Y - c[1]) ** 2
     return bool(np.any((r2 < radius**2) & (Z > c[2]) & (Z < c[2] + height)))

@@ -1,0 +1,311 @@
+"""An FMI 2.0 co-simulation FMU as a :class:`~master.engine.slave.Slave`, through FMPy.
+
+The FMU is extracted once into a temporary folder, its value references are
+resolved once, and every exchange is one batched ``fmi2Get*`` / ``fmi2Set*``
+call on preallocated ctypes arrays pointing at the engine's numpy buffers.
+The FMU's log messages arrive through a logger callback and are kept in a
+bounded queue so that an :class:`~master.errors.FmuError` can cite them. The
+temporary folder is removed by :meth:`FmpySlave.free` in every path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import shutil
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from fmpy import calloc as ctypes_calloc
+from fmpy import extract, read_model_description
+from fmpy import free as ctypes_free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2Boolean,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Integer,
+    fmi2Real,
+    fmi2String,
+    fmi2True,
+    fmi2ValueReference,
+)
+
+from master.errors import ConfigError, FmuError
+
+from .slave import BUFFER_DTYPES, STATUS_NAMES, Slave, Variable
+
+__all__ = ["FmpySlave"]
+
+_log = logging.getLogger("master.engine")
+
+_KINDS = {
+    "Real": "real",
+    "Integer": "integer",
+    "Enumeration": "integer",
+    "Boolean": "boolean",
+    "String": "string",
+}
+_CTYPES = {"real": fmi2Real, "integer": fmi2Integer, "boolean": fmi2Boolean}
+
+
+def _status_name(code: int) -> str:
+    return STATUS_NAMES[code] if 0 <= code < len(STATUS_NAMES) else f"status {code}"
+
+
+class FmpySlave(Slave):
+    """One instance of an FMI 2.0 co-simulation FMU.
+
+    Parameters
+    ----------
+    fmu : str or Path
+        Path of the ``.fmu`` archive.
+    name : str
+        Instance name.
+    logging_on : bool, optional
+        Passed as ``loggingOn`` to ``fmi2Instantiate`` (default True: pythonfmu
+        forwards no message at all, not even its errors, when it is False).
+        Messages are kept in a bounded queue, never printed.
+    log_size : int, optional
+        Number of recent log messages kept (default 100).
+
+    Raises
+    ------
+    ConfigError
+        The file is not an FMI 2.0 co-simulation FMU.
+    FmuError
+        ``fmi2Instantiate`` failed.
+    """
+
+    def __init__(
+        self,
+        fmu: str | Path,
+        name: str,
+        *,
+        logging_on: bool = True,
+        log_size: int = 100,
+    ) -> None:
+        self.name = name
+        self.fmu_path = Path(fmu)
+        self._log: deque[tuple[int, str]] = deque(maxlen=log_size)
+        self._count = 0  # messages received so far
+        self._mark = 0  # value of _count when the current FMI call started
+        self._unzipdir: str | None = None
+        self._fmu: FMU2Slave | None = None
+        self._instantiated = False
+        self._time = 0.0
+        try:
+            md = read_model_description(str(self.fmu_path))
+            if md.fmiVersion != "2.0" or md.coSimulation is None:
+                raise ConfigError(
+                    f"{self.fmu_path}: component {name!r} is not an FMI 2.0 co-simulation FMU"
+                )
+            self.model_description = md
+            self._vars = {
+                v.name: Variable(
+                    v.name,
+                    _KINDS.get(v.type, v.type.lower()),
+                    v.causality or "local",
+                    v.variability or "continuous",
+                    int(v.valueReference),
+                    v.start,
+                )
+                for v in md.modelVariables
+            }
+            self._feedthrough: dict[str, bool | None] = {}
+            for unknown in md.outputs:
+                deps = unknown.dependencies
+                self._feedthrough[unknown.variable.name] = (
+                    None if deps is None else any(d.causality == "input" for d in deps)
+                )
+            self._unzipdir = str(extract(str(self.fmu_path)))
+            self._fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=name,
+            )
+            self._callbacks = fmi2CallbackFunctions()
+            self._logger = fmi2CallbackLoggerTYPE(self._on_log)
+            self._callbacks.logger = self._logger
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(ctypes_calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(ctypes_free)
+            try:
+                from fmpy.logging import addLoggerProxy
+
+                addLoggerProxy(ctypes.byref(self._callbacks))
+            except Exception as exc:  # pragma: no cover - platform without the proxy
+                _log.debug("FMPy logger proxy unavailable: %s", exc)
+            try:
+                self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            except Exception as exc:
+                why = self._recent_log() or str(exc)
+                raise FmuError(name, 0.0, "instantiation failed", why, "fmi2Instantiate") from None
+            self._instantiated = True
+        except BaseException:
+            self.free()
+            raise
+
+    # -- logging ---------------------------------------------------------
+    def _on_log(self, env, instance, status, category, message) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        cat = category.decode("utf-8", "replace") if category else ""
+        label = _status_name(status)
+        self._count += 1
+        self._log.append((self._count, f"[{label}] {cat}: {text}" if cat else f"[{label}] {text}"))
+        if status >= 1:
+            _log.debug("%s %s: %s", self.name, label, text)
+
+    def _recent_log(self) -> str:
+        """Messages logged since the current call started (else the last one), max 5."""
+        recent = [text for seq, text in self._log if seq > self._mark][-5:]
+        if not recent and self._log:
+            recent = [self._log[-1][1]]
+        return " | ".join(recent)
+
+    def _error(self, exc: FMICallException, call: str) -> FmuError:
+        return FmuError(self.name, self._time, _status_name(exc.status), self._recent_log(), call)
+
+    # -- Slave interface ---------------------------------------------------
+    @property
+    def variables(self) -> Mapping[str, Variable]:
+        """All model variables by name."""
+        return self._vars
+
+    def direct_feedthrough(self, output: str) -> bool | None:
+        """From ``ModelStructure/Outputs`` (None when ``dependencies`` is absent)."""
+        return self._feedthrough.get(output)
+
+    def reader(self, kind: str, references: Sequence[int], out: np.ndarray) -> Callable[[], None]:
+        """One batched ``fmi2Get<kind>`` into ``out`` (pointers resolved now)."""
+        n = len(references)
+        self._check_buffer(kind, n, out)
+        vr = (fmi2ValueReference * n)(*references)
+        ptr = out.ctypes.data_as(ctypes.POINTER(_CTYPES[kind]))
+        fmu = self._fmu
+        f = {"real": fmu.fmi2GetReal, "integer": fmu.fmi2GetInteger, "boolean": fmu.fmi2GetBoolean}[
+            kind
+        ]
+        comp = fmu.component
+        call = f"fmi2Get{kind.capitalize()}"
+
+        def read() -> None:
+            try:
+                f(comp, vr, n, ptr)
+            except FMICallException as exc:
+                raise self._error(exc, call) from None
+
+        read.keep = (vr, out)  # the arrays must outlive the call
+        return read
+
+    def writer(
+        self, kind: str, references: Sequence[int], values: np.ndarray
+    ) -> Callable[[], None]:
+        """One batched ``fmi2Set<kind>`` from ``values`` (pointers resolved now)."""
+        n = len(references)
+        self._check_buffer(kind, n, values)
+        vr = (fmi2ValueReference * n)(*references)
+        ptr = values.ctypes.data_as(ctypes.POINTER(_CTYPES[kind]))
+        fmu = self._fmu
+        f = {"real": fmu.fmi2SetReal, "integer": fmu.fmi2SetInteger, "boolean": fmu.fmi2SetBoolean}[
+            kind
+        ]
+        comp = fmu.component
+        call = f"fmi2Set{kind.capitalize()}"
+
+        def write() -> None:
+            try:
+                f(comp, vr, n, ptr)
+            except FMICallException as exc:
+                raise self._error(exc, call) from None
+
+        write.keep = (vr, values)
+        return write
+
+    def _check_buffer(self, kind: str, n: int, buf: np.ndarray) -> None:
+        if kind not in _CTYPES:
+            raise ConfigError(f"component {self.name!r}: cannot exchange {kind} variables")
+        if buf.dtype != BUFFER_DTYPES[kind] or buf.shape != (n,) or not buf.flags.c_contiguous:
+            raise ConfigError(
+                f"component {self.name!r}: {kind} buffer must be contiguous "
+                f"{np.dtype(BUFFER_DTYPES[kind])} of length {n}"
+            )
+
+    def set_string(self, references: Sequence[int], values: Sequence[str]) -> None:
+        """``fmi2SetString`` (parameters and start values)."""
+        n = len(references)
+        vr = (fmi2ValueReference * n)(*references)
+        val = (fmi2String * n)(*(str(v).encode("utf-8") for v in values))
+        try:
+            self._fmu.fmi2SetString(self._fmu.component, vr, n, val)
+        except FMICallException as exc:
+            raise self._error(exc, "fmi2SetString") from None
+
+    def _call(self, call: str, *args) -> int:
+        self._mark = self._count
+        try:
+            return getattr(self._fmu, call)(self._fmu.component, *args)
+        except FMICallException as exc:
+            raise self._error(exc, call) from None
+
+    def setup(self, start: float, stop: float | None) -> None:
+        """``fmi2SetupExperiment`` without tolerance."""
+        self._time = start
+        self._call(
+            "fmi2SetupExperiment",
+            0,
+            0.0,
+            start,
+            0 if stop is None else 1,
+            0.0 if stop is None else stop,
+        )
+
+    def enter_initialization(self) -> None:
+        """``fmi2EnterInitializationMode``."""
+        self._call("fmi2EnterInitializationMode")
+
+    def exit_initialization(self) -> None:
+        """``fmi2ExitInitializationMode``."""
+        self._call("fmi2ExitInitializationMode")
+
+    def do_step(self, t: float, h: float) -> int:
+        """``fmi2DoStep(t, h)``; returns 0 or 1, raises FmuError on worse statuses."""
+        self._time = t
+        status = self._call("fmi2DoStep", t, h, fmi2True)
+        self._time = t + h
+        return int(status)
+
+    def terminate(self) -> None:
+        """``fmi2Terminate``."""
+        self._call("fmi2Terminate")
+
+    def free(self) -> None:
+        """``fmi2FreeInstance``, unload the library, remove the temporary folder."""
+        fmu, self._fmu = self._fmu, None
+        try:
+            if fmu is not None:
+                if self._instantiated:
+                    fmu.freeInstance()  # also unloads the library
+                else:
+                    fmu.freeLibrary()
+        except Exception as exc:
+            _log.warning("component %r: freeing the FMU failed: %s", self.name, exc)
+        finally:
+            self._instantiated = False
+            if self._unzipdir is not None:
+                shutil.rmtree(self._unzipdir, ignore_errors=True)
+                self._unzipdir = None
+
+    @property
+    def unzip_directory(self) -> str | None:
+        """The temporary folder the FMU was extracted into (None once freed)."""
+        return self._unzipdir
+
+    def get_log(self) -> list[str]:
+        """The recent log messages of the FMU, oldest first."""
+        return [text for _, text in self._log]
