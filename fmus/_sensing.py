@@ -1,0 +1,150 @@
+"""Declarations shared by the sensor and the planner: sensor config, workspace, obstacles."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from crane_components.errors import ParameterError
+from crane_components.geometry import Box, Workspace
+from crane_components.params import DEFAULT_PARAMETERS
+from crane_components.uss import SensorConfig
+
+from ._slave import Var
+
+__all__ = [
+    "N_SLOTS",
+    "SENSOR_PARAMETERS",
+    "obstacles",
+    "sensor_config",
+    "sensor_vars",
+    "workspace",
+]
+
+# ---- sensor configuration, workspace and obstacle slots (sensor and planner) -------
+_SENSOR = SensorConfig()
+#: (name, vr, type, start, unit, description) of the SensorConfig parameters (angles in rad).
+SENSOR_PARAMETERS: tuple[tuple[str, int, str, Any, str, str], ...] = (
+    ("heading", 200, "Real", _SENSOR.heading, "rad", "bearing of the middle sensor, 0 = facing +x"),
+    (
+        "spacing",
+        201,
+        "Real",
+        math.radians(_SENSOR.spacing_deg),
+        "rad",
+        "bearing step between sensors",
+    ),
+    (
+        "beam_width",
+        202,
+        "Real",
+        math.radians(_SENSOR.beam_deg),
+        "rad",
+        "full cone angle of a sensor",
+    ),
+    ("r_min", 203, "Real", _SENSOR.r_min, "m", "shortest range (nearer echoes read r_min)"),
+    ("r_max", 204, "Real", _SENSOR.r_max, "m", "longest range; no echo or dropout reads r_max"),
+    ("resolution", 205, "Real", _SENSOR.resolution, "m", "range quantisation step (0: off)"),
+    ("noise_std", 206, "Real", _SENSOR.noise_std, "m", "standard deviation of range noise"),
+    ("dropout_prob", 207, "Real", _SENSOR.dropout_prob, "", "probability that a reading is lost"),
+    ("seed", 208, "Integer", _SENSOR.seed, "", "seed of the noise and dropout generator"),
+    (
+        "depression",
+        209,
+        "Real",
+        math.radians(_SENSOR.depression_deg),
+        "rad",
+        "cone axis below horizontal",
+    ),
+    (
+        "mount_height",
+        210,
+        "Real",
+        DEFAULT_PARAMETERS.suspension_height,
+        "m",
+        "sensor height above the floor",
+    ),
+    (
+        "mount_offset",
+        211,
+        "Real",
+        _SENSOR.mount_offset,
+        "m",
+        "array offset ahead of the trolley axis",
+    ),
+)
+WORKSPACE_PARAMETERS = (
+    ("x_size", 220, "workspace extent in x"),
+    ("y_size", 221, "workspace extent in y"),
+    ("z_size", 222, "workspace extent in z"),
+)
+N_SLOTS = 8
+_BOX_FIELDS = ("x_min", "x_max", "y_min", "y_max", "height")
+
+
+def sensor_vars() -> tuple[Var, ...]:
+    """Sensor-configuration, workspace and obstacle-slot parameter declarations."""
+    ws = Workspace()
+    out = [Var(n, vr, t, "parameter", s, u, d) for n, vr, t, s, u, d in SENSOR_PARAMETERS]
+    out += [
+        Var(n, vr, "Real", "parameter", getattr(ws, n), "m", d) for n, vr, d in WORKSPACE_PARAMETERS
+    ]
+    out.append(Var("obstacle_count", 230, "Integer", "parameter", 0, "", "obstacle slots in use"))
+    for k in range(1, N_SLOTS + 1):
+        for j, f in enumerate(_BOX_FIELDS):
+            what = "top height" if f == "height" else f"footprint {f}"
+            out.append(
+                Var(
+                    f"obstacle[{k}].{f}",
+                    300 + 10 * (k - 1) + j,
+                    "Real",
+                    "parameter",
+                    0.0,
+                    "m",
+                    f"obstacle slot {k}: {what}",
+                )
+            )
+    return tuple(out)
+
+
+def _deg(rad: float) -> float:
+    """Radians -> degrees for the core, snapped to 1e-9 deg (radians(15) -> 15.0 exactly)."""
+    return round(math.degrees(rad), 9)
+
+
+def sensor_config(p: dict[str, Any]) -> SensorConfig:
+    """The core's SensorConfig (count 7) from the FMU parameter values ``p``."""
+    return SensorConfig(
+        count=7,
+        spacing_deg=_deg(p["spacing"]),
+        heading=p["heading"],
+        beam_deg=_deg(p["beam_width"]),
+        r_min=p["r_min"],
+        r_max=p["r_max"],
+        resolution=p["resolution"],
+        noise_std=p["noise_std"],
+        dropout_prob=p["dropout_prob"],
+        seed=p["seed"],
+        depression_deg=_deg(p["depression"]),
+        mount_height=p["mount_height"],
+        mount_offset=p["mount_offset"],
+    )
+
+
+def workspace(p: dict[str, Any]) -> Workspace:
+    """The Workspace from the FMU parameter values."""
+    return Workspace(p["x_size"], p["y_size"], p["z_size"])
+
+
+def obstacles(p: dict[str, Any]) -> list[Box]:
+    """The boxes in the first ``obstacle_count`` slots (ParameterError names the slot)."""
+    n = p["obstacle_count"]
+    if not 0 <= n <= N_SLOTS:
+        raise ParameterError("obstacle_count", n, f"must be in 0..{N_SLOTS}")
+    boxes = []
+    for k in range(1, n + 1):
+        try:
+            boxes.append(Box(*(p[f"obstacle[{k}].{f}"] for f in _BOX_FIELDS)))
+        except ParameterError as e:
+            raise ParameterError(f"obstacle[{k}].{e.name}", e.value, e.reason) from None
+    return boxes

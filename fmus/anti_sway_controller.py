@@ -1,0 +1,120 @@
+"""AntiSwayController.fmu: trapezoid + notch + LQR, the 2-DOF controller (core: controller)."""
+
+from __future__ import annotations
+
+import re
+from types import SimpleNamespace
+from typing import Any
+
+from crane_components.controller import MODES, ControllerConfig, LqrWeights
+from crane_components.controller import AntiSwayController as ControllerCore
+from crane_components.errors import ParameterError
+from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from fmus._common import crane_parameter_vars
+from fmus._slave import CraneSlave, Var
+
+__all__ = ["AntiSwayController"]
+
+_C = ControllerConfig()
+_P = DEFAULT_PARAMETERS
+_MODEL = ("K_x", "K_y", "T_x", "T_y", "K_z", "T_z", "D_x", "D_y", "L0", "g", "m")
+_INPUTS = (  # name, vr, unit, description, start
+    ("x_n", 0, "m", "next position NP of the load, x", _P.x0),
+    ("y_n", 1, "m", "next position NP, y", _P.y0),
+    ("z_n", 2, "m", "next position NP, z", _P.z0),
+    ("x_t", 10, "m", "trolley position X", _P.x0),
+    ("y_t", 11, "m", "trolley position Y", _P.y0),
+    ("vx_t", 12, "m/s", "trolley velocity X", 0.0),
+    ("vy_t", 13, "m/s", "trolley velocity Y", 0.0),
+    ("alpha", 14, "rad", "swing angle X (load trailing > 0)", 0.0),
+    ("beta", 15, "rad", "swing angle Y (load trailing > 0)", 0.0),
+    ("dalpha", 16, "rad/s", "swing rate X", 0.0),
+    ("dbeta", 17, "rad/s", "swing rate Y", 0.0),
+    ("L", 18, "m", "rope length (unused: the design model keeps L0)", _P.L0),
+    ("z_load", 19, "m", "load height (bottom face)", _P.z0),
+)
+_OUTPUTS = (
+    ("u_x", 100, "V", "girder X servo voltage"),
+    ("u_y", 101, "V", "cart Y servo voltage"),
+    ("u_z", 102, "V", "hoist servo voltage"),
+    ("x_r", 103, "m", "reference trolley position X"),
+    ("y_r", 104, "m", "reference trolley position Y"),
+    ("z_r", 105, "m", "reference load height"),
+    ("vx_r", 106, "m/s", "reference trolley velocity X"),
+    ("vy_r", 107, "m/s", "reference trolley velocity Y"),
+)
+_GAIN_UNITS = ("V/m", "V.s/m", "V/rad", "V.s/rad")
+
+
+class AntiSwayController(CraneSlave):
+    """FMI adapter of :class:`crane_components.controller.AntiSwayController`."""
+
+    DESCRIPTION = "2-DOF anti-sway controller: trapezoidal reference, notch filter, LQR"
+    STEP_SIZE = 1e-3
+    STOP_TIME = 40.0
+    VARIABLES = (
+        *(Var(n, vr, "Real", "input", s, u, d) for n, vr, u, d, s in _INPUTS),
+        *(Var(n, vr, "Real", "output", None, u, d) for n, vr, u, d in _OUTPUTS),
+        *crane_parameter_vars(200, _MODEL),
+        *(
+            Var(f"Q[{i + 1}]", 400 + i, "Real", "parameter", q, "", f"LQR weight {i + 1}")
+            for i, q in enumerate(_C.weights.Q)
+        ),
+        Var("R", 404, "Real", "parameter", _C.weights.R, "", "LQR input weight [1/V2]"),
+        Var(
+            "mode", 405, "Integer", "parameter", MODES.index(_C.mode), "", "0 feed-forward, 1 2-DOF"
+        ),
+        Var("v_max_x", 406, "Real", "parameter", _C.v_max_x, "m/s", "reference speed limit X"),
+        Var("v_max_y", 407, "Real", "parameter", _C.v_max_y, "m/s", "reference speed limit Y"),
+        Var("v_max_z", 408, "Real", "parameter", _C.v_max_z, "m/s", "reference speed limit Z"),
+        Var("a_max", 409, "Real", "parameter", _C.a_max_x, "m/s2", "reference acceleration X, Y"),
+        Var("a_max_z", 410, "Real", "parameter", _C.a_max_z, "m/s2", "reference acceleration Z"),
+        Var("u_max", 411, "Real", "parameter", _C.u_max, "V", "servo voltage saturation"),
+        Var("notch", 412, "Boolean", "parameter", _C.notch, "", "apply the notch filter"),
+        Var("control_period", 413, "Real", "parameter", 1e-3, "s", "controller tick h"),
+        *(
+            Var(f"F_{a}[{i + 1}]", b + i, "Real", "calculatedParameter", None, u, f"LQR gain {a}")
+            for a, b in (("x", 500), ("y", 510))
+            for i, u in enumerate(_GAIN_UNITS)
+        ),
+    )
+
+    def make_core(self, p: dict[str, Any]) -> ControllerCore:
+        if not 0 <= p["mode"] < len(MODES):
+            raise ParameterError("mode", p["mode"], "must be 0 (feed-forward) or 1 (2-DOF)")
+        config = ControllerConfig(
+            mode=MODES[p["mode"]],
+            weights=LqrWeights(Q=tuple(p[f"Q[{i}]"] for i in range(1, 5)), R=p["R"]),
+            v_max_x=p["v_max_x"],
+            v_max_y=p["v_max_y"],
+            v_max_z=p["v_max_z"],
+            a_max_x=p["a_max"],
+            a_max_y=p["a_max"],
+            a_max_z=p["a_max_z"],
+            u_max=p["u_max"],
+            notch=p["notch"],
+        )
+        params = CraneParameters(**{n: p[n] for n in _MODEL})
+        self.memo["u"] = (0.0, 0.0, 0.0)
+        return ControllerCore(params, config, p["control_period"])
+
+    def _build(self) -> bool:
+        ok = super()._build()  # the core numbers Q from 0, the FMU from 1: translate
+        self.failure = re.sub(r"'Q\[(\d)\]'", lambda m: f"'Q[{int(m[1]) + 1}]'", self.failure)
+        return ok
+
+    def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:
+        n = round(h / self.core.h)
+        if n < 1 or abs(n * self.core.h - h) > 1e-9 * h:
+            raise ParameterError("step size", h, f"must be a multiple of {self.core.h} s")
+        target, meas = (u["x_n"], u["y_n"], u["z_n"]), SimpleNamespace(**u)
+        for _ in range(n):  # inputs held over the communication step
+            self.memo["u"] = self.core.step(target, meas)
+
+    def read_outputs(self) -> dict[str, Any]:
+        c = self.core
+        out = dict(zip(("u_x", "u_y", "u_z"), self.memo["u"], strict=True))
+        out.update(zip(("x_r", "y_r", "z_r", "vx_r", "vy_r"), c.reference, strict=True))
+        for a, F in (("x", c.F_x), ("y", c.F_y)):
+            out.update({f"F_{a}[{i + 1}]": float(F[i]) for i in range(4)})
+        return out

@@ -1,0 +1,115 @@
+"""PathPlanner.fmu: obstacle recognition + on-line Srinivas planner (cores: uss, planner)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
+from crane_components.uss import ObstacleRecognizer
+from fmus._common import crane_parameter_vars
+from fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
+from fmus._slave import CraneSlave, Var
+
+__all__ = ["PathPlanner"]
+
+_C = PlannerConfig()
+_P = DEFAULT_PARAMETERS
+_CONFIG = (  # PlannerConfig fields exposed: name, vr, type, unit, description
+    ("C_o", 403, "Real", "m", "obstacle weight coefficient (paper: 300 mm)"),
+    ("r_fc_max", 404, "Real", "m", "largest step (cap on the feasible-sphere radius)"),
+    ("swing_angle_max", 405, "Real", "rad", "largest rope swing allowed (swing margin)"),
+    ("tracking_margin", 406, "Real", "m", "allowed deviation from the segment T -> NP"),
+    ("sensor_margin", 407, "Real", "m", "allowed error of the recognised obstacles"),
+    ("goal_tol", 408, "Real", "m", "goal reached when |T - G| < goal_tol"),
+    ("arrive_tol", 409, "Real", "m", "arrived at NP when |T - NP| < arrive_tol ..."),
+    ("settle_speed", 410, "Real", "m/s", "... and the trolley speed is below this"),
+    ("max_steps", 411, "Integer", "", "planning steps before giving up (STUCK)"),
+    ("stuck_window", 412, "Integer", "", "STUCK without progress over this many steps"),
+    ("stuck_progress", 413, "Real", "m", "progress required within stuck_window steps"),
+    ("influence_range", 414, "Real", "m", "obstacles farther than this do not repel"),
+    ("unknown_as_obstacle", 415, "Boolean", "", "treat unknown cells as obstacles"),
+    ("slide", 416, "Boolean", "", "slide along obstacles when the sphere collapses"),
+)
+_R = tuple(f"r[{k}]" for k in range(1, 8))
+_RI = tuple(enumerate(_R))
+_POSE = (
+    ("x_t", 10, "m", "trolley position X", _P.x0),
+    ("y_t", 11, "m", "trolley position Y", _P.y0),
+    ("vx_t", 12, "m/s", "trolley velocity X", 0.0),
+    ("vy_t", 13, "m/s", "trolley velocity Y", 0.0),
+    ("x_load", 14, "m", "load position x (bottom-face centre), T", _P.x0),
+    ("y_load", 15, "m", "load position y, T", _P.y0),
+    ("z_load", 16, "m", "load position z, T", _P.z0),
+)
+
+
+class PathPlanner(CraneSlave):
+    """FMI adapter of ObstacleRecognizer + SrinivasPlanner (no planning logic here)."""
+
+    DESCRIPTION = "On-line 3-D Srinivas path planner with ultrasonic obstacle recognition"
+    STEP_SIZE = 0.05
+    STOP_TIME = 40.0
+    VARIABLES = (
+        *(
+            Var(n, k, "Real", "input", 4.0, "m", f"range of sensor {k + 1}")
+            for k, n in enumerate(_R)
+        ),
+        *(Var(n, vr, "Real", "input", s, u, d) for n, vr, u, d, s in _POSE),
+        Var("x_n", 100, "Real", "output", None, "m", "next position NP, x"),
+        Var("y_n", 101, "Real", "output", None, "m", "next position NP, y"),
+        Var("z_n", 102, "Real", "output", None, "m", "next position NP, z"),
+        Var(
+            "status",
+            103,
+            "Integer",
+            "output",
+            None,
+            "",
+            "0 moving, 1 reached, 2 stuck, 3 close",
+        ),
+        Var("r_fc", 104, "Real", "output", None, "m", "radius of the feasible sphere used"),
+        Var("x_g", 400, "Real", "parameter", 1.05, "m", "goal G, x (paper: 1050 mm)"),
+        Var("y_g", 401, "Real", "parameter", 0.65, "m", "goal G, y (paper: 650 mm)"),
+        Var("z_g", 402, "Real", "parameter", 0.32, "m", "goal G, z (paper: 320 mm)"),
+        *(Var(n, vr, t, "parameter", getattr(_C, n), u, d) for n, vr, t, u, d in _CONFIG),
+        Var("cell", 417, "Real", "parameter", 0.05, "m", "grid cell edge"),
+        Var("known_map", 418, "Boolean", "parameter", False, "", "plan on the obstacle slots"),
+        *crane_parameter_vars(500, ("L0", "load_radius", "load_height")),
+        *sensor_vars(),
+    )
+
+    def make_core(self, p: dict[str, Any]) -> SrinivasPlanner:
+        params = CraneParameters(**{n: p[n] for n in ("L0", "load_radius", "load_height")})
+        ws = workspace(p)
+        config = PlannerConfig(**{n: p[n] for n, *_ in _CONFIG})
+        if p["known_map"]:
+            self.memo["grid"] = grid_from_boxes(obstacles(p), ws, p["cell"])
+            self.memo["recognizer"] = None
+        else:
+            rec = ObstacleRecognizer(ws, p["cell"], sensor_config(p), params)
+            self.memo["recognizer"], self.memo["grid"] = rec, rec.grid
+        self.memo["step"] = None
+        return SrinivasPlanner(np.array([p["x_g"], p["y_g"], p["z_g"]]), ws, config, params)
+
+    def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:
+        rec = self.memo["recognizer"]
+        if rec is not None:
+            self.memo["grid"] = rec.update(np.array([u[n] for n in _R]), u["x_t"], u["y_t"])
+        T = np.array([u["x_load"], u["y_load"], u["z_load"]])
+        speed = math.hypot(u["vx_t"], u["vy_t"])
+        self.memo["step"] = self.core.update(T, speed, self.memo["grid"])
+
+    def read_outputs(self) -> dict[str, Any]:
+        s = self.memo["step"]
+        if s is None:  # before the first step: hold the load where it is
+            v = self.values
+            return dict(x_n=v["x_load"], y_n=v["y_load"], z_n=v["z_load"], status=0, r_fc=0.0)
+        x, y, z = (float(c) for c in s.np)
+        return dict(x_n=x, y_n=y, z_n=z, status=int(PlanStatus(s.status)), r_fc=float(s.r_fc))
+
+    def snapshot(self) -> Any:
+        return self._get_fmu_state()  # whole copy: the recognizer's grid changes in place

@@ -1,0 +1,1 @@
+"""Helpers of tests/test_fmus.py (run in fresh subprocesses)."""
