@@ -111,6 +111,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import crosscheck_command
+
+    return int(crosscheck_command(args))
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import sweep_command
+
+    return int(sweep_command(args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``crane-cosim`` (all subcommands)."""
     p = argparse.ArgumentParser(
@@ -155,6 +167,33 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("dirs", nargs="+", metavar="DIR", help="output folders of 'run'")
     c.set_defaults(func=_cmd_compare)
+
+    x = sub.add_parser(
+        "crosscheck",
+        help="run one SSP in several masters and compare the trajectories",
+        description="Run the same SSP in our master, libcosim and Ecos; exit 1 on any failure.",
+    )
+    x.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
+    x.add_argument(
+        "--tools", default="ours,libcosim,ecos", help="comma-separated (default: %(default)s)"
+    )
+    x.add_argument(
+        "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
+    )
+    x.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
+    x.add_argument("--out", metavar="DIR", help="folder for each tool's results")
+    x.set_defaults(func=_cmd_crosscheck)
+
+    w = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep or Monte Carlo study on Dask",
+        description="Run the runs of a sweep file on a local Dask cluster or a scheduler.",
+    )
+    w.add_argument("sweep_file", metavar="SWEEP_FILE", help="a sweep file (TOML or JSON)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
+    w.add_argument("--workers", type=int, metavar="N", help="local worker processes")
+    w.add_argument("--out", metavar="DIR", help="output folder (default: results/<sweep>)")
+    w.set_defaults(func=_cmd_sweep)
     return p
 
 

@@ -1,0 +1,309 @@
+"""Run a crane scenario end to end: validate, simulate, rate, plot.
+
+This is the library behind ``crane-cosim run`` and ``crane-cosim validate``;
+the CLI only parses arguments. Results are streamed to ``results.csv`` while
+the run goes; ``summary.json`` is written however the run ends (completed,
+planner finished, or an FMU failure), so nothing computed is lost.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .engine import Execution, RunResult
+from .errors import ConfigError, MasterError
+from .observers import CsvObserver
+from .ssp import open_system
+from .summary import layout_from_parameters, read_results_csv, transport_summary
+from .system import SystemSpec
+
+__all__ = [
+    "DEFAULT_SCENARIO",
+    "SCENARIO_DIR",
+    "RunOptions",
+    "RunReport",
+    "run_scenario",
+    "validate_file",
+]
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO_DIR = ROOT / "scenarios"
+DEFAULT_SCENARIO = SCENARIO_DIR / "paper_2dof_case2"
+BUILD_DIR = ROOT / "fmus" / "build"
+OUR_FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
+PLANNER_STATUS = {0: "moving", 1: "reached", 2: "stuck", 3: "too_close"}
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Options of :func:`run_scenario` (all optional).
+
+    Parameters
+    ----------
+    out_dir : Path, optional
+        Output folder; default ``results/<scenario name>`` in the working directory.
+    algorithm : {"jacobi", "gauss-seidel"}, optional
+        Overrides the scenario's algorithm.
+    swaps : tuple of str
+        ``"INSTANCE=FILE.fmu"`` replacements.
+    stop_time, step : float, optional
+        Override the stop time and the base step [s].
+    progress : bool
+        Show a progress bar on a terminal for runs longer than a second.
+    plots : bool
+        Write the PNG figures.
+    on_discard : {"stop", "continue"}
+        What to do when an FMU returns fmi2Discard.
+    settle_after_s : float, optional
+        Stop this long [s] after the planner reports reached / stuck / too
+        close, instead of running to the stop time.
+    interval : float, optional
+        Recording interval [s] of ``results.csv``; default every base tick.
+    """
+
+    out_dir: Path | None = None
+    algorithm: str | None = None
+    swaps: tuple[str, ...] = ()
+    stop_time: float | None = None
+    step: float | None = None
+    progress: bool = True
+    plots: bool = True
+    on_discard: str = "stop"
+    settle_after_s: float | None = None
+    interval: float | None = None
+
+
+@dataclass
+class RunReport:
+    """What a run produced: its folder, its summary and the engine's result."""
+
+    out_dir: Path
+    summary: dict[str, Any]
+    result: RunResult | None = None
+    files: list[Path] = field(default_factory=list)
+
+
+def _writable_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".crane-cosim-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(
+            f"output directory {path}: cannot be written ({exc.strerror or exc})"
+        ) from exc
+    return path
+
+
+def _ensure_our_fmus(spec: SystemSpec) -> None:
+    """Build our FMUs if the scenario points at a missing one in ``fmus/build``."""
+    missing = [
+        c.fmu
+        for c in spec.components
+        if not c.fmu.exists() and c.fmu.parent == BUILD_DIR and c.fmu.name in OUR_FMUS
+    ]
+    if missing:
+        from fmus.build import build_all
+
+        print(f"crane-cosim: building the FMUs into {BUILD_DIR} ...", file=sys.stderr)
+        build_all(BUILD_DIR)
+
+
+def _peek_spec(path: Path) -> SystemSpec | None:
+    from .ssp import load_system
+
+    try:
+        with load_system(path) as loaded:
+            return loaded.spec
+    except MasterError:
+        return None
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown on a terminal after 1 s of wall time."""
+
+    def __init__(self, t0: float, t1: float, enabled: bool) -> None:
+        self.t0, self.t1 = t0, t1
+        self.enabled = enabled and sys.stderr.isatty()
+        self.start = time.perf_counter()
+        self.shown = False
+
+    def update(self, t: float) -> None:
+        if not self.enabled or time.perf_counter() - self.start < 1.0:
+            return
+        frac = min(1.0, (t - self.t0) / (self.t1 - self.t0)) if self.t1 > self.t0 else 1.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:8.3f} s")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+
+
+def _params(spec: SystemSpec, name: str) -> dict[str, Any]:
+    try:
+        return dict(spec.component(name).parameters)
+    except KeyError:
+        return {}
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def run_scenario(path: Path | None = None, options: RunOptions | None = None) -> RunReport:
+    """Run a scenario and write ``results.csv``, ``summary.json`` and figures.
+
+    Parameters
+    ----------
+    path : Path, optional
+        An ``.ssp`` archive, an ``.ssd`` file or a folder holding
+        ``SystemStructure.ssd``; default: the paper's 2-DOF experiment.
+    options : RunOptions, optional
+
+    Returns
+    -------
+    RunReport
+        ``summary["ended"]`` is ``"completed"``, ``"planner_done"`` or ``"error"``.
+
+    Raises
+    ------
+    MasterError
+        The scenario is invalid (nothing has run), or the output folder
+        cannot be written.
+    """
+    opts = options or RunOptions()
+    path = Path(path) if path is not None else DEFAULT_SCENARIO
+    name = path.stem if path.suffix in (".ssp", ".ssd") else path.name
+    if path.name == "SystemStructure.ssd":
+        name = path.parent.name
+    out = _writable_dir(Path(opts.out_dir) if opts.out_dir else Path("results") / name)
+    if opts.on_discard not in ("stop", "continue"):
+        raise ConfigError(f"on_discard = {opts.on_discard!r}: must be 'stop' or 'continue'")
+
+    peek = _peek_spec(path)
+    if peek is not None and not opts.swaps:
+        _ensure_our_fmus(peek)
+    wall0 = time.perf_counter()
+    loaded = open_system(
+        path,
+        stop_time=opts.stop_time,
+        base_step=opts.step,
+        algorithm=opts.algorithm,
+        swaps=opts.swaps or None,
+    )
+    error: MasterError | None = None
+    result: RunResult | None = None
+    ended = "completed"
+    planner_status = None
+    with loaded:
+        spec = loaded.spec
+        csv = CsvObserver(out / "results.csv", None, interval=opts.interval)
+        ex = Execution.from_spec(spec, observers=[csv], on_discard=opts.on_discard)
+        progress = _Progress(spec.start_time, spec.stop_time, opts.progress)
+        has_planner = any(c.name == "planner" for c in spec.components)
+        with ex:
+            try:
+                ex.initialize()
+                chunk = max(1, ex.ticks(0.05))
+                done_at = None
+                while ex.tick < ex.stop_tick:
+                    ex.step(min(chunk, ex.stop_tick - ex.tick))
+                    progress.update(ex.time)
+                    if has_planner and opts.settle_after_s is not None:
+                        status = int(ex.get("planner", "status"))
+                        if status != 0 and done_at is None:
+                            done_at = ex.time
+                        if done_at is not None and ex.time >= done_at + opts.settle_after_s:
+                            ended = "planner_done"
+                            break
+                if has_planner:
+                    planner_status = PLANNER_STATUS.get(int(ex.get("planner", "status")))
+            except MasterError as exc:
+                error = exc
+                ended = "error"
+            finally:
+                progress.close()
+            result = ex.result(results=csv.path)
+    wall = time.perf_counter() - wall0
+
+    summary: dict[str, Any] = {"scenario": name, "source": str(path), "ended": ended}
+    if error is not None:
+        summary["error"] = str(error)
+    summary["planner_status"] = planner_status
+    try:
+        cols = read_results_csv(out / "results.csv")
+        layout = layout_from_parameters(
+            _params(spec, "sensor"), _params(spec, "planner"), _params(spec, "plant")
+        )
+        if cols["time"].size and "plant.x_load" in cols:
+            summary.update(transport_summary(cols, layout))
+    except (OSError, KeyError, ValueError) as exc:
+        summary["summary_error"] = f"transport figures not computed: {exc}"
+        cols, layout = None, None
+    summary.update(
+        {
+            "sim_time_s": result.time - spec.start_time if result else 0.0,
+            "wall_time_s": wall,
+            "steps": result.ticks if result else 0,
+            "algorithm": result.algorithm if result else spec.algorithm,
+            "base_step_s": spec.base_step,
+            "real_time_factor": result.real_time_factor if result else None,
+            "components": {
+                n: {"steps": s.steps, "wall_time_s": s.wall_time}
+                for n, s in (result.components.items() if result else ())
+            },
+        }
+    )
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    files = [out / "results.csv", out / "summary.json"]
+    if opts.plots and cols is not None and layout is not None and cols["time"].size > 1:
+        from .plots import plot_run
+
+        files += plot_run(cols, layout, out, title=name)
+    return RunReport(out_dir=out, summary=summary, result=result, files=files)
+
+
+def validate_file(path: Path) -> list[str]:
+    """Every problem of an FMU or an SSP system, one line each (empty: valid).
+
+    Parameters
+    ----------
+    path : Path
+        An ``.fmu``, an ``.ssp``, an ``.ssd`` or a folder holding one.
+    """
+    path = Path(path)
+    if not path.exists():
+        return [f"{path}: no such file or directory"]
+    if path.suffix.lower() == ".fmu":
+        from fmpy.validation import validate_fmu
+
+        if not zipfile.is_zipfile(path):
+            return [f"{path}: not an FMU (not a zip archive)"]
+        try:
+            return [f"{path}: {p.strip()}" for p in validate_fmu(str(path))]
+        except Exception as exc:  # fmpy raises many kinds on a broken archive
+            return [f"{path}: cannot be read: {' '.join(str(exc).split())}"]
+    from .ssp import load_system
+
+    try:
+        with load_system(path) as loaded:
+            return list(loaded.problems) + loaded.validate()
+    except MasterError as exc:
+        return exc.problems or [str(exc)]
