@@ -193,6 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
     w.add_argument("--workers", type=int, metavar="N", help="local worker processes")
     w.add_argument("--out", metavar="DIR", help="output folder (default: results/<sweep>)")
+    w.add_argument("--keep-runs", action="store_true", help="keep each run's folder")
     w.set_defaults(func=_cmd_sweep)
     return p
 
