@@ -13,6 +13,12 @@ to qfmu (an optional tool with old pinned dependencies, run in its own
 interpreter: see ``docs/native.md``).
 
 Usage: ``python -m fmus.native [OUT_DIR]`` (default ``fmus/build``).
+
+:func:`build_native_controller` does the same for ``AntiSwayControllerNative.fmu``:
+the variable table ``ac_variables.h`` and ``modelDescription.xml`` from
+``fmus.anti_sway_controller.AntiSwayController.VARIABLES`` (by
+``native/controller_generate.py``), compiled from ``native/controller_core.c``,
+``native/controller_fmi2.c`` and the plant's ``native/crane_model.c`` (its ``cm_expm``).
 """
 
 from __future__ import annotations
@@ -40,11 +46,14 @@ from fmus.build import DEFAULT_OUT, markdown_to_html, variable_table
 from fmus.crane_plant import CranePlant
 
 __all__ = [
+    "CONTROLLER_IDENTIFIER",
+    "CONTROLLER_SOURCES",
     "C_SOURCES",
     "MODEL_IDENTIFIER",
     "NATIVE_DIR",
     "QFMU_IDENTIFIER",
     "QFMU_STEP",
+    "build_native_controller",
     "build_native_plant",
     "build_qfmu_plant",
     "fmi_include_dir",
@@ -71,16 +80,20 @@ _CFLAGS = (
     "-Wextra",
     "-Werror",
 )
+CONTROLLER_IDENTIFIER = "AntiSwayControllerNative"
+#: C files of the native controller (crane_model.c for its matrix exponential).
+CONTROLLER_SOURCES: tuple[str, ...] = ("controller_core.c", "controller_fmi2.c", "crane_model.c")
+_CONTROLLER_HEADERS = ("controller_core.h", "crane_model.h")
 QFMU_IDENTIFIER = "CranePlantQfmu"
 #: The communication step the qfmu FMU is built for [s] (its Euler step must equal it).
 QFMU_STEP = 1e-3
 
 
-def _generator() -> ModuleType:
-    name = "crane_native_generate"
+def _generator(file: str = "generate.py") -> ModuleType:
+    name = "crane_native_" + file.removesuffix(".py")
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, NATIVE_DIR / "generate.py")
+    spec = importlib.util.spec_from_file_location(name, NATIVE_DIR / file)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
@@ -194,6 +207,94 @@ def build_native_plant(out_dir: Path) -> Path:
         **{f"sources/{n}": d for n, d in sources.items()},
     }
     return _zip(Path(out_dir) / f"{MODEL_IDENTIFIER}.fmu", files)
+
+
+def build_native_controller(out_dir: Path) -> Path:
+    """Generate, compile (gcc) and pack ``AntiSwayControllerNative.fmu``.
+
+    The Python-free twin of ``AntiSwayController.fmu``: same variables (generated
+    from ``AntiSwayController.VARIABLES``), same algorithm in C, LQR gains computed
+    in ``fmi2ExitInitializationMode`` (``docs/native.md``). Reproducible like
+    :func:`build_native_plant`.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Destination folder (created if needed).
+
+    Returns
+    -------
+    Path
+        ``out_dir / "AntiSwayControllerNative.fmu"``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If gcc or FMPy's FMI headers are missing.
+    subprocess.CalledProcessError
+        If the compilation fails (gcc's messages are in the exception's ``stderr``).
+    """
+    from fmus.anti_sway_controller import AntiSwayController
+
+    gen = _generator("controller_generate.py")
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise FileNotFoundError("gcc not found on PATH")
+    include = fmi_include_dir()
+    names = (*CONTROLLER_SOURCES, *_CONTROLLER_HEADERS)
+    sources = {n: (NATIVE_DIR / n).read_bytes() for n in names}
+    doc_md = (NATIVE_DIR / "controller_doc.md").read_text(encoding="utf-8")
+    digest = hashlib.sha256(f"{_FORMAT}\0{CONTROLLER_IDENTIFIER}\0".encode())
+    for name in sorted(sources):
+        digest.update(name.encode() + b"\0" + sources[name] + b"\0")
+    digest.update((NATIVE_DIR / "controller_generate.py").read_bytes())
+    digest.update(repr(gen.VARIABLES).encode())
+    digest.update(" ".join(_CFLAGS).encode())
+    h = digest.hexdigest()
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{CONTROLLER_IDENTIFIER}/{h}"))
+    guid += "}"
+    header = gen.c_header(gen.VARIABLES, guid).encode()
+    xml = gen.model_description(
+        gen.VARIABLES,
+        guid,
+        description=AntiSwayController.DESCRIPTION + " - native C implementation",
+        step_size=AntiSwayController.STEP_SIZE,
+        stop_time=AntiSwayController.STOP_TIME,
+        source_files=CONTROLLER_SOURCES,
+        generation_tool="crane-cosim fmus.native (native/controller_generate.py, gcc)",
+    )
+    lib = f"{CONTROLLER_IDENTIFIER}.so"
+    with tempfile.TemporaryDirectory(prefix="crane_native_ctl_") as tmp:
+        t = Path(tmp)
+        for name, data in sources.items():
+            (t / name).write_bytes(data)
+        (t / "ac_variables.h").write_bytes(header)
+        cmd = [gcc, *_CFLAGS, "-shared", "-I", str(include), "-I", ".", "-o", lib]
+        subprocess.run(
+            [*cmd, *CONTROLLER_SOURCES, "-lm"],
+            cwd=t,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        binary = (t / lib).read_bytes()
+    page = (
+        doc_md.rstrip()
+        + "\n\n## Variables\n\n"
+        + variable_table(AntiSwayController)
+        + "\n## Requirements of the machine that runs it\n\n"
+        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
+        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
+    )
+    files = {
+        "modelDescription.xml": xml,
+        f"binaries/linux64/{lib}": binary,
+        "documentation/index.html": markdown_to_html(page, CONTROLLER_IDENTIFIER).encode(),
+        f"documentation/{CONTROLLER_IDENTIFIER}.md": page.encode(),
+        "sources/ac_variables.h": header,
+        **{f"sources/{n}": d for n, d in sources.items()},
+    }
+    return _zip(Path(out_dir) / f"{CONTROLLER_IDENTIFIER}.fmu", files)
 
 
 # ---- qfmu ---------------------------------------------------------------------------
@@ -310,5 +411,6 @@ def build_qfmu_plant(
 if __name__ == "__main__":  # python -m fmus.native [OUT_DIR]
     _out = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_OUT
     print(build_native_plant(_out))
+    print(build_native_controller(_out))
     if qfmu_python() is not None:
         print(build_qfmu_plant(_out))

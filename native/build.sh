@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Build CranePlantNative.fmu (and CranePlantQfmu.fmu when qfmu is installed).
+# Build CranePlantNative.fmu, AntiSwayControllerNative.fmu (and CranePlantQfmu.fmu when
+# qfmu is installed).
 # Usage: native/build.sh [OUT_DIR]        (default: fmus/build)
 # Needs gcc and the project's virtualenv (FMPy's FMI 2.0 headers, the declarations
-# in fmus/crane_plant.py). Running the FMU needs neither.
+# in fmus/crane_plant.py, fmus/anti_sway_controller.py). Running the FMUs needs neither.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-.venv/bin/python}"

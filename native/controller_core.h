@@ -1,0 +1,99 @@
+/*
+ * controller_core.h -- the 2-DOF anti-sway controller of paper section 4 in C99.
+ *
+ * Written for crane-cosim. The same algorithm as crane_components/controller.py
+ * (docs/model/controller.md): per horizontal axis a trapezoidal reference, the
+ * pre-warped Tustin notch filter eq. (11), the LQR feedback eqs. (13)-(14) around
+ * the exact-ZOH reference model eq. (12); the hoist Z a proportional servo with
+ * velocity feed-forward; every output clipped to +-u_max. The LQR gains are
+ * computed here at initialisation (ac_lqr: Newton-Kleinman on the continuous
+ * algebraic Riccati equation, docs/native.md).
+ */
+#ifndef CONTROLLER_CORE_H
+#define CONTROLLER_CORE_H
+
+#include <stddef.h>
+
+/* Parameters (SI), as the Python FMU's parameters. */
+typedef struct {
+    double K_x, K_y, T_x, T_y, K_z, T_z, D_x, D_y, L0, g, m;
+    double Q[4], R;
+    int mode; /* 0 feed-forward, 1 2-DOF */
+    double v_max_x, v_max_y, v_max_z, a_max, a_max_z, u_max;
+    int notch;
+    double h; /* control period [s] */
+} AcParams;
+
+/* Trapezoidal reference of one axis: the plan (a function of p0, v0, target)
+ * and the tick count inside it. Plain data. */
+typedef struct {
+    double v_max, a_max, h;
+    double p0, v0, target;
+    double s, w0, wp, a1, d1, T1, T2, T3;
+    long n;
+    int done;
+    double pos, command;
+} AcTrap;
+
+/* One horizontal axis: trapezoid -> notch -> (LQR) and the reference model. */
+typedef struct {
+    double K;
+    AcTrap traj;
+    double nb0, nb1, nb2, na1, na2; /* notch coefficients, a0 = 1 */
+    double z1, z2;                  /* notch state (direct form II transposed) */
+    int use_notch, feedback;
+    double F[4];                           /* LQR gain */
+    double a01, b0, a11, b1, a21, a22, a23, b2, a31, a32, a33, b3; /* exact ZOH */
+    double pr, vr, thr, omr;               /* reference state */
+    double omega_n, zeta;
+} AcAxis;
+
+/* The whole controller (plain data, no pointers: saved by memcpy). */
+typedef struct {
+    AcAxis x, y;
+    AcTrap z;
+    double z_gain, kz_inv, umax, h;
+    int initialised;
+    long ticks;
+    double u[3]; /* last output voltages */
+    /* diagnostics of the Riccati solution, per axis */
+    int lqr_iterations[2];
+    double lqr_residual[2];
+} AcController;
+
+/* Measurement of one tick (controller inputs). */
+typedef struct {
+    double x_t, y_t, vx_t, vy_t, alpha, beta, dalpha, dbeta, z_load;
+} AcMeas;
+
+/* Continuous-time (A, B) of one axis (row-major 4 x 4, 4), as
+ * crane_components/model.py axis_matrices. */
+void ac_axis_matrices(double K, double T, double L, double g, double D, double m, double A[16],
+                      double B[4]);
+
+/* LQR gain F (u = -F x) of (A, B) with Q = diag(q), R = r: the stabilising
+ * solution P of A'P + PA - P B r^-1 B'P + Q = 0, F = r^-1 B'P. Returns 0, or -1
+ * (with the reason in why) if no stabilising solution was found. iterations and
+ * residual (relative Riccati residual) may be NULL. */
+int ac_lqr(const double A[16], const double B[4], const double q[4], double r, double F[4],
+           int *iterations, double *residual, char *why, size_t why_size);
+
+/* Check the parameters and build the controller (gains, notch, ZOH, reset).
+ * Returns 0, or -1 with "NAME = value: reason" in why. */
+int ac_init(AcController *c, const AcParams *p, char *why, size_t why_size);
+
+/* Forget the measurement: the next ac_step starts the reference at it. */
+void ac_reset(AcController *c);
+
+/* One tick with the target (x, y, z) and the measurement; writes c->u. Inputs
+ * must be finite (checked by the caller). */
+void ac_step(AcController *c, const double target[3], const AcMeas *m);
+
+/* Reference outputs (x_r, y_r, z_r, vx_r, vy_r). */
+void ac_reference(const AcController *c, double ref[5]);
+
+/* Helpers exposed for the tests' sake (also used internally). */
+int ac_hurwitz4(const double M[16], double margin);    /* Re(eig(M)) < -margin */
+int ac_schur4(const double M[16]);                     /* |eig(M)| < 1 */
+
+#endif
