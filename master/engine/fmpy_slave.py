@@ -6,13 +6,41 @@ call on preallocated ctypes arrays pointing at the engine's numpy buffers.
 The FMU's log messages arrive through a logger callback and are kept in a
 bounded queue so that an :class:`~master.errors.FmuError` can cite them. The
 temporary folder is removed by :meth:`FmpySlave.free` in every path.
+
+Two native hazards are handled here:
+
+* FMPy's logger proxy (``fmpy.logging.addLoggerProxy``) keeps ONE global
+  pointer to the Python logger last registered, for every FMU of the process.
+  A per-slave ctypes callback would therefore receive the messages of every
+  FMU, and be called after it was garbage-collected (a segfault). All slaves
+  share the module-level callback :data:`_LOGGER`, which lives as long as the
+  module, and messages are routed by ``componentEnvironment`` (a slave id).
+  pythonfmu FMUs bypass the proxy: it uses their finished text as a format.
+* pythonfmu (>= 0.6.4, 0.7.0 included) keeps a global
+  ``std::shared_ptr<PyState>`` in its native library and releases it twice
+  when the library is still loaded at process exit: once as a C++ static
+  (``__cxa_atexit``) and once more from its ``__attribute__((destructor))``,
+  which decrements a counter in the freed block (glibc later aborts with
+  "corrupted double-linked list"). The first pythonfmu library of a process
+  is never unloaded by ``dlclose`` (it defines ``STB_GNU_UNIQUE`` symbols), so
+  the double release happens at every exit; whether glibc notices depends on
+  the heap layout (an abort in a fraction of the runs). The state is only a
+  helper thread for hosts that are not Python; :func:`_release_pythonfmu_state`
+  releases it through the library's exported ``finalizePythonInterpreter``
+  right after ``fmi2Instantiate``, which makes both exit-time releases no-ops.
+
+After ``fmi2Fatal`` the FMU is not freed (FMI 2.0 allows no further call;
+pythonfmu's ``fmi2FreeInstance`` would release its Python objects a second
+time): the instance is leaked, the temporary folder is still removed.
 """
 
 from __future__ import annotations
 
 import ctypes
+import itertools
 import logging
 import shutil
+import weakref
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -52,10 +80,54 @@ _KINDS = {
     "String": "string",
 }
 _CTYPES = {"real": fmi2Real, "integer": fmi2Integer, "boolean": fmi2Boolean}
+_FATAL = 4  # fmi2Fatal
 
 
 def _status_name(code: int) -> str:
     return STATUS_NAMES[code] if 0 <= code < len(STATUS_NAMES) else f"status {code}"
+
+
+#: Live slaves by the id passed to their FMU as ``componentEnvironment``.
+_SLAVES: weakref.WeakValueDictionary[int, FmpySlave] = weakref.WeakValueDictionary()
+_IDS = itertools.count(1)
+
+
+def _route_log(env, instance, status, category, message) -> None:
+    """The logger callback of every slave: hand the message to the slave ``env``."""
+    try:
+        slave = _SLAVES.get(env or 0)
+        if slave is not None:
+            slave._on_log(status, category, message)
+    except Exception:  # pragma: no cover - an exception must not cross into C
+        pass
+
+
+# Module-level, hence never freed while an FMU may still call them (FMPy's
+# logger proxy keeps a process-wide pointer to the last logger registered).
+_LOGGER = fmi2CallbackLoggerTYPE(_route_log)
+_ALLOCATE = fmi2CallbackAllocateMemoryTYPE(ctypes_calloc)
+_FREE = fmi2CallbackFreeMemoryTYPE(ctypes_free)
+
+
+def _is_pythonfmu(fmu: FMU2Slave) -> bool:
+    """Whether the loaded library is pythonfmu's (it alone exports this function)."""
+    return hasattr(fmu.dll, "finalizePythonInterpreter")
+
+
+def _release_pythonfmu_state(fmu: FMU2Slave) -> None:
+    """Release the global ``PyState`` of a pythonfmu library now (idempotent).
+
+    pythonfmu's library would otherwise release it twice at process exit (see
+    the module docstring). In a Python host the state holds nothing but an
+    already finished helper thread, and the library creates a new one if it
+    is instantiated again, so releasing it early changes nothing else.
+    """
+    if not _is_pythonfmu(fmu):  # (whatever generationTool says)
+        return
+    release = fmu.dll.finalizePythonInterpreter
+    release.argtypes = []
+    release.restype = None
+    release()
 
 
 class FmpySlave(Slave):
@@ -98,6 +170,7 @@ class FmpySlave(Slave):
         self._unzipdir: str | None = None
         self._fmu: FMU2Slave | None = None
         self._instantiated = False
+        self._fatal = False  # an FMI call returned fmi2Fatal
         self._time = 0.0
         try:
             md = read_model_description(str(self.fmu_path))
@@ -130,29 +203,38 @@ class FmpySlave(Slave):
                 modelIdentifier=md.coSimulation.modelIdentifier,
                 instanceName=name,
             )
+            self._env = next(_IDS)
+            _SLAVES[self._env] = self
+            # the FMU keeps a pointer to this struct: it lives as long as self
             self._callbacks = fmi2CallbackFunctions()
-            self._logger = fmi2CallbackLoggerTYPE(self._on_log)
-            self._callbacks.logger = self._logger
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(ctypes_calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(ctypes_free)
-            try:
-                from fmpy.logging import addLoggerProxy
+            self._callbacks.logger = _LOGGER
+            self._callbacks.allocateMemory = _ALLOCATE
+            self._callbacks.freeMemory = _FREE
+            self._callbacks.componentEnvironment = self._env
+            # FMPy's proxy formats the message with vsnprintf, the message being the
+            # format: right for C FMUs, wrong for pythonfmu, which passes final text
+            # (a "%" in it would read arguments that were never passed)
+            if not _is_pythonfmu(self._fmu):
+                try:
+                    from fmpy.logging import addLoggerProxy
 
-                addLoggerProxy(ctypes.byref(self._callbacks))
-            except Exception as exc:  # pragma: no cover - platform without the proxy
-                _log.debug("FMPy logger proxy unavailable: %s", exc)
+                    addLoggerProxy(ctypes.byref(self._callbacks))
+                except Exception as exc:  # pragma: no cover - platform without the proxy
+                    _log.debug("FMPy logger proxy unavailable: %s", exc)
             try:
                 self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
             except Exception as exc:
                 why = self._recent_log() or str(exc)
                 raise FmuError(name, 0.0, "instantiation failed", why, "fmi2Instantiate") from None
+            finally:  # pythonfmu creates its PyState in fmi2Instantiate, even when that fails
+                _release_pythonfmu_state(self._fmu)
             self._instantiated = True
         except BaseException:
             self.free()
             raise
 
     # -- logging ---------------------------------------------------------
-    def _on_log(self, env, instance, status, category, message) -> None:
+    def _on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         text = message.decode("utf-8", "replace") if message else ""
         cat = category.decode("utf-8", "replace") if category else ""
         label = _status_name(status)
@@ -169,6 +251,8 @@ class FmpySlave(Slave):
         return " | ".join(recent)
 
     def _error(self, exc: FMICallException, call: str) -> FmuError:
+        if exc.status == _FATAL:
+            self._fatal = True
         return FmuError(self.name, self._time, _status_name(exc.status), self._recent_log(), call)
 
     # -- Slave interface ---------------------------------------------------
@@ -289,7 +373,13 @@ class FmpySlave(Slave):
         fmu, self._fmu = self._fmu, None
         try:
             if fmu is not None:
-                if self._instantiated:
+                if self._fatal:
+                    # FMI 2.0: no function may be called after fmi2Fatal, and pythonfmu
+                    # (0.7.0) has already released the Python objects that its
+                    # fmi2FreeInstance would release again: leak the instance and keep
+                    # the library loaded instead
+                    _log.debug("component %r: not freed after fmi2Fatal", self.name)
+                elif self._instantiated:
                     fmu.freeInstance()  # also unloads the library
                 else:
                     fmu.freeLibrary()
@@ -297,6 +387,7 @@ class FmpySlave(Slave):
             _log.warning("component %r: freeing the FMU failed: %s", self.name, exc)
         finally:
             self._instantiated = False
+            _SLAVES.pop(getattr(self, "_env", 0), None)  # the FMU can no longer log
             if self._unzipdir is not None:
                 shutil.rmtree(self._unzipdir, ignore_errors=True)
                 self._unzipdir = None
