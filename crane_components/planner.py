@@ -115,11 +115,12 @@ class PlannerConfig:
         Allowed error of the recognised obstacle geometry [m] (range error,
         quantisation of the recognised heights).
     goal_tol : float
-        The goal is reached when ``|T - G| < goal_tol`` [m].
+        The goal is reached when ``|P - G| < goal_tol`` [m], P the load's rest
+        position (see :meth:`SrinivasPlanner.update`; T unless given).
     arrive_tol : float
-        The load has arrived at NP when ``|T - NP| < arrive_tol`` [m] ...
+        The load has arrived at NP when ``|P - NP| < arrive_tol`` [m] ...
     settle_speed : float
-        ... and its speed is below this value [m/s].
+        ... and the crane's speed is below this value [m/s].
     max_steps : int
         Planning steps allowed before giving up (STUCK).
     stuck_window : int
@@ -723,17 +724,37 @@ class SrinivasPlanner:
         return PlanStep(np_, PlanStatus.MOVING, r_fc, O_used, "Srinivas step, eqs. (5)-(7)")
 
     # ------------------------------------------------------------------ on-line loop
-    def update(self, T: np.ndarray, speed: float, grid: HeightGrid) -> PlanStep:
+    def update(
+        self,
+        T: np.ndarray,
+        speed: float,
+        grid: HeightGrid,
+        rest: np.ndarray | None = None,
+    ) -> PlanStep:
         """On-line stop-and-go (paper Fig. 5): keep NP until arrival, then re-plan.
 
         Parameters
         ----------
         T : ndarray, shape (3,)
-            Measured load position [m].
+            Measured load position [m]; the next NP is planned from it.
         speed : float
-            Measured load speed [m/s] (>= 0).
+            Measured speed of the crane [m/s] (>= 0): the trolley speed in the
+            crane system.
         grid : HeightGrid
             Current recognised obstacles.
+        rest : ndarray, shape (3,), optional
+            Rest position of the load [m]: the suspension point's ``(x_t, y_t)``
+            with the load height ``z``, where the load hangs once its swing has
+            died out. When given, the next NP is planned from it and arrival at
+            NP and at the goal is judged on it; the swing about it is what the
+            swing margin covers, and T (the swinging load) is only checked for
+            contact with a recognised obstacle (``TOO_CLOSE``). Two reasons: a
+            swinging load passes through NP only twice per period (0.5 deg of
+            swing moves it 5.7 mm on a 0.65 m rope; an undamped one, in
+            feed-forward mode, may never stay within ``arrive_tol``), and a
+            plan made from the swinging load feeds the swing back into the
+            trolley command, which pumps an undamped swing up. Default: T
+            (plan from the load itself).
 
         Returns
         -------
@@ -746,20 +767,33 @@ class SrinivasPlanner:
         if not math.isfinite(v) or v < 0.0:
             raise InputError("speed", speed, "must be finite and >= 0 [m/s]")
         self._check_grid(grid)
+        P = T if rest is None else self._check_T(rest)
         if self._terminal:
             assert self._step is not None
             return self._step
         cfg = self.config
-        if float(np.linalg.norm(T - self.goal)) < cfg.goal_tol:
+        if float(np.linalg.norm(P - self.goal)) < cfg.goal_tol:
             return self._finish(
                 PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached")
             )
+        if rest is not None:
+            gap, _ = self.clearance(T, grid)
+            if gap <= 0.0:
+                return self._finish(
+                    PlanStep(
+                        P.copy(),
+                        PlanStatus.TOO_CLOSE,
+                        gap - self.margin,
+                        None,
+                        f"the swinging load touches a recognised obstacle (gap {gap:.4f} m)",
+                    )
+                )
         cur = self._step
         if cur is not None:
-            arrived = float(np.linalg.norm(T - cur.np)) < cfg.arrive_tol and v < cfg.settle_speed
-            if not arrived and not self._must_replan(T, cur, grid):
+            arrived = float(np.linalg.norm(P - cur.np)) < cfg.arrive_tol and v < cfg.settle_speed
+            if not arrived and not self._must_replan(P, cur, grid):
                 return cur
-        return self._plan(T, grid)
+        return self._plan(P, grid)
 
     def _must_replan(self, T: np.ndarray, cur: PlanStep, grid: HeightGrid) -> bool:
         """A new obstacle has been recognised that intrudes on the rest of the segment."""
@@ -773,9 +807,16 @@ class SrinivasPlanner:
             return False
         self._grid_state = grid.state.copy()
         self._grid_height = grid.height.copy()
-        gap, _ = self.clearance(T, grid)
-        rest = float(np.linalg.norm(cur.np - T))
-        return gap - self.margin + self.config.tracking_margin < rest
+        s = cur.np - T
+        rest = math.sqrt(float(s @ s))
+        if rest <= self.config.tracking_margin:
+            return False
+        # the rest of the segment must stay inside the new free polytope (which
+        # contains the free sphere), up to the tracking allowance
+        gap, normal, _ = self._obstacles(T, grid)
+        normals, slack = self._constraints(T, gap, normal)
+        allowed = self._max_length(s / rest, normals, slack)
+        return allowed + self.config.tracking_margin < rest
 
     def _plan(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
         cfg = self.config

@@ -9,8 +9,9 @@ of 0.05 m cells. Everything else is a reconstruction, documented in
   first-echo semantics (the reported range is the nearest surface inside the
   cone), range limits ``r_min`` .. ``r_max`` (0.02 .. 4 m), quantisation,
   optional seeded Gaussian noise and dropouts. The cone is sampled by a fixed
-  set of rays: the axis plus two rings (6 rays at a quarter of the beam angle
-  off axis, 12 rays on the cone's edge), 19 rays per sensor.
+  set of rays: the axis plus four rings (6, 12, 18 and 24 rays at a quarter,
+  a half, three quarters and all of the half-angle off axis), 61 rays per
+  sensor, the same pattern the recognizer takes to be free up to the echo.
 * **Mounting**: a downward-forward fan on the trolley at the suspension-point
   height (``params.suspension_height`` = 0.665 m by default); sensor ``k``
   points at bearing ``heading + (k - (count - 1) / 2) * spacing`` and is
@@ -47,11 +48,8 @@ __all__ = [
     "first_hits",
 ]
 
-#: Ray pattern of the sensor model: ``(fraction of the cone half-angle, rays)``.
-SENSOR_RINGS: tuple[tuple[float, int], ...] = ((0.0, 1), (0.5, 6), (1.0, 12))
-#: Pattern of the free rays the recognizer traces (its outer ring finds the floor).
-FREE_RINGS: tuple[tuple[float, int], ...] = ((0.0, 1), (0.5, 12), (1.0, 24))
-#: Denser pattern the recognizer uses to cover the cone's cross-section at the echo.
+#: Pattern the recognizer uses to cover the cone's cross-section at the echo (61 rays):
+#: ``(fraction of the cone half-angle, rays)``.
 DENSE_RINGS: tuple[tuple[float, int], ...] = (
     (0.0, 1),
     (0.25, 6),
@@ -59,6 +57,13 @@ DENSE_RINGS: tuple[tuple[float, int], ...] = (
     (0.75, 18),
     (1.0, 24),
 )
+#: Pattern of the free rays the recognizer traces: the cap's pattern, so that every
+#: hypothesis an echo makes can be refuted by the free rays of a later reading.
+FREE_RINGS: tuple[tuple[float, int], ...] = DENSE_RINGS
+#: Ray pattern of the sensor model. The recognizer takes the whole cone to be free up to
+#: the echo, so the simulated cone must be sampled at least as densely as the free rays
+#: it traces: a box corner between the sensor's rays would otherwise be "seen through".
+SENSOR_RINGS: tuple[tuple[float, int], ...] = DENSE_RINGS
 
 
 @dataclass(frozen=True)
@@ -312,7 +317,7 @@ class UltrasonicArray:
         self.valid = np.zeros(self.config.count, dtype=bool)
 
     def directions(self, heading: float | None = None) -> np.ndarray:
-        """Sampled ray directions, shape (count, 19, 3) for the default pattern."""
+        """Sampled ray directions, shape (count, 61, 3) for the default pattern."""
         h = float(self.config.heading if heading is None else heading)
         d = self._dirs_cache.get(h)
         if d is None:
@@ -387,23 +392,31 @@ class ObstacleRecognizer:
       cross-section (the spherical cap) at distance ``r``. Its height is at
       least ``z_e = max(0, H - r sin(depression + beam/2))``, the height of the
       steepest ray at ``r``; this is exact for a flat top or the floor under the
-      cone's near edge. Every cap point (up to the workspace top) whose fine
-      cell a free ray has not already passed lower than ``z_e - floor_tol``
-      gets ``z_e`` (max-fused, ``fine_soft``). If the free evidence rules out
-      the whole cap, the echo is trusted anyway and stored for good
+      cone's near edge. A reflector at cap point p needs a column reaching p's
+      own height ``p_z`` there (its *need*). Cap points (up to the workspace
+      top) whose fine cell a free ray has not passed lower than
+      ``p_z - refute_tol`` are reflector candidates: they mark the fine cell
+      occupied with height ``z_e`` (``fine_need``, ``fine_occ``). Cap points
+      whose fine cell no free ray has passed lower than ``z_e - refute_tol``
+      also carry ``z_e`` as a consistent height (``fine_soft``), which sets the
+      height of a cell occupied by some candidate. If the free evidence rules
+      out the whole cap, the echo is trusted anyway and stored for good
       (``fine_hard``): unexplained echoes err on the side of "occupied".
     * **No echo** (``r >= r_max``): if the cone would meet the floor within
       ``r_max`` the reading contradicts the floor and is a lost echo (dropout):
       ignored. Otherwise the cone is free up to ``r_max - free_margin``.
-    * **Height of a fine cell**: the fused echo height, unless later free
-      evidence refutes it (a free ray passed over that fine cell lower than
-      the attributed height minus ``floor_tol``): a refuted attribution is a
-      hypothesis the echo did not need, and is dropped. Hard echoes are never
-      dropped.
-    * **Cell state**: ``OCCUPIED`` with height ``lower`` (the maximum over its
-      fine cells) where ``lower > floor_tol``; else ``FREE`` where some free
-      ray passed over it at ``<= floor_tol`` (seen down to the floor); else
-      ``UNKNOWN``. Occupation wins over free evidence.
+    * **Refutation**: a fine cell's candidates are dropped for good when a
+      later free ray passes over it lower than their smallest need minus
+      ``refute_tol`` (then none of them can be the reflector), its consistent
+      heights when a free ray passes lower than their largest minus
+      ``refute_tol``. Ceilings only go down, so dropped evidence never comes
+      back, and hypotheses that arrive later are judged on their own. Hard
+      echoes are never dropped.
+    * **Cell state**: ``OCCUPIED`` with height ``lower`` (the largest height
+      over its fine cells) where some fine cell holds a candidate or a hard
+      echo higher than ``floor_tol``; else ``FREE`` where some free ray passed
+      over it at ``<= floor_tol`` (seen down to the floor); else ``UNKNOWN``.
+      Occupation wins over free evidence.
 
     Parameters
     ----------
@@ -423,15 +436,20 @@ class ObstacleRecognizer:
         Obstacles lower than this are not recognised.
     fine_factor : int, optional
         Fine evidence cells per grid cell edge (default 5: 1 cm).
+    refute_tol : float, optional
+        Height by which a free ray must pass below a hypothesis to refute it [m];
+        default ``resolution + 5 * noise_std`` (the error of an echo height).
 
     Attributes
     ----------
     grid : HeightGrid
         The recognised grid (updated in place; copy it to keep a snapshot).
-    fine_ceiling, fine_soft, fine_hard : ndarray, shape (nx * k, ny * k)
-        Fine evidence [m]: lowest free-beam height (``inf``: none), fused echo
-        heights (``-inf``: none). :attr:`lower` and :attr:`ceiling` summarise
-        them per grid cell.
+    fine_ceiling, fine_soft, fine_need, fine_occ, fine_hard : ndarray, shape (nx * k, ny * k)
+        Fine evidence [m]: lowest free-beam height (``inf``: none); largest
+        consistent echo height (``-inf``: none); smallest need and largest echo
+        height of the reflector candidates (``inf`` / ``-inf``: none); hard
+        echo heights. :attr:`lower` and :attr:`ceiling` summarise them per grid
+        cell.
     """
 
     def __init__(
@@ -443,6 +461,7 @@ class ObstacleRecognizer:
         free_margin: float | None = None,
         floor_tol: float | None = None,
         fine_factor: int = 5,
+        refute_tol: float | None = None,
     ) -> None:
         self.workspace = workspace or Workspace()
         self.config = c = config or SensorConfig()
@@ -454,6 +473,9 @@ class ObstacleRecognizer:
             floor_tol = 0.01 + c.resolution + 5.0 * c.noise_std
         self.free_margin = nonnegative("free_margin", free_margin)
         self.floor_tol = nonnegative("floor_tol", floor_tol)
+        if refute_tol is None:
+            refute_tol = c.resolution + 5.0 * c.noise_std
+        self.refute_tol = nonnegative("refute_tol", refute_tol)
         self.H = c.height(params)
         self._sin_steep = math.sin(c.steepest)
         # the (sampled) cone reaches the floor within r_max: "no echo" is impossible
@@ -471,6 +493,8 @@ class ObstacleRecognizer:
         shape = (self._nxf, self._nyf)
         self.fine_ceiling = np.full(shape, np.inf)
         self.fine_soft = np.full(shape, -np.inf)
+        self.fine_need = np.full(shape, np.inf)
+        self.fine_occ = np.full(shape, -np.inf)
         self.fine_hard = np.full(shape, -np.inf)
         self.updates = 0
         self._refresh()
@@ -505,15 +529,36 @@ class ObstacleRecognizer:
         g, k = self.grid, self._k
         return self.fine_ceiling.reshape(g.nx, k, g.ny, k).min(axis=(1, 3))
 
+    def _drop_refuted(self) -> None:
+        """Forget the soft evidence that free rays have refuted (for good: ceilings
+        only go down), so that each fine cell aggregates consistent hypotheses only."""
+        top = self.fine_ceiling + self.refute_tol
+        gone = self.fine_soft > top
+        self.fine_soft[gone] = -np.inf
+        gone = self.fine_need > top  # every reflector hypothesis here is refuted
+        self.fine_need[gone] = np.inf
+        self.fine_occ[gone] = -np.inf
+
+    def _fine_evidence(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per fine cell: occupied (a reflector hypothesis or hard echo) and height [m]."""
+        self._drop_refuted()
+        occ_h = np.minimum(self.fine_occ, self.fine_ceiling + self.refute_tol)
+        occ = (occ_h > self.floor_tol) | (self.fine_hard > self.floor_tol)
+        height = np.maximum(np.maximum(self.fine_soft, occ_h), self.fine_hard)
+        return occ, height
+
     @property
     def lower(self) -> np.ndarray:
-        """Recognised lower bound of each cell's top height [m] (``-inf``: no echo)."""
+        """Recognised height of each cell's top [m] (``-inf``: not occupied).
+
+        The highest echo height consistent with the free evidence over the cell,
+        where some echo's reflector may lie in the cell.
+        """
         g, k = self.grid, self._k
-        soft = self.fine_soft
-        ceil = self.fine_ceiling
-        soft = np.where(soft > ceil + self.floor_tol, -np.inf, soft)
-        fine = np.maximum(soft, self.fine_hard)
-        return fine.reshape(g.nx, k, g.ny, k).max(axis=(1, 3))
+        occ, height = self._fine_evidence()
+        occ = occ.reshape(g.nx, k, g.ny, k).any(axis=(1, 3))
+        height = height.reshape(g.nx, k, g.ny, k).max(axis=(1, 3))
+        return np.where(occ, height, -np.inf)
 
     def _refresh(self) -> None:
         lower = self.lower
@@ -578,18 +623,28 @@ class ObstacleRecognizer:
             keep = inside & (z <= zmax)
             np.minimum.at(self.fine_ceiling.reshape(-1), fidx[keep], np.maximum(z[keep], 0.0))
 
+        self._drop_refuted()
+
         # --- echoes: the lowest possible reflector height on the cap at r, attributed
-        #     to every cap point that earlier free evidence does not rule out
+        #     to every cap point that free evidence does not rule out. A reflector at
+        #     cap point p needs a column reaching p's own height at p (its "need"):
+        #     a free ray that passed over p lower than that rules p out.
         if np.any(echo):
             re = r[echo]
             z_e = np.maximum(self.H - re * self._sin_steep, 0.0)
             cap = o + re[:, None, None] * self._directions(float(h), DENSE_RINGS)[echo]
             z_rep = np.broadcast_to(z_e[:, None], cap.shape[:2])
+            need = np.maximum(cap[..., 2], z_rep)
             fidx, inside = self._index(cap, self._fine, self._nxf, self._nyf)
             keep = inside & (cap[..., 2] <= zmax)
-            ruled_out = self.fine_ceiling.reshape(-1)[fidx] < z_rep - self.floor_tol
-            cand = keep & ~ruled_out
-            np.maximum.at(self.fine_soft.reshape(-1), fidx[cand], z_rep[cand])
+            ceil = self.fine_ceiling.reshape(-1)[fidx]
+            # height layer: a column of height z_e is consistent here
+            fits = keep & (ceil >= z_rep - self.refute_tol)
+            np.maximum.at(self.fine_soft.reshape(-1), fidx[fits], z_rep[fits])
+            # occupancy layer: the reflector itself may be here
+            cand = keep & (ceil >= need - self.refute_tol)
+            np.minimum.at(self.fine_need.reshape(-1), fidx[cand], need[cand])
+            np.maximum.at(self.fine_occ.reshape(-1), fidx[cand], z_rep[cand])
             # the map contradicts the whole cap: trust the echo for good (hard)
             hard = keep & (keep.any(axis=1) & ~cand.any(axis=1))[:, None]
             if np.any(hard):

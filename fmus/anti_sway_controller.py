@@ -114,7 +114,11 @@ class AntiSwayController(CraneSlave):
     def read_outputs(self) -> dict[str, Any]:
         c = self.core
         out = dict(zip(("u_x", "u_y", "u_z"), self.memo["u"], strict=True))
-        out.update(zip(("x_r", "y_r", "z_r", "vx_r", "vy_r"), c.reference, strict=True))
+        ref = c.reference
+        if c.time == 0.0:  # before the first step the reference rests at the measurement
+            v = self.values
+            ref = (v["x_t"], v["y_t"], v["z_load"], 0.0, 0.0)
+        out.update(zip(("x_r", "y_r", "z_r", "vx_r", "vy_r"), ref, strict=True))
         for a, F in (("x", c.F_x), ("y", c.F_y)):
             out.update({f"F_{a}[{i + 1}]": float(F[i]) for i in range(4)})
         return out

@@ -33,6 +33,7 @@ _CONFIG = (  # PlannerConfig fields exposed: name, vr, type, unit, description
     ("influence_range", 414, "Real", "m", "obstacles farther than this do not repel"),
     ("unknown_as_obstacle", 415, "Boolean", "", "treat unknown cells as obstacles"),
     ("slide", 416, "Boolean", "", "slide along obstacles when the sphere collapses"),
+    ("slide_below", 419, "Real", "m", "sphere radius below which steps use the free polytope"),
 )
 _R = tuple(f"r[{k}]" for k in range(1, 8))
 _RI = tuple(enumerate(_R))
@@ -101,7 +102,8 @@ class PathPlanner(CraneSlave):
             self.memo["grid"] = rec.update(np.array([u[n] for n in _R]), u["x_t"], u["y_t"])
         T = np.array([u["x_load"], u["y_load"], u["z_load"]])
         speed = math.hypot(u["vx_t"], u["vy_t"])
-        self.memo["step"] = self.core.update(T, speed, self.memo["grid"])
+        rest = np.array([u["x_t"], u["y_t"], u["z_load"]])  # where the load hangs at rest
+        self.memo["step"] = self.core.update(T, speed, self.memo["grid"], rest)
 
     def read_outputs(self) -> dict[str, Any]:
         s = self.memo["step"]

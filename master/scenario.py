@@ -37,14 +37,20 @@ PAPER_START_MM = (50.0, 100.0, 0.0)
 PAPER_GOAL_MM = (1050.0, 650.0, 320.0)
 PAPER_START = tuple(v * MM for v in PAPER_START_MM)
 PAPER_GOAL = tuple(v * MM for v in PAPER_GOAL_MM)
-#: Fig. 11 is lost. Obstacle A is low (0.12 m) and lies across the straight
-#: line S-G near the start: the load passes over it (X-Z avoidance). Obstacle B
-#: is 0.30 m tall, so that with the load's height and margin nothing can pass
-#: over it below the 0.35 m workspace ceiling: the load goes around it (X-Y
-#: avoidance). See docs/results.md.
+#: Fig. 11 is lost; the layout is ours (docs/results.md). Obstacle A is low
+#: (0.18 m), spans y = 0.05-0.50 m across the line S-G and stands higher than
+#: that line: the load climbs over it (X-Z avoidance). Obstacle B is 0.30 m
+#: tall, so that with the load's height and the margin nothing can pass over it
+#: below the 0.35 m ceiling, and the line S-G passes 4-8 cm from it, closer than
+#: the load's radius plus margin (9.3 cm): the load goes around it, through the
+#: 0.33 m gap to the y = 0.75 m wall (X-Y avoidance). Both start at least 0.5 m
+#: ahead of S, beyond the sensor fan's blind zone (its floor footprint is
+#: 0.35-0.51 m ahead of the trolley), so they are seen before the load is near
+#: them. G lies outside B's influence range (clearance 0.305 m > 0.3 m = C_o):
+#: the constant-length repulsion of a nearer obstacle would push the load past G.
 PAPER_LAYOUT = (
-    Box(0.25, 0.40, 0.05, 0.35, 0.12),
-    Box(0.60, 0.75, 0.30, 0.55, 0.30),
+    Box(0.55, 0.67, 0.05, 0.50, 0.18),
+    Box(0.70, 0.78, 0.20, 0.42, 0.30),
 )
 N_SLOTS = 8
 BUILD_DIR = Path(__file__).resolve().parents[1] / "fmus" / "build"
@@ -86,6 +92,12 @@ class CraneScenario:
         Reading loss probability.
     seed : int
         Sensor noise seed.
+    slide_below : float
+        Planner: free-sphere radius below which the step goes along the Srinivas
+        direction to the boundary of the free polytope (capped at ``r_fc_max`` =
+        0.1 m) instead of to the sphere [m]. 0.1 m: whenever the sphere is
+        smaller than the step cap (see docs/results.md); the core's default,
+        0.02 m, keeps the paper's sphere step except when it has collapsed.
     extra : mapping
         ``{"instance.variable": value}`` further parameter bindings.
     """
@@ -97,7 +109,7 @@ class CraneScenario:
     mode: str = "2dof"
     weights: LqrWeights = CASE2
     linear_plant: bool = False
-    stop_time: float = 45.0
+    stop_time: float = 60.0
     base_step: float = 1e-3
     fast_step: float = 1e-3
     slow_step: float = 0.05
@@ -105,6 +117,7 @@ class CraneScenario:
     sensor_noise_std: float = 0.0
     dropout_prob: float = 0.0
     seed: int = 0
+    slide_below: float = 0.10
     extra: Mapping[str, ParameterValue] | None = None
 
 
@@ -169,7 +182,14 @@ def crane_system(scenario: CraneScenario | None = None, fmu_dir: Path | None = N
     params: dict[str, dict[str, ParameterValue]] = {
         "plant": {"linear": bool(s.linear_plant), "x0": sx, "y0": sy, "z0": sz},
         "sensor": {**sensor_cfg, **obstacles},
-        "planner": {"x_g": gx, "y_g": gy, "z_g": gz, **sensor_cfg, **obstacles},
+        "planner": {
+            "x_g": gx,
+            "y_g": gy,
+            "z_g": gz,
+            "slide_below": float(s.slide_below),
+            **sensor_cfg,
+            **obstacles,
+        },
         "controller": {
             "mode": MODES[s.mode],
             **{f"Q[{k + 1}]": float(q) for k, q in enumerate(s.weights.Q)},
@@ -204,7 +224,10 @@ def crane_system(scenario: CraneScenario | None = None, fmu_dir: Path | None = N
 
 PAPER_VARIANTS: dict[str, CraneScenario] = {
     "paper_2dof_case2": CraneScenario("paper_2dof_case2", mode="2dof", weights=CASE2),
-    "paper_2dof_case1": CraneScenario("paper_2dof_case1", mode="2dof", weights=CASE1),
+    # Case 1 tracks slowly (Q1 = 10): its transport takes about 55 s
+    "paper_2dof_case1": CraneScenario(
+        "paper_2dof_case1", mode="2dof", weights=CASE1, stop_time=75.0
+    ),
     "paper_feedforward": CraneScenario("paper_feedforward", mode="feedforward", weights=CASE2),
 }
 

@@ -150,8 +150,11 @@ def transport_summary(
     Returns
     -------
     dict
-        ``reached_goal``, ``transport_time_s``, ``max_swing_deg`` (and per axis),
-        ``residual_swing_deg`` (and per axis), ``final_error_mm``,
+        ``reached_goal``, ``transport_time_s`` (from when the load's rest position,
+        the suspension point ``(x_t, y_t)`` at the load height, stays within the goal
+        tolerance and the planner reports reached), ``max_swing_deg`` (and per
+        axis), ``residual_swing_deg`` (and per axis), ``final_error_mm`` (the load
+        itself, swing included), ``final_rest_error_mm`` (its rest position),
         ``min_clearance_mm``, ``collisions`` (count) and ``collision_events``.
     """
     t = np.asarray(cols["time"], dtype=float)
@@ -160,7 +163,17 @@ def transport_summary(
     beta = np.asarray(cols[f"{plant}.beta"])
     g = np.asarray(layout.goal)
     err = np.sqrt((xl - g[0]) ** 2 + (yl - g[1]) ** 2 + (zl - g[2]) ** 2)
-    inside = err <= layout.goal_tol
+    # Arrival is judged on the load's rest position, below the suspension point: the
+    # swinging load itself passes the goal twice per period (0.5 deg of swing on a
+    # 0.33 m rope is 2.9 mm) and an undamped swing never stays within the tolerance.
+    # The swing left at arrival is rated separately (residual swing).
+    xs, ys = (cols.get(f"{plant}.{v}") for v in ("x_t", "y_t"))
+    if xs is not None and ys is not None:
+        xs, ys = np.asarray(xs), np.asarray(ys)
+        rest_err = np.sqrt((xs - g[0]) ** 2 + (ys - g[1]) ** 2 + (zl - g[2]) ** 2)
+    else:
+        rest_err = err
+    inside = rest_err <= layout.goal_tol
     status_col = f"{planner}.status" if planner else None
     if status_col and status_col in cols:
         inside = inside & (np.asarray(cols[status_col]) == 1)
@@ -214,6 +227,7 @@ def transport_summary(
         "residual_swing_x_deg": res_x,
         "residual_swing_y_deg": res_y,
         "final_error_mm": float(err[-1] * 1e3) if err.size else math.nan,
+        "final_rest_error_mm": float(rest_err[-1] * 1e3) if rest_err.size else math.nan,
         "min_clearance_mm": min_gap * 1e3 if math.isfinite(min_gap) else None,
         "collisions": len(events),
         "collision_events": [e.__dict__ for e in events],

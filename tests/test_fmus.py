@@ -80,8 +80,8 @@ PINNED = {
         "obstacle[8].height=374 x_g=400 y_g=401 z_g=402 C_o=403 r_fc_max=404 "
         "swing_angle_max=405 tracking_margin=406 sensor_margin=407 goal_tol=408 "
         "arrive_tol=409 settle_speed=410 max_steps=411 stuck_window=412 stuck_progress=413 "
-        "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 L0=508 "
-        "load_radius=512 load_height=513 "
+        "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 "
+        "slide_below=419 L0=508 load_radius=512 load_height=513 "
     ),
     "AntiSwayController": (
         "x_n=0 y_n=1 z_n=2 x_t=10 y_t=11 vx_t=12 vy_t=13 alpha=14 beta=15 dalpha=16 dbeta=17 "

@@ -12,6 +12,9 @@ from crane_components.geometry import Box, Workspace
 from crane_components.grid import FREE, OCCUPIED, UNKNOWN
 from crane_components.params import DEFAULT_PARAMETERS
 from crane_components.uss import (
+    DENSE_RINGS,
+    FREE_RINGS,
+    SENSOR_RINGS,
     ObstacleRecognizer,
     SensorConfig,
     UltrasonicArray,
@@ -418,3 +421,67 @@ def test_custom_workspace_and_cell() -> None:
     g = rec.update(a.measure(0.05, 0.2), 0.05, 0.2)
     assert g.state.shape == (6, 4)
     assert np.any(g.state == OCCUPIED)
+
+
+# --------------------------------------------------------------------------- attribution rules
+
+
+def _cap(x_t: float, y_t: float, r: float) -> np.ndarray:
+    """Cap points of a single +x sensor at range r (the recognizer's 61-ray pattern)."""
+    d = cone_directions(np.array([0.0]), D55, math.radians(7.5), DENSE_RINGS)[0]
+    return np.array([x_t, y_t, H]) + r * d
+
+
+def test_a_cap_point_above_the_free_rays_is_not_a_reflector() -> None:
+    # Free rays have passed everywhere at c. An echo at r has its lowest cap point at
+    # z_e < c and its highest above c: only cap points no higher than c (+ tol) can be
+    # the reflector (a column reaching them would have blocked those free rays).
+    cfg = exact(count=1)
+    rec = ObstacleRecognizer(config=cfg, free_margin=10.0)  # no free rays from readings
+    c, r, x_t, y_t = 0.26, 0.5, 0.2, 0.375
+    rec.fine_ceiling[:] = c
+    z_e = H - r * math.sin(STEEP)
+    cap = _cap(x_t, y_t, r)
+    assert z_e < c < cap[:, 2].max() - 0.02  # the rule matters for this geometry
+    g = rec.update(np.array([r]), x_t, y_t)
+    cells = {(int(p[0] // 0.05), int(p[1] // 0.05)) for p in cap}
+    low = {(int(p[0] // 0.05), int(p[1] // 0.05)) for p in cap if p[2] <= c + rec.refute_tol}
+    assert low and cells - low  # some cap cells hold only points above c
+    occupied = {tuple(ij) for ij in np.argwhere(g.state == OCCUPIED)}
+    assert occupied == low
+    for ij in low:
+        assert g.height[ij] == pytest.approx(z_e, abs=1e-9)
+
+
+def test_a_refuted_hypothesis_does_not_hide_a_later_consistent_one() -> None:
+    cfg = exact(count=1)
+    rec = ObstacleRecognizer(config=cfg, free_margin=10.0)
+    y_t = 0.375
+    r1, r2 = 0.5, 0.6
+    x1 = 0.3
+    x2 = x1 - (r2 - r1) * math.cos(STEEP)  # both steepest cap points at the same spot
+    z1, z2 = H - r1 * math.sin(STEEP), H - r2 * math.sin(STEEP)
+    spot = _cap(x1, y_t, r1)[1 + 6 + 12 + 18]  # first ray of the outer ring: the steepest
+    assert spot[2] == pytest.approx(z1)
+    assert _cap(x2, y_t, r2)[1 + 6 + 12 + 18][:2] == pytest.approx(spot[:2])
+    ij = (int(spot[0] // 0.05), int(spot[1] // 0.05))
+    g = rec.update(np.array([r1]), x1, y_t)
+    assert g.state[ij] == OCCUPIED and g.height[ij] == pytest.approx(z1)
+    # free rays pass everywhere at 0.18 m: the first echo's hypotheses are refuted ...
+    c = 0.18
+    assert z2 < c < z1 - rec.refute_tol
+    rec.fine_ceiling[:] = np.minimum(rec.fine_ceiling, c)
+    g = rec.update(np.array([cfg.r_max]), x1, y_t)  # a lost echo: nothing but a refresh
+    assert not np.any(g.state == OCCUPIED)
+    # ... and a later echo whose lowest point fits under them is kept at that spot
+    g = rec.update(np.array([r2]), x2, y_t)
+    assert g.state[ij] == OCCUPIED
+    assert g.height[ij] == pytest.approx(z2, abs=1e-9)
+
+
+def test_the_sensor_samples_every_ray_the_recognizer_takes_as_free() -> None:
+    # the recognizer assumes the whole cone free up to the echo: a simulated cone with
+    # fewer rays could see through a box corner between its rays
+    assert set(FREE_RINGS) <= set(SENSOR_RINGS)
+    a = UltrasonicArray([], config=exact())
+    assert a.directions().shape == (7, sum(n for _, n in FREE_RINGS), 3)

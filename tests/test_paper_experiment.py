@@ -1,0 +1,135 @@
+"""The paper's transport experiment (§5) end to end, through ``crane-cosim run``.
+
+Builds the FMUs into ``fmus/build`` (where the committed scenarios point), then
+runs the 2-DOF Case 2 and the feed-forward scenario in fresh subprocesses (a
+rebuilt pythonfmu FMU must not be loaded into a process that already ran the
+old one) and checks the claims of §5 on their ``summary.json``: both reach the
+goal without touching an obstacle, and the 2-DOF controller swings less than the
+feed-forward one. About 15-25 s on two cores. The first tests check, on the
+planner core alone, the two rules of the on-line loop the experiment relies on
+(docs/results.md): arrival judged on the load's rest position, and the re-plan
+test on the free polytope.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crane_components.geometry import Box
+from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = Path(sys.executable).with_name("crane-cosim")
+VARIANTS = ("paper_2dof_case2", "paper_feedforward")
+
+
+def _cli(*args: str) -> list[str]:
+    if CLI.exists():
+        return [str(CLI), *args]
+    return [sys.executable, "-m", "master.cli", *args]
+
+
+S = np.array([0.05, 0.10, 0.0])
+G = np.array([1.05, 0.65, 0.32])
+
+
+def test_arrival_is_judged_on_the_rest_position_and_the_plan_made_from_it() -> None:
+    grid = grid_from_boxes([])
+    p = SrinivasPlanner(G)
+    s1 = p.update(S, 0.0, grid)
+    swing = np.array([0.02, -0.01, 0.0])  # the load 22 mm off its rest position
+    # judged on the swinging load, the load has not arrived ...
+    q = SrinivasPlanner(G)
+    first = q.update(S, 0.0, grid)
+    assert q.update(first.np + swing, 0.0, grid) is first
+    # ... judged on its rest position (1 mm off NP, crane at rest) it has
+    rest = s1.np + np.array([0.001, 0.0, 0.0])
+    s2 = p.update(s1.np + swing, 0.0, grid, rest=rest)
+    assert p.steps == 2 and s2 is not s1
+    # and the next NP is planned from the rest position: 0.1 m toward the goal
+    u = (G - rest) / np.linalg.norm(G - rest)
+    np.testing.assert_allclose(s2.np, rest + 0.1 * u, atol=1e-12)
+    # still moving (trolley speed above settle_speed): no arrival
+    assert p.update(s2.np + swing, 0.05, grid, rest=s2.np) is s2
+
+
+def test_a_swinging_load_that_touches_a_recognised_obstacle_stops_the_planner() -> None:
+    box = Box(0.5, 0.6, 0.3, 0.4, 0.2)
+    grid = grid_from_boxes([box])
+    p = SrinivasPlanner(G)
+    rest = np.array([0.40, 0.35, 0.1])  # 0.05 m of air between load and box
+    inside = np.array([0.47, 0.35, 0.1])  # the swinging load's edge 2 cm into the box
+    s = p.update(inside, 0.0, grid, rest=rest)
+    assert s.status == PlanStatus.TOO_CLOSE
+    np.testing.assert_array_equal(s.np, rest)
+
+
+def test_a_polytope_step_is_not_replanned_for_an_obstacle_off_its_segment() -> None:
+    # A wall beside the path: the free sphere is small (< slide_below = r_fc_max), so
+    # the step goes to the polytope boundary, farther than r_fc.
+    wall = Box(0.3, 0.9, 0.0, 0.10, 0.35)
+    T = np.array([0.4, 0.21, 0.1])  # 0.06 m gap: r_fc = 0.06 - 0.0427 m
+    grid = grid_from_boxes([wall])
+    p = SrinivasPlanner(G, config=PlannerConfig(slide_below=0.1))
+    s1 = p.update(T, 0.0, grid)
+    assert s1.status == PlanStatus.MOVING
+    assert np.linalg.norm(s1.np - T) > s1.r_fc + 0.02
+    # a new obstacle far from the segment changes the grid but does not intrude
+    grid2 = grid_from_boxes([wall, Box(1.0, 1.1, 0.0, 0.1, 0.1)])
+    mid = T + 0.3 * (s1.np - T)
+    assert p.update(mid, 0.1, grid2) is s1
+    # one right on the rest of the segment does
+    ahead = s1.np + 0.02 * (s1.np - T) / np.linalg.norm(s1.np - T)
+    block = Box(ahead[0] - 0.02, ahead[0] + 0.02, ahead[1] - 0.02, ahead[1] + 0.02, 0.35)
+    s2 = p.update(mid, 0.1, grid_from_boxes([wall, block]))
+    assert s2 is not s1 and p.steps == 2
+
+
+@pytest.fixture(scope="module")
+def summaries(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    build = subprocess.run(_cli("build"), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stderr
+    out = tmp_path_factory.mktemp("paper")
+    procs = {
+        v: subprocess.Popen(
+            _cli("run", f"scenarios/{v}", "--out", str(out / v), "--quiet", "--no-plots"),
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for v in VARIANTS
+    }
+    result = {}
+    for v, p in procs.items():
+        stdout, stderr = p.communicate(timeout=600)
+        assert p.returncode == 0, f"{v}: {stdout}\n{stderr}"
+        result[v] = json.loads((out / v / "summary.json").read_text())
+    return result
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_reaches_the_goal_without_collision(summaries: dict[str, dict], variant: str) -> None:
+    s = summaries[variant]
+    assert s["ended"] == "completed"
+    assert s["planner_status"] == "reached"
+    assert s["reached_goal"] is True
+    assert s["collisions"] == 0 and s["collision_events"] == []
+    assert s["min_clearance_mm"] > 0.0
+    # the load comes to rest at the goal (its rest position within the 5 mm tolerance)
+    assert s["final_rest_error_mm"] < 5.0
+    assert 0.0 < s["transport_time_s"] < s["sim_time_s"]
+
+
+def test_two_dof_swings_less_than_feed_forward(summaries: dict[str, dict]) -> None:
+    two, ff = summaries["paper_2dof_case2"], summaries["paper_feedforward"]
+    assert two["max_swing_deg"] < ff["max_swing_deg"]
+    for axis in ("x", "y"):
+        assert two[f"max_swing_{axis}_deg"] < ff[f"max_swing_{axis}_deg"]
+        assert two[f"residual_swing_{axis}_deg"] < ff[f"residual_swing_{axis}_deg"]
