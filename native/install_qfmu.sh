@@ -7,7 +7,7 @@
 # annotated-types (qfmu runs with numpy 2.x / scipy 1.17 as far as we use it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PY="${PYTHON_BASE:-python3.11}"
+PY="${PYTHON_BASE:-python3}"
 "$PY" -m venv .venv-qfmu
 .venv-qfmu/bin/pip install --quiet "qfmu==0.2.9"
 .venv-qfmu/bin/python -c "import qfmu; print('qfmu', qfmu.__version__, 'in .venv-qfmu')"

@@ -3,5 +3,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh test,crosscheck,sweep
+# qfmu pins old numpy/scipy: it gets its own environment (.venv-qfmu), used only
+# to cross-check the linear plant.
+[ -x .venv-qfmu/bin/python ] || PYTHON_BASE="${PYTHON:-python3}" bash native/install_qfmu.sh
 .venv/bin/ruff check .
 .venv/bin/python -m pytest -q "$@"
