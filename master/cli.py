@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import MasterError
+from .errors import EXIT_FAULT, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, FmuError, MasterError
 
 __all__ = ["main"]
 
@@ -49,6 +49,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from .run import RunOptions, run_scenario
 
+    isolate: bool | tuple[str, ...] = False
+    if args.isolate is not None:
+        names = tuple(n.strip() for n in args.isolate.split(",") if n.strip())
+        isolate = names or True
     opts = RunOptions(
         out_dir=Path(args.out) if args.out else None,
         algorithm=args.algorithm,
@@ -57,17 +61,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
         step=args.step,
         progress=not args.quiet,
         plots=not args.no_plots,
+        on_discard=args.on_error,
+        on_nonfinite=args.on_error,
+        isolate=isolate,
+        step_timeout=args.step_timeout,
+        strict_order=args.strict_order,
     )
     report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
     s = report.summary
-    print(f"results: {report.out_dir}")
+    if report.error is not None:
+        print(f"crane-cosim run: error: {report.error}", file=sys.stderr)
     print(
         f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
         f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
         f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
         f"collisions: {s.get('collisions')}"
     )
-    return 0 if s.get("ended") == "completed" else 1
+    if s.get("ended") in ("completed", "planner_done"):
+        return EXIT_OK
+    return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
 
 
 def _fmt(v: object, digits: int = 2) -> str:
@@ -158,6 +170,31 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--step", type=float, metavar="S", help="base step [s]")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument(
+        "--on-error",
+        choices=("stop", "continue"),
+        default="stop",
+        help="on fmi2Discard or a NaN/infinite output: stop (default) or log and go on",
+    )
+    r.add_argument(
+        "--isolate",
+        nargs="?",
+        const="",
+        metavar="INSTANCES",
+        help="run FMUs in child processes (all, or a comma-separated list); put it "
+        "after SCENARIO or use --isolate=a,b",
+    )
+    r.add_argument(
+        "--step-timeout",
+        type=float,
+        metavar="S",
+        help="wall-time limit of one FMU step [s] (isolates every component)",
+    )
+    r.add_argument(
+        "--strict-order",
+        action="store_true",
+        help="Gauss-Seidel: refuse an algebraic loop instead of cutting it",
+    )
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser(
@@ -206,13 +243,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except MasterError as exc:
         print(f"crane-cosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
     except (ValueError, OSError) as exc:
-        print(f"crane-cosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        text = " ".join(str(exc).split())
+        print(f"crane-cosim {args.command}: error: {text}", file=sys.stderr)
+        return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"crane-cosim {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

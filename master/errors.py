@@ -8,6 +8,14 @@ may catch ``ValueError`` / ``RuntimeError`` as well as :class:`MasterError`.
   full list of problems (each one line naming file, component and variable).
 - :class:`FmuError`: an FMU call failed during a run.
 - :class:`ConfigError`: bad run configuration (step sizes, stop before start, ...).
+- :class:`NonFiniteError`, :class:`StepTimeoutError`, :class:`SlaveCrashError`:
+  the kinds of :class:`FmuError` that the run guards detect (a NaN or infinite
+  output, a step over its wall-time limit, a host process that died).
+
+Exit codes of the command line (:data:`EXIT_CODES`): 0 success, 1 a run that
+started and was stopped by a fault (its results are kept), 2 bad input or
+configuration (nothing ran), 130 interrupted; ``validate`` exits with the
+number of problems. Every message is catalogued in ``docs/errors.md``.
 """
 
 from __future__ import annotations
@@ -16,12 +24,36 @@ from collections.abc import Iterable
 from pathlib import Path
 
 __all__ = [
+    "EXIT_CODES",
+    "EXIT_FAULT",
+    "EXIT_INPUT",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
     "ConfigError",
     "FmuError",
     "MasterError",
+    "NonFiniteError",
+    "SlaveCrashError",
+    "StepTimeoutError",
     "SystemFileError",
     "ValidationError",
 ]
+
+#: Exit code of a command that succeeded.
+EXIT_OK = 0
+#: A run started and was stopped by a fault; results.csv and summary.json are written.
+EXIT_FAULT = 1
+#: Bad input or configuration: nothing was run.
+EXIT_INPUT = 2
+#: Interrupted by the user (Ctrl-C).
+EXIT_INTERRUPTED = 130
+#: Exit codes by name (see ``docs/errors.md``).
+EXIT_CODES: dict[str, int] = {
+    "ok": EXIT_OK,
+    "fault": EXIT_FAULT,
+    "input": EXIT_INPUT,
+    "interrupted": EXIT_INTERRUPTED,
+}
 
 
 def _one_line(text: str) -> str:
@@ -130,3 +162,102 @@ class ConfigError(MasterError, ValueError):
     problems : iterable of str, optional
         Individual problems, if several.
     """
+
+
+class NonFiniteError(FmuError):
+    """An FMU reported a NaN or infinite output value.
+
+    Parameters
+    ----------
+    component : str
+        Instance name.
+    variable : str
+        The (first) non-finite output.
+    time : float
+        Simulation time at which the value was read [s].
+    value : float
+        The value read (nan, inf or -inf).
+    log : str, optional
+        The FMU's recent log messages.
+    """
+
+    def __init__(
+        self, component: str, variable: str, time: float, value: float, log: str = ""
+    ) -> None:
+        self.component = component
+        self.variable = variable
+        self.time = float(time)
+        self.status = "non-finite output"
+        self.log = _one_line(log)
+        self.call = "fmi2GetReal"
+        self.value = float(value)
+        tail = f"; FMU log: {self.log}" if self.log else ""
+        MasterError.__init__(
+            self,
+            f"component {component!r} variable {variable!r} at t={self.time:.9g} s: "
+            f"non-finite output {self.value!r}{tail}",
+        )
+
+
+class StepTimeoutError(FmuError):
+    """A call of an isolated FMU took longer than its wall-time limit; its process was killed.
+
+    Parameters
+    ----------
+    component : str
+        Instance name.
+    time : float
+        Simulation time at the start of the call [s].
+    limit : float
+        The wall-time limit [s].
+    call : str
+        The FMI function, e.g. ``"fmi2DoStep"``.
+    log : str, optional
+        The FMU's recent log messages.
+    """
+
+    def __init__(self, component: str, time: float, limit: float, call: str, log: str = "") -> None:
+        self.component = component
+        self.time = float(time)
+        self.status = "timeout"
+        self.log = _one_line(log)
+        self.call = call
+        self.limit = float(limit)
+        tail = f"; FMU log: {self.log}" if self.log else ""
+        MasterError.__init__(
+            self,
+            f"component {component!r} at t={self.time:.9g} s: {call} took longer than "
+            f"{self.limit:g} s (wall time); its process was killed{tail}",
+        )
+
+
+class SlaveCrashError(FmuError):
+    """The process hosting an isolated FMU died during a call.
+
+    Parameters
+    ----------
+    component : str
+        Instance name.
+    time : float
+        Simulation time at the start of the call [s].
+    call : str
+        The FMI function that was running.
+    how : str
+        How the process ended, e.g. ``"killed by signal SIGSEGV"``.
+    log : str, optional
+        The FMU's recent log messages and the last line the process wrote.
+    """
+
+    def __init__(self, component: str, time: float, call: str, how: str, log: str = "") -> None:
+        self.component = component
+        self.time = float(time)
+        self.status = "crashed"
+        self.log = _one_line(log)
+        self.call = call
+        self.how = _one_line(how)
+        tail = f"; FMU log: {self.log}" if self.log else ""
+        MasterError.__init__(
+            self,
+            f"component {component!r} at t={self.time:.9g} s: the FMU's process crashed "
+            f"in {call} ({self.how}){tail}",
+        )

@@ -17,12 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .engine import Execution, RunResult
+from .engine import Execution, RunResult, Slave
 from .errors import ConfigError, MasterError
+from .guards import NONFINITE_ACTIONS, NonFiniteGuard
 from .observers import CsvObserver
 from .ssp import open_system
 from .summary import layout_from_parameters, read_results_csv, transport_summary
-from .system import SystemSpec
+from .system import Component, SystemSpec
 
 __all__ = [
     "DEFAULT_SCENARIO",
@@ -30,6 +31,7 @@ __all__ = [
     "RunOptions",
     "RunReport",
     "run_scenario",
+    "slave_factory",
     "validate_file",
 ]
 
@@ -66,6 +68,19 @@ class RunOptions:
         close, instead of running to the stop time.
     interval : float, optional
         Recording interval [s] of ``results.csv``; default every base tick.
+    on_nonfinite : {"stop", "continue"}
+        What to do when an FMU reports a NaN or infinite Real output: stop the
+        run (an error naming component, variable and time) or log it once per
+        variable and go on.
+    isolate : bool or tuple of str
+        Run FMUs out of process (:class:`~master.isolation.IsolatedSlave`):
+        True for all components, or the instance names to isolate. A crash
+        of an isolated FMU is reported instead of killing the master.
+    step_timeout : float, optional
+        Wall-time limit of one ``do_step`` [s]. Enforced by killing the FMU's
+        process, so it isolates every component not already isolated.
+    strict_order : bool
+        Gauss-Seidel: refuse an algebraic loop instead of cutting it.
     """
 
     out_dir: Path | None = None
@@ -78,16 +93,72 @@ class RunOptions:
     on_discard: str = "stop"
     settle_after_s: float | None = None
     interval: float | None = None
+    on_nonfinite: str = "stop"
+    isolate: bool | tuple[str, ...] = False
+    step_timeout: float | None = None
+    strict_order: bool = False
 
 
 @dataclass
 class RunReport:
-    """What a run produced: its folder, its summary and the engine's result."""
+    """What a run produced: its folder, its summary, the engine's result and the error."""
 
     out_dir: Path
     summary: dict[str, Any]
     result: RunResult | None = None
     files: list[Path] = field(default_factory=list)
+    error: MasterError | None = None
+
+
+def _check_options(opts: RunOptions) -> None:
+    if opts.on_discard not in ("stop", "continue"):
+        raise ConfigError(f"on_discard = {opts.on_discard!r}: must be 'stop' or 'continue'")
+    if opts.on_nonfinite not in NONFINITE_ACTIONS:
+        raise ConfigError(
+            f"on_nonfinite = {opts.on_nonfinite!r}: must be one of {', '.join(NONFINITE_ACTIONS)}"
+        )
+    t = opts.step_timeout
+    if t is not None and not (isinstance(t, int | float) and math.isfinite(t) and t > 0):
+        raise ConfigError(f"--step-timeout {t!r}: must be a finite number of seconds > 0")
+
+
+def _isolated(spec: SystemSpec, opts: RunOptions) -> set[str]:
+    """Names of the components to run out of process (ConfigError for unknown ones)."""
+    names = [c.name for c in spec.components]
+    if opts.isolate is True or opts.step_timeout is not None:
+        return set(names)
+    if not opts.isolate:
+        return set()
+    unknown = [n for n in opts.isolate if n not in names]
+    if unknown:
+        raise ConfigError(
+            f"--isolate {unknown[0]}: no component named {unknown[0]!r} "
+            f"(known: {', '.join(sorted(names))})"
+        )
+    return set(opts.isolate)
+
+
+def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
+    """The ``factory(component) -> Slave`` that :func:`run_scenario` uses.
+
+    Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (in process)
+    or an :class:`~master.isolation.IsolatedSlave` (``opts.isolate`` /
+    ``opts.step_timeout``), wrapped in a :class:`~master.guards.NonFiniteGuard`.
+    """
+    isolated = _isolated(spec, opts)
+
+    def make(c: Component) -> Slave:
+        if c.name in isolated:
+            from .isolation import IsolatedSlave
+
+            inner: Slave = IsolatedSlave(c.fmu, c.name, step_timeout=opts.step_timeout)
+        else:
+            from .engine.fmpy_slave import FmpySlave
+
+            inner = FmpySlave(c.fmu, c.name)
+        return NonFiniteGuard(inner, opts.on_nonfinite)
+
+    return make
 
 
 def _writable_dir(path: Path) -> Path:
@@ -182,20 +253,24 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     RunReport
         ``summary["ended"]`` is ``"completed"``, ``"planner_done"`` or ``"error"``.
 
+        Once the scenario has validated, ``summary.json`` is written however
+        the run ends; an error is in ``RunReport.error`` and in the summary
+        (``error``, ``error_kind``, ``failed_component``, ``failed_time_s``,
+        ``fmu_log``), and ``results.csv`` holds every row up to it.
+
     Raises
     ------
     MasterError
-        The scenario is invalid (nothing has run), or the output folder
-        cannot be written.
+        The scenario or an option is invalid (nothing has run), or the output
+        folder cannot be written.
     """
     opts = options or RunOptions()
     path = Path(path) if path is not None else DEFAULT_SCENARIO
     name = path.stem if path.suffix in (".ssp", ".ssd") else path.name
     if path.name == "SystemStructure.ssd":
         name = path.parent.name
+    _check_options(opts)
     out = _writable_dir(Path(opts.out_dir) if opts.out_dir else Path("results") / name)
-    if opts.on_discard not in ("stop", "continue"):
-        raise ConfigError(f"on_discard = {opts.on_discard!r}: must be 'stop' or 'continue'")
 
     peek = _peek_spec(path)
     if peek is not None and not opts.swaps:
@@ -212,40 +287,72 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     result: RunResult | None = None
     ended = "completed"
     planner_status = None
+    slaves: dict[str, Slave] = {}
     with loaded:
         spec = loaded.spec
+        factory = slave_factory(spec, opts)
+        for stale in ("results.csv", "summary.json"):  # never leave an older run's files
+            (out / stale).unlink(missing_ok=True)
         csv = CsvObserver(out / "results.csv", None, interval=opts.interval)
-        ex = Execution.from_spec(spec, observers=[csv], on_discard=opts.on_discard)
+
+        def make(c: Component) -> Slave:
+            slaves[c.name] = factory(c)
+            return slaves[c.name]
+
         progress = _Progress(spec.start_time, spec.stop_time, opts.progress)
         has_planner = any(c.name == "planner" for c in spec.components)
-        with ex:
-            try:
-                ex.initialize()
-                chunk = max(1, ex.ticks(0.05))
-                done_at = None
-                while ex.tick < ex.stop_tick:
-                    ex.step(min(chunk, ex.stop_tick - ex.tick))
-                    progress.update(ex.time)
-                    if has_planner and opts.settle_after_s is not None:
-                        status = int(ex.get("planner", "status"))
-                        if status != 0 and done_at is None:
-                            done_at = ex.time
-                        if done_at is not None and ex.time >= done_at + opts.settle_after_s:
-                            ended = "planner_done"
-                            break
-                if has_planner:
-                    planner_status = PLANNER_STATUS.get(int(ex.get("planner", "status")))
-            except MasterError as exc:
-                error = exc
-                ended = "error"
-            finally:
-                progress.close()
-            result = ex.result(results=csv.path)
+        try:
+            ex = Execution.from_spec(
+                spec,
+                observers=[csv],
+                slave_factory=make,
+                on_discard=opts.on_discard,
+                strict_order=opts.strict_order,
+            )
+        except MasterError as exc:
+            ex, error, ended = None, exc, "error"
+        if ex is not None:
+            with ex:
+                try:
+                    ex.initialize()
+                    chunk = max(1, round(0.05 / spec.base_step))  # progress every ~50 ms
+                    done_at = None
+                    while ex.tick < ex.stop_tick:
+                        ex.step(min(chunk, ex.stop_tick - ex.tick))
+                        progress.update(ex.time)
+                        if has_planner and opts.settle_after_s is not None:
+                            status = int(ex.get("planner", "status"))
+                            if status != 0 and done_at is None:
+                                done_at = ex.time
+                            if done_at is not None and ex.time >= done_at + opts.settle_after_s:
+                                ended = "planner_done"
+                                break
+                    if has_planner:
+                        planner_status = PLANNER_STATUS.get(int(ex.get("planner", "status")))
+                except MasterError as exc:
+                    error = exc
+                    ended = "error"
+                except KeyboardInterrupt:
+                    ended = "interrupted"
+                finally:
+                    progress.close()
+                result = ex.result(results=csv.path)
     wall = time.perf_counter() - wall0
 
     summary: dict[str, Any] = {"scenario": name, "source": str(path), "ended": ended}
     if error is not None:
         summary["error"] = str(error)
+        summary["error_kind"] = type(error).__name__
+        summary["failed_component"] = getattr(error, "component", None)
+        summary["failed_time_s"] = getattr(error, "time", None)
+        summary["fmu_log"] = getattr(error, "log", None) or None
+    nonfinite = {
+        n: {"reads": s.nonfinite_reads, "variables": s.nonfinite_variables}
+        for n, s in slaves.items()
+        if isinstance(s, NonFiniteGuard) and s.nonfinite_reads
+    }
+    if nonfinite:
+        summary["nonfinite_outputs"] = nonfinite
     summary["planner_status"] = planner_status
     try:
         cols = read_results_csv(out / "results.csv")
@@ -273,11 +380,13 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     )
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     files = [out / "results.csv", out / "summary.json"]
+    if ended == "interrupted":
+        raise KeyboardInterrupt
     if opts.plots and cols is not None and layout is not None and cols["time"].size > 1:
         from .plots import plot_run
 
         files += plot_run(cols, layout, out, title=name)
-    return RunReport(out_dir=out, summary=summary, result=result, files=files)
+    return RunReport(out_dir=out, summary=summary, result=result, files=files, error=error)
 
 
 def validate_file(path: Path) -> list[str]:
@@ -295,8 +404,14 @@ def validate_file(path: Path) -> list[str]:
         from fmpy.validation import validate_fmu
 
         if not zipfile.is_zipfile(path):
-            return [f"{path}: not an FMU (not a zip archive)"]
+            return [f"{path}: not an FMU (not a zip archive, or truncated)"]
         try:
+            from .ssp import _unsafe_entry
+
+            with zipfile.ZipFile(path) as zf:
+                unsafe = _unsafe_entry(zf)
+            if unsafe:
+                return [f"{path}: FMU {unsafe}"]
             return [f"{path}: {p.strip()}" for p in validate_fmu(str(path))]
         except Exception as exc:  # fmpy raises many kinds on a broken archive
             return [f"{path}: cannot be read: {' '.join(str(exc).split())}"]
@@ -304,6 +419,6 @@ def validate_file(path: Path) -> list[str]:
 
     try:
         with load_system(path) as loaded:
-            return list(loaded.problems) + loaded.validate()
+            return loaded.validate()
     except MasterError as exc:
         return exc.problems or [str(exc)]

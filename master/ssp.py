@@ -55,6 +55,8 @@ __all__ = [
     "load_system",
     "open_system",
     "parse_swaps",
+    "safe_extract",
+    "schema_problems",
     "step_factors",
     "timing_problems",
     "validate_system",
@@ -111,6 +113,61 @@ def _child(el: Any, name: str) -> Any | None:
 
 # --------------------------------------------------------------------------- XML + zip safety
 
+#: Folder of the SSP 1.0 XML schemas (BSD-2, Modelica Association; see its LICENSE.txt).
+SCHEMA_DIR = Path(__file__).resolve().parent / "schemas" / "ssp1"
+#: Largest number of schema errors reported per file (the rest are counted).
+MAX_SCHEMA_ERRORS = 5
+_SCHEMAS: dict[str, Any] = {}
+_SCHEMA_FILES = {
+    NS_SSD: "SystemStructureDescription.xsd",
+    NS_SSV: "SystemStructureParameterValues.xsd",
+}
+
+
+def _schema(ns: str) -> Any | None:
+    """The compiled SSP 1.0 schema of namespace ``ns`` (None if we have none)."""
+    if ns not in _SCHEMA_FILES:
+        return None
+    if ns not in _SCHEMAS:
+        parser = etree.XMLParser(resolve_entities=False, no_network=True)
+        doc = etree.parse(str(SCHEMA_DIR / _SCHEMA_FILES[ns]), parser)
+        _SCHEMAS[ns] = etree.XMLSchema(doc)
+    return _SCHEMAS[ns]
+
+
+def schema_problems(root: Any, label: str) -> list[str]:
+    """Violations of the SSP 1.0 XML schema by the document of ``root``, one line each.
+
+    Only documents whose root is in the SSD or SSV namespace are checked (a
+    file read without namespace declarations has nothing to check against).
+
+    Parameters
+    ----------
+    root : lxml element
+        Root of the parsed document.
+    label : str
+        File name used in the messages.
+
+    Returns
+    -------
+    list of str
+        ``"<label>:<line>: SSP 1.0 schema: <message>"``; at most
+        :data:`MAX_SCHEMA_ERRORS`, then one line counting the rest.
+    """
+    tag = root.tag if isinstance(root.tag, str) else ""
+    ns = tag[1:].split("}", 1)[0] if tag.startswith("{") else ""
+    schema = _schema(ns)
+    if schema is None or schema.validate(root.getroottree()):
+        return []
+    errors = list(schema.error_log)
+    out = [
+        f"{label}:{e.line}: SSP 1.0 schema: {' '.join(e.message.split())}"
+        for e in errors[:MAX_SCHEMA_ERRORS]
+    ]
+    if len(errors) > MAX_SCHEMA_ERRORS:
+        out.append(f"{label}: SSP 1.0 schema: {len(errors) - MAX_SCHEMA_ERRORS} more error(s)")
+    return out
+
 
 def _parse_xml(path: Path) -> Any:
     """Parse an XML file safely (no entities, no network); SystemFileError if unreadable."""
@@ -135,11 +192,56 @@ def _parse_xml(path: Path) -> Any:
             root = etree.fromstring(data, lenient)
         except (etree.XMLSyntaxError, ValueError) as exc2:
             raise SystemFileError(path, f"not well-formed XML: {exc2}") from None
+        # recover=True would also repair real syntax errors: only the prefixes are forgiven
+        other = [
+            e
+            for e in lenient.error_log
+            if e.level >= etree.ErrorLevels.ERROR
+            and e.type != etree.ErrorTypes.NS_ERR_UNDEFINED_NAMESPACE
+        ]
+        if other:
+            e = other[0]
+            raise SystemFileError(
+                path, f"not well-formed XML: {e.message} (line {e.line})"
+            ) from None
     except ValueError as exc:  # e.g. an encoding declaration lxml refuses
         raise SystemFileError(path, f"not well-formed XML: {exc}") from None
     if root is None:
         raise SystemFileError(path, "not well-formed XML")
     return root
+
+
+def _unsafe_entry(zf: zipfile.ZipFile) -> str | None:
+    """Why the first unsafe entry of ``zf`` is unsafe (None if all are safe)."""
+    for info in zf.infolist():
+        name = info.filename
+        parts = PurePosixPath(name.replace("\\", "/")).parts
+        if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in parts:
+            return f"entry {name!r} escapes the extraction folder"
+        if stat.S_ISLNK(info.external_attr >> 16):
+            return f"entry {name!r} is a symbolic link"
+    return None
+
+
+def safe_extract(archive: str | os.PathLike[str], dest: str | os.PathLike[str]) -> Path:
+    """Extract a zip archive (an ``.ssp`` or an ``.fmu``) into ``dest``, refusing unsafe entries.
+
+    Refused: absolute paths, drive letters, ``..`` components, symbolic links,
+    more than :data:`MAX_ARCHIVE_BYTES` uncompressed; also a file that is not
+    a zip archive or is truncated.
+
+    Returns
+    -------
+    Path
+        ``dest``.
+
+    Raises
+    ------
+    SystemFileError
+        Naming the archive and the offending entry.
+    """
+    _safe_extract(Path(archive), Path(dest))
+    return Path(dest)
 
 
 def _safe_extract(archive: Path, dest: Path, max_bytes: int = MAX_ARCHIVE_BYTES) -> None:
@@ -206,12 +308,16 @@ class LoadedSystem:
         ``{(component, variable): unit}`` for SSV values that declared a unit.
     directory : Path
         Folder of the SSD (inside the temporary folder for archives).
+    schema_problems : list of str
+        Violations of the SSP 1.0 XML schema by the SSD and its ``.ssv``
+        files (:func:`schema_problems`); part of :meth:`validate`.
     """
 
     spec: SystemSpec
     problems: list[str] = field(default_factory=list)
     parameter_units: dict[tuple[str, str], str] = field(default_factory=dict)
     directory: Path | None = None
+    schema_problems: list[str] = field(default_factory=list)
     _tmp: tempfile.TemporaryDirectory[str] | None = field(default=None, repr=False)
 
     def close(self) -> None:
@@ -232,9 +338,13 @@ class LoadedSystem:
         self.close()
 
     def validate(self, spec: SystemSpec | None = None) -> list[str]:
-        """Return parse problems plus :func:`validate_system` problems of ``spec``."""
+        """Return schema and parse problems plus :func:`validate_system` problems of ``spec``."""
         spec = self.spec if spec is None else spec
-        return [*self.problems, *validate_system(spec, parameter_units=self.parameter_units)]
+        return [
+            *self.schema_problems,
+            *self.problems,
+            *validate_system(spec, parameter_units=self.parameter_units),
+        ]
 
     def check(self, spec: SystemSpec | None = None) -> SystemSpec:
         """Return ``spec`` (default: :attr:`spec`) or raise ValidationError with all problems."""
@@ -294,6 +404,7 @@ def load_system(path: str | os.PathLike[str]) -> LoadedSystem:
     return LoadedSystem(
         spec=spec,
         problems=reader.problems,
+        schema_problems=reader.schema,
         parameter_units=reader.units,
         directory=ssd.parent.resolve(),
         _tmp=tmp,
@@ -358,6 +469,7 @@ class _SsdReader:
         # Name files as the user knows them: "x.ssp!SystemStructure.ssd".
         self.label = f"{archive}!{SSD_NAME}" if archive is not None else str(ssd)
         self.problems: list[str] = []
+        self.schema: list[str] = []
         self.units: dict[tuple[str, str], str] = {}
 
     def bad(self, msg: str, where: str | None = None) -> None:
@@ -383,6 +495,7 @@ class _SsdReader:
         root = _parse_xml(self.ssd)
         if _local(root) != "SystemStructureDescription":
             raise SystemFileError(self.label, f"root element is <{_local(root)}>, not an SSD")
+        self.schema.extend(schema_problems(root, self.label))
         version = root.get("version")
         if version is not None and version != "1.0":
             self.bad(f"SSP version {version!r} is not 1.0")
@@ -651,6 +764,7 @@ class _SsdReader:
                 except SystemFileError as exc:
                     self.problems.append(f"{file_label}: {where}: {exc.reason}")
                     continue
+                self.schema.extend(schema_problems(pset, file_label))
             elif values is not None:
                 pset = _child(values, "ParameterSet")
                 file_label = self.label
@@ -901,7 +1015,7 @@ def _read_md(fmu: Path, name: str, cache: dict[Path, _Md | str]) -> _Md | str:
     elif not fmu.is_file():
         res = f"{fmu}: component {name!r}: FMU is not a file"
     elif not zipfile.is_zipfile(fmu):
-        res = f"{fmu}: component {name!r}: FMU is not a zip archive"
+        res = f"{fmu}: component {name!r}: FMU is not a zip archive (or it is truncated)"
     else:
         res = _read_md_zip(fmu, name)
     cache[fmu] = res
@@ -914,6 +1028,9 @@ def _read_md_zip(fmu: Path, name: str) -> _Md | str:
     where = f"{fmu}: component {name!r}"
     try:
         with zipfile.ZipFile(fmu) as zf:
+            unsafe = _unsafe_entry(zf)
+            if unsafe:
+                return f"{where}: FMU {unsafe}"
             if "modelDescription.xml" not in zf.namelist():
                 return f"{where}: FMU has no modelDescription.xml"
             zf.getinfo("modelDescription.xml")
@@ -946,7 +1063,34 @@ def _unit(v: Any) -> str | None:
     return u or None
 
 
+def _bound(v: Any, attr: str) -> float | None:
+    """The variable's ``min`` / ``max`` (or its declared type's) as a float, if declared."""
+    raw = getattr(v, attr, None)
+    if raw is None and getattr(v, "declaredType", None) is not None:
+        raw = getattr(v.declaredType, attr, None)
+    try:
+        return None if raw is None else float(raw)
+    except (TypeError, ValueError):
+        return None
+
+
+def _range_problem(v: Any, value: float) -> str | None:
+    lo, hi = _bound(v, "min"), _bound(v, "max")
+    if lo is not None and value < lo:
+        return f"value {value!r} is below the variable's min {lo!r}"
+    if hi is not None and value > hi:
+        return f"value {value!r} is above the variable's max {hi!r}"
+    return None
+
+
 def _value_problem(v: Any, value: ParameterValue, md: _Md) -> str | None:
+    bad = _type_problem(v, value, md)
+    if bad is None and v.type in ("Real", "Integer"):
+        bad = _range_problem(v, float(value))
+    return bad
+
+
+def _type_problem(v: Any, value: ParameterValue, md: _Md) -> str | None:
     t = v.type
     if t == "Real":
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -1207,8 +1351,17 @@ def apply_overrides(
     new = replace(spec, **changes)
     timing = timing_problems(new)
     if timing and changes.keys() & {"stop_time", "base_step", "algorithm"}:
+        given = ", ".join(
+            f"{opt} {changes[key]!r}" if key != "algorithm" else f"{opt} {changes[key]}"
+            for key, opt in (
+                ("stop_time", "--stop-time"),
+                ("base_step", "--step"),
+                ("algorithm", "--algorithm"),
+            )
+            if key in changes
+        )
         raise ConfigError(
-            f"after overrides: {timing[0]}"
+            f"after {given}: {timing[0]}"
             + (f" (+{len(timing) - 1} more)" if len(timing) > 1 else ""),
             timing,
         )

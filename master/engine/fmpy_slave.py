@@ -40,6 +40,7 @@ import ctypes
 import itertools
 import logging
 import shutil
+import tempfile
 import weakref
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -47,8 +48,8 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import calloc as ctypes_calloc
-from fmpy import extract, read_model_description
 from fmpy import free as ctypes_free
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -65,6 +66,7 @@ from fmpy.fmi2 import (
 )
 
 from master.errors import ConfigError, FmuError
+from master.ssp import safe_extract
 
 from .slave import BUFFER_DTYPES, STATUS_NAMES, Slave, Variable
 
@@ -196,7 +198,9 @@ class FmpySlave(Slave):
                 self._feedthrough[unknown.variable.name] = (
                     None if deps is None else any(d.causality == "input" for d in deps)
                 )
-            self._unzipdir = str(extract(str(self.fmu_path)))
+            # extracted by us, not fmpy.extract: entries escaping the folder are refused
+            self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu-")
+            safe_extract(self.fmu_path, self._unzipdir)
             self._fmu = FMU2Slave(
                 guid=md.guid,
                 unzipDirectory=self._unzipdir,
