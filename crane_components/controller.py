@@ -19,15 +19,24 @@ propagated exactly (zero-order hold) from tick to tick. ``F_d`` comes from
 position servo with velocity feed-forward on its own trapezoidal reference.
 The equations, the numbers and the choices the paper leaves open are in
 ``docs/model/controller.md``.
+
+Beyond the paper (selectable, the paper's behaviour is the default): the notch
+may be replaced by a robust input shaper (ZV, ZVD, EI; :mod:`.shapers`) and
+the notch or shaper, the LQR gains and the reference model may be scheduled on
+the measured rope length ``L`` (``ControllerConfig.shaper``, ``schedule_L``,
+``design_L``; the LQR gains then come from a table of ``control.lqr``
+solutions interpolated in ``log L``, :class:`GainSchedule`).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.interpolate
 import scipy.linalg
 import scipy.signal
 
@@ -35,13 +44,16 @@ from ._checks import finite, finite_input, nonnegative, positive
 from .errors import InputError, ParameterError
 from .model import axis_state_space
 from .params import DEFAULT_PARAMETERS, CraneParameters
+from .shapers import Impulses, PositionShaper, ScheduledNotch, shaper_impulses
 
 __all__ = [
     "CASE1",
     "CASE2",
     "MODES",
+    "SHAPERS",
     "AntiSwayController",
     "ControllerConfig",
+    "GainSchedule",
     "LqrWeights",
     "NotchFilter",
     "TrapezoidalReference",
@@ -51,6 +63,10 @@ __all__ = [
 
 MODES = ("feedforward", "2dof")
 """Controller modes compared in paper §5: notch feed-forward only, or notch + LQR."""
+
+SHAPERS = ("notch", "none", "zv", "zvd", "ei")
+"""Feed-forward filters: the paper's notch, none, or a ZV, ZVD or EI input shaper
+(index = the FMU's ``shaper`` parameter)."""
 
 _STABILITY_MARGIN = 1e-6  # [1/s] closed-loop eigenvalues must satisfy Re(lambda) < -margin
 
@@ -160,6 +176,84 @@ def lqr_gains(
             "(Q[0] > 0 and the swing weighted)",
         )
     return F
+
+
+class _CubicTable:
+    """Cubic spline (not-a-knot) of several quantities in ``log L``, evaluated in plain floats."""
+
+    def __init__(self, L: np.ndarray, values: np.ndarray) -> None:
+        x = np.log(np.asarray(L, dtype=float))
+        cs = scipy.interpolate.CubicSpline(x, np.asarray(values, dtype=float), axis=0)
+        self.x = [float(v) for v in x]
+        self.lo, self.hi = float(L[0]), float(L[-1])
+        # per interval j, per quantity: the cubic in (log L - x_j), highest power first
+        c = cs.c
+        self.c = [
+            [tuple(float(c[p, j, q]) for p in range(4)) for q in range(c.shape[2])]
+            for j in range(len(x) - 1)
+        ]
+
+    def __call__(self, L: float) -> list[float]:
+        x = math.log(min(max(L, self.lo), self.hi))
+        j = min(max(bisect.bisect_right(self.x, x) - 1, 0), len(self.c) - 1)
+        d = x - self.x[j]
+        return [((a * d + b) * d + e) * d + f for a, b, e, f in self.c[j]]
+
+
+class GainSchedule:
+    """LQR gains of one axis scheduled on the rope length: a table of ``control.lqr``.
+
+    At construction :func:`lqr_gains` is solved on ``n`` rope lengths spaced
+    geometrically over ``[L_min, L_max]``; :meth:`__call__` interpolates the four
+    gains with a not-a-knot cubic spline in ``log L`` (lengths outside the range
+    are clamped to it). With the default 16 points over 0.1-0.975 m the
+    interpolated gains agree with ``control.lqr`` at intermediate lengths to a
+    relative 2e-5 of each gain's largest value (tested; linear interpolation
+    would give 4e-3).
+
+    Parameters
+    ----------
+    params : CraneParameters
+        The crane's parameters (the design model at each L).
+    axis : {"x", "y"}
+        The axis.
+    weights : LqrWeights
+        LQR weights.
+    L_min, L_max : float
+        Range of the table [m], ``0 < L_min < L_max``.
+    n : int, optional
+        Number of table points, >= 4 (default 16).
+
+    Attributes
+    ----------
+    L : ndarray, shape (n,)
+        The table's rope lengths [m].
+    F : ndarray, shape (n, 4)
+        The gains there (V/m, V·s/m, V/rad, V·s/rad).
+    """
+
+    def __init__(
+        self,
+        params: CraneParameters,
+        axis: str,
+        weights: LqrWeights,
+        L_min: float,
+        L_max: float,
+        n: int = 16,
+    ) -> None:
+        L_min = positive("L_min", L_min)
+        L_max = positive("L_max", L_max)
+        if L_max <= L_min:
+            raise ParameterError("L_max", L_max, f"must be > L_min = {L_min}")
+        if int(n) != n or n < 4:
+            raise ParameterError("n", n, "must be an integer >= 4")
+        self.L = np.geomspace(L_min, L_max, int(n))
+        self.F = np.array([lqr_gains(params, axis, weights.Q, weights.R, float(L)) for L in self.L])
+        self._table = _CubicTable(self.L, self.F)
+
+    def __call__(self, L: float) -> np.ndarray:
+        """Interpolated gains at rope length ``L`` [m] (clamped to the table's range)."""
+        return np.array(self._table(float(L)))
 
 
 # ------------------------------------------------------------------ notch filter
@@ -473,6 +567,29 @@ class ControllerConfig:
         False (paper): feed back ``theta`` and ``omega`` themselves. True: feed
         back their deviation from the swing the reference model predicts
         (a model-following 2-DOF whose feedback is zero on a perfect model).
+    shaper : {"notch", "none", "zv", "zvd", "ei"}
+        Feed-forward filter of the speed reference (default ``"notch"``, the
+        paper's eq. (11); ``"notch"`` with ``notch=False`` is ``"none"``). ZV,
+        ZVD and EI are input shapers (:mod:`crane_components.shapers`) applied
+        to the trapezoidal position with fractional delays.
+    schedule_L : bool
+        False (paper): notch/shaper, LQR gains and reference model designed once
+        for ``design_L``. True: all three follow the measured rope length
+        ``meas.L`` (times ``L_scale``) at every tick.
+    design_L : float or None
+        Rope length of the fixed design [m]; None: ``params.L0`` (the paper).
+        ``notch_L``, when given, still overrides it for the notch alone.
+    ei_vtol : float
+        Tolerable residual vibration of the EI shaper, a fraction in (0, 1)
+        (default 0.05 = 5 %).
+    L_scale : float
+        Factor on the measured rope length used for scheduling (default 1; e.g.
+        0.8 or 1.2 to study a mis-estimated rope length).
+    schedule_range : tuple of 2 float or None
+        Rope lengths covered by the schedule [m] (estimates outside are clamped);
+        None: ``(params.L_min, 1.5 params.L0)``.
+    schedule_points : int
+        Number of ``control.lqr`` solutions in the gain table (default 16).
     """
 
     mode: str = "2dof"
@@ -490,6 +607,13 @@ class ControllerConfig:
     notch_damping: float = 0.5
     z_gain: float | None = None
     swing_reference: bool = False
+    shaper: str = "notch"
+    schedule_L: bool = False
+    design_L: float | None = None
+    ei_vtol: float = 0.05
+    L_scale: float = 1.0
+    schedule_range: tuple[float, float] | None = None
+    schedule_points: int = 16
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -508,10 +632,46 @@ class ControllerConfig:
                 raise ParameterError("notch_zeta", z, "must be < 1")
         if self.z_gain is not None:
             positive("z_gain", self.z_gain)
+        if self.shaper not in SHAPERS:
+            raise ParameterError("shaper", self.shaper, f"must be one of {SHAPERS}")
+        if self.design_L is not None:
+            positive("design_L", self.design_L)
+        if not 0.0 < positive("ei_vtol", self.ei_vtol) < 1.0:
+            raise ParameterError("ei_vtol", self.ei_vtol, "must be < 1")
+        positive("L_scale", self.L_scale)
+        if self.schedule_range is not None:
+            try:
+                lo, hi = (float(v) for v in self.schedule_range)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(
+                    "schedule_range", self.schedule_range, "must be (L_min, L_max) [m]"
+                ) from exc
+            if not (positive("schedule_range", lo) < positive("schedule_range", hi)):
+                raise ParameterError("schedule_range", self.schedule_range, "needs L_min < L_max")
+        if int(self.schedule_points) != self.schedule_points or self.schedule_points < 4:
+            raise ParameterError("schedule_points", self.schedule_points, "must be an integer >= 4")
+
+
+def _zoh_swing_rows(params: CraneParameters, axis: str, L: float, h: float) -> np.ndarray:
+    """Exact ZOH of eq. (12) at rope length L: ``(Ad, Bd)`` as a flat 20-vector."""
+    A, B = axis_state_space(params, axis, L)
+    M = np.zeros((5, 5))
+    M[:4, :4] = A * h
+    M[:4, 4:] = B * h
+    E = scipy.linalg.expm(M)
+    return np.concatenate([E[:4, :4].ravel(), E[:4, 4]])
+
+
+def _sampled_loop_check(Ad: np.ndarray, Bd: np.ndarray, F: np.ndarray, axis: str, h: float) -> None:
+    rho = np.max(np.abs(np.linalg.eigvals(Ad - np.outer(Bd, F))))
+    if rho >= 1.0:
+        raise ParameterError(
+            "h", h, f"sampled LQR loop of axis {axis!r} is unstable (|z| = {rho:.4g})"
+        )
 
 
 class _Axis:
-    """One horizontal axis: trapezoid -> notch -> (LQR) and its reference model."""
+    """One horizontal axis: trapezoid -> notch or shaper -> (LQR) and its reference model."""
 
     def __init__(
         self,
@@ -522,53 +682,97 @@ class _Axis:
     ) -> None:
         K, _T, D = params.axis(axis)
         self.K = K
+        self.h = h
+        self.D_m = D / params.m
+        self.g = params.g
         v_max = getattr(config, f"v_max_{axis}")
         a_max = getattr(config, f"a_max_{axis}")
         self.traj = TrapezoidalReference(v_max, a_max, h)
-        L_notch = params.L0 if config.notch_L is None else config.notch_L
+        L_design = params.L0 if config.design_L is None else float(config.design_L)
+        L_notch = L_design if config.notch_L is None else config.notch_L
         omega_n = math.sqrt(params.g / L_notch)
         if config.notch_zeta is None:
             zeta = D / (2.0 * params.m * L_notch * L_notch * omega_n)
         else:
             zeta = config.notch_zeta
         self.omega_n = omega_n
+        self.notch_zeta = config.notch_zeta
         self.notch = NotchFilter(omega_n, zeta, h, config.notch_damping)
-        self.use_notch = bool(config.notch)
+        kind = config.shaper
+        if kind == "notch" and not config.notch:
+            kind = "none"
+        self.kind = kind
+        self.use_notch = kind == "notch"
+        self.scheduled = bool(config.schedule_L)
         self.feedback = config.mode == "2dof"
         self.swing_reference = bool(config.swing_reference)
+        self.vtol = float(config.ei_vtol)
         w = config.weights
-        self.F = lqr_gains(params, axis, w.Q, w.R)
+        design = None if config.design_L is None else L_design
+        self.F = lqr_gains(params, axis, w.Q, w.R, design)
         self.f1, self.f2, self.f3, self.f4 = (float(v) for v in self.F)
-        A, B = axis_state_space(params, axis)
-        M = np.zeros((5, 5))
-        M[:4, :4] = A * h
-        M[:4, 4:] = B * h
-        E = scipy.linalg.expm(M)
-        self.Ad, self.Bd = E[:4, :4], E[:4, 4]
+        z = _zoh_swing_rows(params, axis, L_design, h)
+        self.Ad, self.Bd = z[:16].reshape(4, 4), z[16:]
         if self.feedback:
-            rho = np.max(np.abs(np.linalg.eigvals(self.Ad - np.outer(self.Bd, self.F))))
-            if rho >= 1.0:
-                raise ParameterError(
-                    "h", h, f"sampled LQR loop of axis {axis!r} is unstable (|z| = {rho:.4g})"
-                )
+            _sampled_loop_check(self.Ad, self.Bd, self.F, axis, h)
         Ad, Bd = self.Ad, self.Bd
         # Exact ZOH reference model; p does not feed anything.
         self.a01, self.b0 = float(Ad[0, 1]), float(Bd[0])
         self.a11, self.b1 = float(Ad[1, 1]), float(Bd[1])
         self.a21, self.a22, self.a23, self.b2 = (float(v) for v in (*Ad[2, 1:], Bd[2]))
         self.a31, self.a32, self.a33, self.b3 = (float(v) for v in (*Ad[3, 1:], Bd[3]))
+        # -- beyond the paper: scheduling on L and input shapers
+        self.schedule: GainSchedule | None = None
+        self._model_table: _CubicTable | None = None
+        self.snotch: ScheduledNotch | None = None
+        self.shaper: PositionShaper | None = None
+        if self.scheduled:
+            lo, hi = config.schedule_range or (params.L_min, 1.5 * params.L0)
+            self.L_lo, self.L_hi = float(lo), float(hi)
+            n = int(config.schedule_points)
+            if self.feedback:
+                self.schedule = GainSchedule(params, axis, w, lo, hi, n)
+            grid = np.geomspace(lo, hi, n)
+            rows = np.array([_zoh_swing_rows(params, axis, float(L), h) for L in grid])
+            if self.schedule is not None:
+                for r, F in zip(rows, self.schedule.F, strict=True):
+                    _sampled_loop_check(r[:16].reshape(4, 4), r[16:], F, axis, h)
+            # the L-dependent coefficients of the reference model (swing rows)
+            self._model_table = _CubicTable(grid, rows[:, [9, 10, 11, 18, 13, 14, 15, 19]])
+            if kind == "notch":
+                self.snotch = ScheduledNotch(h, config.notch_damping)
+        if kind in ("zv", "zvd", "ei"):
+            L_long = self.L_hi if self.scheduled else L_design
+            longest = self._impulses(L_long).duration
+            self.shaper = PositionShaper(self._impulses(L_design), h, 1.0001 * longest)
         self.reset(0.0)
+
+    def _impulses(self, L: float) -> Impulses:
+        w = math.sqrt(self.g / L)
+        return shaper_impulses(self.kind, w, self.D_m / (2.0 * L * L * w), self.vtol)
 
     def reset(self, p: float) -> None:
         self.traj.reset(p)
         self.notch.reset(0.0)
+        if self.snotch is not None:
+            self.snotch.reset(p)
+            self.ps = p
+        if self.shaper is not None:
+            self.shaper.reset(p)
         self.pr, self.vr, self.thr, self.omr = p, 0.0, 0.0, 0.0
+        self._L_last = math.nan
 
     def step(self, target: float, p: float, v: float, th: float, om: float, umax: float) -> float:
+        """One tick of the paper's fixed design (or a fixed shaper)."""
         traj = self.traj
         if target != traj._target:
             traj.set_target(target)
-        u_ref = traj.step() / self.K
+        if self.shaper is None:
+            u_ref = traj.step() / self.K
+        else:
+            traj.step()
+            ps_old = self.shaper.output
+            u_ref = (self.shaper.step(traj._pos) - ps_old) / (self.h * self.K)
         u_ff = self.notch.step(u_ref) if self.use_notch else u_ref
         pr, vr, thr, omr = self.pr, self.vr, self.thr, self.omr
         if self.feedback:
@@ -589,7 +793,61 @@ class _Axis:
         self.omr = self.a31 * vr + self.a32 * thr + self.a33 * omr + self.b3 * u_ff
         return u
 
+    def step_scheduled(
+        self, target: float, p: float, v: float, th: float, om: float, umax: float, L: float
+    ) -> float:
+        """One tick with notch/shaper, gains and reference model at rope length ``L``."""
+        traj = self.traj
+        if target != traj._target:
+            traj.set_target(target)
+        if L != self._L_last:  # new coefficients only when the rope length changed
+            self._L_last = L
+            w = self._w = math.sqrt(self.g / L)
+            self._zeta = self.D_m / (2.0 * L * L * w)
+            if self.shaper is not None:
+                self.shaper.set_impulses(shaper_impulses(self.kind, w, self._zeta, self.vtol))
+            if self.schedule is not None:
+                self._gains = self.schedule._table(L)
+            self._model = self._model_table(L)  # type: ignore[misc]
+        if self.shaper is not None:
+            traj.step()
+            sh = self.shaper
+            ps_old = sh.output
+            u_ff = (sh.step(traj._pos) - ps_old) / (self.h * self.K)
+        elif self.snotch is not None:  # on the position: see ScheduledNotch
+            traj.step()
+            zeta = self._zeta if self.notch_zeta is None else self.notch_zeta
+            ps = self.snotch.step(traj._pos, self._w, zeta)
+            u_ff = (ps - self.ps) / (self.h * self.K)
+            self.ps = ps
+        else:
+            u_ff = traj.step() / self.K
+        pr, vr, thr, omr = self.pr, self.vr, self.thr, self.omr
+        if self.schedule is not None:
+            if self.swing_reference:
+                th -= thr
+                om -= omr
+            f1, f2, f3, f4 = self._gains
+            u = u_ff - (f1 * (p - pr) + f2 * (v - vr) + f3 * th + f4 * om)
+        else:
+            u = u_ff
+        if u > umax:
+            u = umax
+        elif u < -umax:
+            u = -umax
+        a21, a22, a23, b2, a31, a32, a33, b3 = self._model
+        self.pr = pr + self.a01 * vr + self.b0 * u_ff
+        self.vr = self.a11 * vr + self.b1 * u_ff
+        self.thr = a21 * vr + a22 * thr + a23 * omr + b2 * u_ff
+        self.omr = a31 * vr + a32 * thr + a33 * omr + b3 * u_ff
+        return u
+
     def get_state(self) -> list[float]:
+        extra: list[float] = []
+        if self.snotch is not None:
+            extra = [*self.snotch.get_state(), self.ps]
+        elif self.shaper is not None:
+            extra = self.shaper.get_state()
         return [
             *self.traj.get_state(),
             *self.notch.get_state(),
@@ -597,17 +855,31 @@ class _Axis:
             self.vr,
             self.thr,
             self.omr,
+            *extra,
         ]
 
+    @property
+    def state_size(self) -> int:
+        if self.snotch is not None:
+            return _AXIS_STATE + 4
+        if self.shaper is not None:
+            return _AXIS_STATE + self.shaper.history_length + 1
+        return _AXIS_STATE
+
     def set_state(self, s: list[float]) -> None:
+        self._L_last = math.nan
         self.traj.set_state(s[0:4])
         self.notch.set_state(s[4:6])
         self.pr, self.vr, self.thr, self.omr = s[6:10]
+        if self.snotch is not None:
+            self.snotch.set_state(s[10:13])
+            self.ps = s[13]
+        elif self.shaper is not None:
+            self.shaper.set_state(s[10:])
 
 
 _MEAS = ("x_t", "y_t", "vx_t", "vy_t", "alpha", "beta", "dalpha", "dbeta", "z_load")
 _AXIS_STATE = 10
-_STATE_SIZE = 2 + 2 * _AXIS_STATE + 4
 
 
 class AntiSwayController:
@@ -626,17 +898,23 @@ class AntiSwayController:
     Attributes
     ----------
     F_x, F_y : ndarray, shape (4,)
-        LQR gains of X and Y (from ``control.lqr`` at construction).
+        LQR gains of X and Y (from ``control.lqr`` at construction), at the
+        design rope length (``config.design_L``, default ``params.L0``).
     omega_n : float
-        Notch frequency [rad/s].
+        Notch frequency of the fixed design [rad/s].
     z_gain : float
         Hoist position gain [V/m].
+    L_schedule : float
+        With ``config.schedule_L``: the rope length used at the last tick [m]
+        (``L_scale`` times the measured one, clamped to the schedule's range).
 
     Notes
     -----
     The reference starts, at the first :meth:`step` after construction or
     :meth:`reset`, at rest at the measured trolley position ``(x_t, y_t)`` and
-    load height ``z_load``. ``u_z > 0`` is assumed to raise the load.
+    load height ``z_load``. ``u_z > 0`` is assumed to raise the load. With
+    ``config.schedule_L`` the measurement must also have the rope length ``L``
+    [m].
     """
 
     def __init__(
@@ -659,6 +937,12 @@ class AntiSwayController:
         self._z = TrapezoidalReference(config.v_max_z, config.a_max_z, self.h)
         self.F_x = self._x.F.copy()
         self.F_y = self._y.F.copy()
+        self._scheduled = bool(config.schedule_L)
+        if self._scheduled:
+            self._L_lo, self._L_hi = self._x.L_lo, self._x.L_hi
+        self._L_scale = float(config.L_scale)
+        self.L_schedule = params.L0 if config.design_L is None else float(config.design_L)
+        self._state_size = 2 + self._x.state_size + self._y.state_size + 4
         self.omega_n = self._x.omega_n
         self.z_gain = (
             1.0 / (4.0 * params.K_z * params.T_z) if config.z_gain is None else config.z_gain
@@ -731,8 +1015,19 @@ class AntiSwayController:
         if not self._initialised:
             self._initialise(x, y, z)
         umax = self._umax
-        u_x = self._x.step(tx, x, vx, al, dal, umax)
-        u_y = self._y.step(ty, y, vy, be, dbe, umax)
+        if self._scheduled:
+            try:
+                L = float(meas.L)  # type: ignore[attr-defined]
+            except (AttributeError, TypeError, ValueError) as exc:
+                raise InputError("meas", meas, "needs a numeric rope length L [m]") from exc
+            L = finite_input("L", L) * self._L_scale
+            L = self._L_lo if L < self._L_lo else (self._L_hi if L > self._L_hi else L)
+            self.L_schedule = L
+            u_x = self._x.step_scheduled(tx, x, vx, al, dal, umax, L)
+            u_y = self._y.step_scheduled(ty, y, vy, be, dbe, umax, L)
+        else:
+            u_x = self._x.step(tx, x, vx, al, dal, umax)
+            u_y = self._y.step(ty, y, vy, be, dbe, umax)
         zt = self._z
         if tz != zt._target:
             zt.set_target(tz)
@@ -776,6 +1071,22 @@ class AntiSwayController:
         """True once all three trapezoidal references rest at their targets."""
         return self._x.traj.done and self._y.traj.done and self._z.done
 
+    def gains(self, L: float) -> tuple[np.ndarray, np.ndarray]:
+        """LQR gains ``(F_x, F_y)`` the controller uses at rope length ``L`` [m].
+
+        Scheduled: the interpolated table (``L`` clamped to its range); else the
+        fixed gains. Shapes (4,), units V/m, V·s/m, V/rad, V·s/rad.
+        """
+        sx, sy = self._x.schedule, self._y.schedule
+        if sx is None or sy is None:
+            return self.F_x.copy(), self.F_y.copy()
+        return sx(L), sy(L)
+
+    @property
+    def impulses(self) -> tuple[object, object]:
+        """Current impulse sequences ``(x, y)`` of the input shapers (None without)."""
+        return tuple(None if a.shaper is None else a.shaper.impulses for a in (self._x, self._y))
+
     def get_state(self) -> np.ndarray:
         """Return a copy of the whole internal state as a flat float array."""
         return np.array(
@@ -792,14 +1103,16 @@ class AntiSwayController:
     def set_state(self, state: np.ndarray) -> None:
         """Restore a state returned by :meth:`get_state` (same configuration)."""
         s = np.asarray(state, dtype=float).ravel()
-        if s.shape != (_STATE_SIZE,) or not np.all(np.isfinite(s)):
-            raise InputError("state", state, f"must be {_STATE_SIZE} finite floats")
+        n = self._state_size
+        if s.shape != (n,) or not np.all(np.isfinite(s)):
+            raise InputError("state", state, f"must be {n} finite floats")
         v = s.tolist()
         self._initialised = bool(v[0])
         self._ticks = int(v[1])
         a = 2
-        self._x.set_state(v[a : a + _AXIS_STATE])
-        a += _AXIS_STATE
-        self._y.set_state(v[a : a + _AXIS_STATE])
-        a += _AXIS_STATE
+        nx, ny = self._x.state_size, self._y.state_size
+        self._x.set_state(v[a : a + nx])
+        a += nx
+        self._y.set_state(v[a : a + ny])
+        a += ny
         self._z.set_state(v[a : a + 4])

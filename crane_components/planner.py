@@ -43,6 +43,8 @@ from .grid import FREE, OCCUPIED, HeightGrid
 from .params import DEFAULT_PARAMETERS, CraneParameters
 
 __all__ = [
+    "REASON_TEXT",
+    "PlanReason",
     "PlanStatus",
     "PlanStep",
     "PlannerConfig",
@@ -63,6 +65,42 @@ class PlanStatus(IntEnum):
     TOO_CLOSE = 3
 
 
+class PlanReason(IntEnum):
+    """Why the planner did what it did (the planner FMU's Integer ``reason_code``).
+
+    The text of each code is :data:`REASON_TEXT`; the free-text
+    :attr:`PlanStep.reason` adds the numbers.
+    """
+
+    STEP = 0
+    REACHED = 1
+    NO_PROGRESS = 2
+    MAX_STEPS = 3
+    NO_PATH = 4
+    INSIDE_MARGIN = 5
+    LOAD_CONTACT = 6
+    HOLDING = 7
+    SUBGOAL = 8
+    LOCAL_MINIMUM = 9
+    CONTINUOUS = 10
+
+
+#: Code -> short text (docs/beyond_paper_planning.md has the table).
+REASON_TEXT: dict[int, str] = {
+    0: "moving: Srinivas / polytope step toward the goal",
+    1: "goal reached",
+    2: "stuck: no progress toward the goal within stuck_window steps",
+    3: "stuck: max_steps planning steps exceeded",
+    4: "stuck: no path to the goal on the known map (coarse search)",
+    5: "stopped: the load is inside the safety margin of a recognised obstacle",
+    6: "stopped: the swinging load touches a recognised obstacle",
+    7: "holding: no safe step from here (waiting for the map to change)",
+    8: "moving: step toward a subgoal of the coarse search (escape)",
+    9: "moving: local-minimum escape step perpendicular to the goal direction",
+    10: "moving: next position planned ahead while moving (continuous mode)",
+}
+
+
 @dataclass(frozen=True)
 class PlanStep:
     """One planning result.
@@ -81,6 +119,8 @@ class PlanStep:
         within the influence range.
     reason : str
         Short human-readable explanation of the decision.
+    code : int
+        The :class:`PlanReason` of the decision.
     """
 
     np: np.ndarray
@@ -88,6 +128,7 @@ class PlanStep:
     r_fc: float
     obstacle: np.ndarray | None
     reason: str
+    code: int = 0
 
 
 @dataclass(frozen=True)
@@ -156,6 +197,27 @@ class PlannerConfig:
         them).
     min_step : float
         Shortest sliding step worth taking [m].
+    mode : int
+        0: the paper's stop-and-go (Fig. 5). 1: continuous, planning while
+        moving: once the rest position is within ``lookahead`` of NP, the next
+        NP is planned from the current NP (the point the reference is about to
+        reach) and handed over at once, if both NPs lie inside the free
+        polytope around the rest position with ``continuous_margin`` to spare;
+        otherwise the step ends stop-and-go.
+    lookahead : float
+        Continuous mode: distance to NP at which the next NP is planned [m]
+        (above the reference's braking distance plus its lag).
+    continuous_margin : float
+        Continuous mode: extra slack the hand-over must keep in the free
+        polytope [m] (covers the corner the per-axis trapezoids cut or
+        overshoot when the target moves).
+    escape : bool
+        Steer by a coarse global search (:class:`~crane_components.search.CoarseSearch`):
+        the Srinivas step aims at the farthest visible point of the shortest
+        lattice path instead of the goal, progress is measured on the path
+        length, and "no path on the known map" ends the run as STUCK.
+    search_dz : float
+        Vertical lattice step of the coarse search [m].
     """
 
     C_o: float = 0.3
@@ -177,6 +239,11 @@ class PlannerConfig:
     slide: bool = True
     slide_below: float = 0.02
     min_step: float = 1e-3
+    mode: int = 0
+    lookahead: float = 0.1
+    continuous_margin: float = 0.02
+    escape: bool = False
+    search_dz: float = 0.04
 
     def __post_init__(self) -> None:
         nonnegative("C_o", self.C_o)
@@ -189,6 +256,8 @@ class PlannerConfig:
             "d_tol",
             "slide_below",
             "min_step",
+            "lookahead",
+            "search_dz",
         ):
             positive(name, getattr(self, name))
         for name in ("tracking_margin", "sensor_margin", "stuck_progress"):
@@ -202,6 +271,9 @@ class PlannerConfig:
                 raise ParameterError(name, v, "must be an integer >= 1")
         if self.unknown_height is not None:
             nonnegative("unknown_height", self.unknown_height)
+        nonnegative("continuous_margin", self.continuous_margin)
+        if isinstance(self.mode, bool) or self.mode not in (0, 1):
+            raise ParameterError("mode", self.mode, "must be 0 (stop-and-go) or 1 (continuous)")
 
     def margin(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
         """Total safety margin subtracted from the load clearance [m].
@@ -443,6 +515,19 @@ class SrinivasPlanner:
             if config.unknown_as_obstacle
             else None
         )
+        self._search = None
+        if config.escape:
+            from .search import CoarseSearch
+
+            self._search = CoarseSearch(
+                self.lower_bound,
+                self.upper_bound,
+                self.goal,
+                R,
+                h,
+                self.margin,
+                dz=config.search_dz,
+            )
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -455,6 +540,7 @@ class SrinivasPlanner:
         self._terminal = False
         self._grid_state: np.ndarray | None = None
         self._grid_height: np.ndarray | None = None
+        self._cost = math.inf
 
     def get_state(self) -> dict[str, Any]:
         """Return a deep copy of the whole mutable state (for FMU state saving)."""
@@ -467,6 +553,7 @@ class SrinivasPlanner:
                 "terminal": self._terminal,
                 "grid_state": self._grid_state,
                 "grid_height": self._grid_height,
+                "cost": self._cost,
             }
         )
 
@@ -481,6 +568,7 @@ class SrinivasPlanner:
             self._terminal = bool(s["terminal"])
             self._grid_state = s["grid_state"]
             self._grid_height = s["grid_height"]
+            self._cost = float(s.get("cost", math.inf))
         except (KeyError, TypeError, ValueError) as exc:
             raise ParameterError(
                 "state", type(state).__name__, f"not a planner state ({exc})"
@@ -630,13 +718,14 @@ class SrinivasPlanner:
         to_goal: np.ndarray,
         gap: np.ndarray,
         normal: np.ndarray,
+        goal: np.ndarray | None = None,
     ) -> tuple[np.ndarray, str] | None:
         """Step inside the free polytope along the projected Srinivas direction."""
         cfg = self.config
         normals, slack = self._constraints(T, gap, normal)
         dist_goal = math.sqrt(float(to_goal @ to_goal))
         if dist_goal <= cfg.r_fc_max and self._max_length(to_goal, normals, slack) >= 1.0:
-            return self.goal.copy(), "slide: goal in the free polytope"
+            return (self.goal if goal is None else goal).copy(), "slide: goal in the free polytope"
         cands = [("Srinivas direction", d)] + [
             (f"local-minimum escape {name}", v) for name, v in self._perpendiculars(to_goal)
         ]
@@ -679,8 +768,9 @@ class SrinivasPlanner:
         gap, normal, obs = self._obstacles(T, grid)
         g_min = float(gap.min()) if gap.size else math.inf
         r_fc = min(g_min - self.margin, cfg.r_fc_max)
+        self._cost = dist_goal
         if dist_goal < cfg.goal_tol:
-            return PlanStep(G.copy(), PlanStatus.REACHED, r_fc, obs, "goal reached")
+            return PlanStep(G.copy(), PlanStatus.REACHED, r_fc, obs, "goal reached", 1)
         if g_min <= 0.0 or r_fc < -cfg.tracking_margin:
             return PlanStep(
                 T.copy(),
@@ -689,16 +779,54 @@ class SrinivasPlanner:
                 obs,
                 f"load inside the safety margin: clearance {g_min:.4f} m < "
                 f"{self.margin - cfg.tracking_margin:.4f} m (margin without tracking)",
+                int(PlanReason.INSIDE_MARGIN),
             )
+        code = int(PlanReason.STEP)
+        note = ""
+        if self._search is not None:
+            res = self._search.subgoal(T, grid)
+            if res.subgoal is None:
+                return PlanStep(
+                    T.copy(),
+                    PlanStatus.STUCK,
+                    r_fc,
+                    obs,
+                    f"no path to the goal on the known map ({res.reason}, margin "
+                    f"{self.margin:.4f} m)",
+                    int(PlanReason.NO_PATH),
+                )
+            self._cost = res.cost_to_go
+            if float(np.linalg.norm(res.subgoal - G)) > 1e-9:
+                G = res.subgoal
+                to_goal = G - T
+                dist_goal = math.sqrt(float(to_goal @ to_goal))
+                code = int(PlanReason.SUBGOAL)
+                note = f" toward subgoal ({G[0]:.3f}, {G[1]:.3f}, {G[2]:.3f})"
+            if dist_goal < 1e-9:
+                return PlanStep(
+                    T.copy(),
+                    PlanStatus.MOVING,
+                    r_fc,
+                    obs,
+                    "at the subgoal",
+                    int(PlanReason.HOLDING),
+                )
         if r_fc >= cfg.slide_below or not cfg.slide:
             r = max(r_fc, 0.0)
             if dist_goal <= r:
                 np_ = self._clip_step(T, G, r)
-                return PlanStep(np_, PlanStatus.MOVING, r_fc, obs, "goal inside the free sphere")
+                return PlanStep(
+                    np_, PlanStatus.MOVING, r_fc, obs, "goal inside the free sphere" + note, code
+                )
             if obs is None or g_min > cfg.influence_range:
                 np_ = self._clip_step(T, T + to_goal * (r / dist_goal), r)
                 return PlanStep(
-                    np_, PlanStatus.MOVING, r_fc, None, "no obstacle detected: step toward the goal"
+                    np_,
+                    PlanStatus.MOVING,
+                    r_fc,
+                    None,
+                    "no obstacle detected: step toward the goal" + note,
+                    code,
                 )
         c = T + self._half_h
         if obs is None or g_min > cfg.influence_range:
@@ -706,22 +834,43 @@ class SrinivasPlanner:
         else:
             d, _ = srinivas_direction(c, G + self._half_h, obs, cfg.C_o)
             O_used = obs
+            if self._search is not None:
+                nd = math.sqrt(float(d @ d))
+                # the subgoal is in sight: a repulsion that turns the step by more
+                # than 60 deg from it (goal next to an obstacle, local minimum) is
+                # dropped and the step aims straight at the subgoal
+                if nd < cfg.d_tol or float(d @ to_goal) < 0.5 * nd * dist_goal:
+                    d = to_goal
+                    note += " (repulsion dropped: subgoal in sight)"
         if r_fc < cfg.slide_below and cfg.slide:
-            res = self._slide(T, d, to_goal, gap, normal)
-            if res is None:
+            res2 = self._slide(T, d, to_goal, gap, normal, G)
+            if res2 is None:
                 return PlanStep(
-                    T.copy(), PlanStatus.MOVING, r_fc, O_used, "no safe step: holding position"
+                    T.copy(),
+                    PlanStatus.MOVING,
+                    r_fc,
+                    O_used,
+                    "no safe step: holding position",
+                    int(PlanReason.HOLDING),
                 )
-            return PlanStep(res[0], PlanStatus.MOVING, r_fc, O_used, res[1])
+            c2 = int(PlanReason.LOCAL_MINIMUM) if "escape" in res2[1] else code
+            return PlanStep(res2[0], PlanStatus.MOVING, r_fc, O_used, res2[1] + note, c2)
         r = max(r_fc, 0.0)
         nd = math.sqrt(float(d @ d))
         if nd < cfg.d_tol:
             np_, side = self._escape(T, to_goal, r)
             return PlanStep(
-                np_, PlanStatus.MOVING, r_fc, O_used, f"local minimum (|d| ~ 0): escape {side}"
+                np_,
+                PlanStatus.MOVING,
+                r_fc,
+                O_used,
+                f"local minimum (|d| ~ 0): escape {side}",
+                int(PlanReason.LOCAL_MINIMUM),
             )
         np_ = self._clip_step(T, T + d * (r / nd), r)
-        return PlanStep(np_, PlanStatus.MOVING, r_fc, O_used, "Srinivas step, eqs. (5)-(7)")
+        return PlanStep(
+            np_, PlanStatus.MOVING, r_fc, O_used, "Srinivas step, eqs. (5)-(7)" + note, code
+        )
 
     # ------------------------------------------------------------------ on-line loop
     def update(
@@ -774,7 +923,7 @@ class SrinivasPlanner:
         cfg = self.config
         if float(np.linalg.norm(P - self.goal)) < cfg.goal_tol:
             return self._finish(
-                PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached")
+                PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached", 1)
             )
         if rest is not None:
             gap, _ = self.clearance(T, grid)
@@ -786,14 +935,68 @@ class SrinivasPlanner:
                         gap - self.margin,
                         None,
                         f"the swinging load touches a recognised obstacle (gap {gap:.4f} m)",
+                        int(PlanReason.LOAD_CONTACT),
                     )
                 )
         cur = self._step
         if cur is not None:
-            arrived = float(np.linalg.norm(P - cur.np)) < cfg.arrive_tol and v < cfg.settle_speed
-            if not arrived and not self._must_replan(P, cur, grid):
+            rest_len = float(np.linalg.norm(P - cur.np))
+            arrived = rest_len < cfg.arrive_tol and v < cfg.settle_speed
+            if not arrived:
+                if self._must_replan(P, cur, grid):
+                    return self._plan(P, grid)
+                if cfg.mode == 1 and rest_len < cfg.lookahead and cur.status == PlanStatus.MOVING:
+                    ahead = self._plan_ahead(P, cur, grid)
+                    if ahead is not None:
+                        return ahead
                 return cur
         return self._plan(P, grid)
+
+    def _plan_ahead(self, P: np.ndarray, cur: PlanStep, grid: HeightGrid) -> PlanStep | None:
+        """Continuous mode: the next NP planned from the current NP, if the hand-over is safe.
+
+        Accepted when the current NP and the new one both lie inside the free
+        polytope around the rest position P with ``continuous_margin`` to spare
+        (then the whole triangle P, NP, NP' does: the polytope is convex), and
+        the path does not turn back on itself (angle <= 90 deg).
+        """
+        cfg = self.config
+        if float(np.linalg.norm(cur.np - self.goal)) < 1e-12:
+            return None  # the last step: stop at the goal
+        key = (cur.np.tobytes(), grid.state.tobytes(), grid.height.tobytes())
+        if getattr(self, "_ahead_rejected", None) == key:
+            return None
+        saved_cost = self._cost
+        step = self.next_position(cur.np, grid)
+        if step.status != PlanStatus.MOVING or step.code == int(PlanReason.HOLDING):
+            self._cost = saved_cost
+            self._ahead_rejected = key
+            return None
+        a = cur.np - P
+        b = step.np - cur.np
+        ok = float(np.linalg.norm(b)) >= cfg.min_step and float(a @ b) >= 0.0
+        if ok:
+            gap, normal, _ = self._obstacles(P, grid)
+            normals, slack = self._constraints(P, gap, normal)
+            slack = slack - cfg.continuous_margin
+            n_obs = gap.size
+            slack[n_obs:] += cfg.continuous_margin  # the walls need no corner allowance
+            for s_ in (a, step.np - P):
+                if np.any(normals @ s_ < -slack - 1e-12):
+                    ok = False
+        if not ok:
+            self._cost = saved_cost
+            self._ahead_rejected = key
+            return None
+        step = PlanStep(
+            step.np,
+            step.status,
+            step.r_fc,
+            step.obstacle,
+            step.reason + " [planned ahead while moving]",
+            int(PlanReason.CONTINUOUS) if step.code == 0 else step.code,
+        )
+        return self._commit(step, cur.np)
 
     def _must_replan(self, T: np.ndarray, cur: PlanStep, grid: HeightGrid) -> bool:
         """A new obstacle has been recognised that intrudes on the rest of the segment."""
@@ -819,14 +1022,20 @@ class SrinivasPlanner:
         return allowed + self.config.tracking_margin < rest
 
     def _plan(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
-        cfg = self.config
         self._grid_state = grid.state.copy()
         self._grid_height = grid.height.copy()
         step = self.next_position(T, grid)
+        return self._commit(step, T)
+
+    def _commit(self, step: PlanStep, T: np.ndarray) -> PlanStep:
+        """Count a planning step, apply the STUCK rules and make it current."""
+        cfg = self.config
         self._steps += 1
         if step.status != PlanStatus.MOVING:
             return self._finish(step)
-        dist = float(np.linalg.norm(T - self.goal))
+        # progress: the distance to the goal from where this step was planned
+        # (escape mode: the length of the coarse path, which a detour shortens)
+        dist = self._cost
         if dist < self._best - cfg.stuck_progress:
             self._best = dist
             self._best_at = self._steps
@@ -839,6 +1048,7 @@ class SrinivasPlanner:
                     step.obstacle,
                     f"no progress: best distance to goal {self._best:.3f} m not improved by "
                     f"{cfg.stuck_progress} m in {cfg.stuck_window} steps",
+                    int(PlanReason.NO_PROGRESS),
                 )
             )
         if self._steps >= cfg.max_steps:
@@ -849,6 +1059,7 @@ class SrinivasPlanner:
                     step.r_fc,
                     step.obstacle,
                     f"max_steps = {cfg.max_steps} exceeded",
+                    int(PlanReason.MAX_STEPS),
                 )
             )
         self._step = step

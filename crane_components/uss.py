@@ -99,6 +99,15 @@ class SensorConfig:
         suspension point, ``params.suspension_height``.
     mount_offset : float
         Horizontal offset of the array ahead of the trolley axis along ``heading`` [m].
+    spurious_prob : float
+        Probability that a working sensor reports a spurious early echo (crosstalk,
+        a reflection off the rope or the frame), 0..1: the range is drawn uniformly
+        on ``[r_min, true range]`` (``r_max`` when there is no echo) and reported as
+        a valid echo. Spurious echoes are on the unsafe side of nothing: they make
+        the recognizer see obstacles that are not there, never hide real ones.
+    dead_mask : int
+        Bit k set (k = 0 .. count - 1): sensor k + 1 is dead and always reads
+        ``r_max`` (``valid`` False), whatever is in front of it.
     """
 
     count: int = 7
@@ -114,6 +123,8 @@ class SensorConfig:
     depression_deg: float = 55.0
     mount_height: float | None = None
     mount_offset: float = 0.0
+    spurious_prob: float = 0.0
+    dead_mask: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.count, bool) or int(self.count) != self.count or self.count < 1:
@@ -142,6 +153,19 @@ class SensorConfig:
         if self.mount_height is not None:
             positive("mount_height", self.mount_height)
         finite("mount_offset", self.mount_offset)
+        q = finite("spurious_prob", self.spurious_prob)
+        if not 0.0 <= q <= 1.0:
+            raise ParameterError("spurious_prob", self.spurious_prob, "must be in [0, 1]")
+        m = self.dead_mask
+        if isinstance(m, bool) or int(m) != m or not 0 <= m < 2**self.count:
+            raise ParameterError(
+                "dead_mask", m, f"must be an integer bitmask in [0, 2**{self.count})"
+            )
+
+    @property
+    def dead(self) -> np.ndarray:
+        """True for each dead sensor (bit k of ``dead_mask``), shape (count,)."""
+        return (int(self.dead_mask) >> np.arange(self.count)) & 1 == 1
 
     @property
     def half_angle(self) -> float:
@@ -353,9 +377,14 @@ class UltrasonicArray:
         """One reading of every sensor [m], shape (count,).
 
         Order of effects: first echo -> + noise -> quantisation -> clip to
-        ``[r_min, r_max]``; no echo within ``r_max`` and dropouts read ``r_max``.
-        Every call draws the same number of random numbers, so the sequence of
-        readings is reproducible for a given seed and sequence of poses.
+        ``[r_min, r_max]``; no echo within ``r_max`` and dropouts read ``r_max``;
+        then a spurious early echo (probability ``spurious_prob``, uniform on
+        ``[r_min, reading]``) replaces the reading; dead sensors (``dead_mask``)
+        read ``r_max`` last of all. Every call draws the same number of random
+        numbers (7 normals and 7 uniforms, plus 14 uniforms when
+        ``spurious_prob > 0``), so the sequence of readings is reproducible for a
+        given seed and sequence of poses, and unchanged from the fault-free model
+        when ``spurious_prob`` is 0.
 
         Parameters
         ----------
@@ -374,8 +403,23 @@ class UltrasonicArray:
             r = np.round(r / c.resolution) * c.resolution
         r = np.clip(r, c.r_min, c.r_max)
         valid = echo & (drop >= c.dropout_prob) & (r < c.r_max)
+        out = np.where(valid, r, c.r_max)
+        if c.spurious_prob > 0.0:
+            hit = self._rng.random(c.count) < c.spurious_prob
+            frac = self._rng.random(c.count)
+            fake = c.r_min + frac * (out - c.r_min)
+            if c.resolution > 0.0:
+                fake = np.round(fake / c.resolution) * c.resolution
+            fake = np.clip(fake, c.r_min, c.r_max)
+            hit &= fake < c.r_max
+            out = np.where(hit, fake, out)
+            valid = valid | hit
+        dead = c.dead
+        if np.any(dead):
+            out = np.where(dead, c.r_max, out)
+            valid = valid & ~dead
         self.valid = valid
-        return np.where(valid, r, c.r_max)
+        return out
 
 
 class ObstacleRecognizer:
@@ -497,7 +541,20 @@ class ObstacleRecognizer:
         self.fine_occ = np.full(shape, -np.inf)
         self.fine_hard = np.full(shape, -np.inf)
         self.updates = 0
+        self.silent = np.zeros(self.config.count, dtype=int)
         self._refresh()
+
+    def silent_mask(self, readings: int = 20) -> int:
+        """Bitmask of the sensors that have read "no echo" ``readings`` times in a row.
+
+        With the floor in range (:attr:`floor_in_range`) a working sensor always
+        has an echo, so such a sensor is dead or blinded (bit k: sensor k + 1).
+        Without the floor in range "no echo" is normal and the mask is 0.
+        """
+        if not self.floor_in_range:
+            return 0
+        bits = np.flatnonzero(self.silent >= readings)
+        return int(sum(1 << int(k) for k in bits))
 
     def _directions(self, heading: float, rings: tuple[tuple[float, int], ...]) -> np.ndarray:
         key = (heading, rings)
@@ -601,6 +658,7 @@ class ObstacleRecognizer:
         zmax = self.workspace.z_size + 1e-9
 
         echo = r < c.r_max
+        self.silent = np.where(echo, 0, self.silent + 1)
         free_end = np.where(echo, r, c.r_max) - self.free_margin
         use_free = (echo | (not self.floor_in_range)) & (free_end > 0.0)
 

@@ -72,6 +72,15 @@ SENSOR_PARAMETERS: tuple[tuple[str, int, str, Any, str, str], ...] = (
         "m",
         "array offset ahead of the trolley axis",
     ),
+    (
+        "spurious_prob",
+        212,
+        "Real",
+        _SENSOR.spurious_prob,
+        "",
+        "probability of a spurious early echo per reading",
+    ),
+    ("dead_mask", 213, "Integer", _SENSOR.dead_mask, "", "bit k set: sensor k+1 is dead"),
 )
 WORKSPACE_PARAMETERS = (
     ("x_size", 220, "workspace extent in x"),
@@ -128,6 +137,8 @@ def sensor_config(p: dict[str, Any]) -> SensorConfig:
         depression_deg=_deg(p["depression"]),
         mount_height=p["mount_height"],
         mount_offset=p["mount_offset"],
+        spurious_prob=p["spurious_prob"],
+        dead_mask=p["dead_mask"],
     )
 
 

@@ -6,14 +6,17 @@ import re
 from types import SimpleNamespace
 from typing import Any
 
-from crane_components.controller import MODES, ControllerConfig, LqrWeights
+from crane_components.controller import MODES, SHAPERS, ControllerConfig, LqrWeights
 from crane_components.controller import AntiSwayController as ControllerCore
 from crane_components.errors import ParameterError
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from fmus._common import crane_parameter_vars
 from fmus._slave import CraneSlave, Var
 
-__all__ = ["AntiSwayController"]
+__all__ = ["EXTENSION_PARAMETERS", "AntiSwayController"]
+
+#: Parameters beyond the paper (issue 8); the paper's contract is everything else.
+EXTENSION_PARAMETERS = ("shaper", "schedule_L", "design_L", "ei_vtol", "L_scale")
 
 _C = ControllerConfig()
 _P = DEFAULT_PARAMETERS
@@ -30,7 +33,7 @@ _INPUTS = (  # name, vr, unit, description, start
     ("beta", 15, "rad", "swing angle Y (load trailing > 0)", 0.0),
     ("dalpha", 16, "rad/s", "swing rate X", 0.0),
     ("dbeta", 17, "rad/s", "swing rate Y", 0.0),
-    ("L", 18, "m", "rope length (unused: the design model keeps L0)", _P.L0),
+    ("L", 18, "m", "rope length (used only with schedule_L; the paper keeps L0)", _P.L0),
     ("z_load", 19, "m", "load height (bottom face)", _P.z0),
 )
 _OUTPUTS = (
@@ -44,6 +47,10 @@ _OUTPUTS = (
     ("vy_r", 107, "m/s", "reference trolley velocity Y"),
 )
 _GAIN_UNITS = ("V/m", "V.s/m", "V/rad", "V.s/rad")
+_SHAPER_DOC = "feed-forward filter: 0 notch (paper), 1 none, 2 ZV, 3 ZVD, 4 EI"
+_SCHEDULE_DOC = "schedule notch/shaper, LQR gains and reference model on the input L"
+_DESIGN_L_DOC = "rope length of the fixed design (notch/shaper/gains); 0 = L0 (paper)"
+_L_SCALE_DOC = "factor on the input L used for scheduling (1 = exact)"
 
 
 class AntiSwayController(CraneSlave):
@@ -72,6 +79,11 @@ class AntiSwayController(CraneSlave):
         Var("u_max", 411, "Real", "parameter", _C.u_max, "V", "servo voltage saturation"),
         Var("notch", 412, "Boolean", "parameter", _C.notch, "", "apply the notch filter"),
         Var("control_period", 413, "Real", "parameter", 1e-3, "s", "controller tick h"),
+        Var("shaper", 414, "Integer", "parameter", 0, "", _SHAPER_DOC),
+        Var("schedule_L", 415, "Boolean", "parameter", False, "", _SCHEDULE_DOC),
+        Var("design_L", 416, "Real", "parameter", 0.0, "m", _DESIGN_L_DOC),
+        Var("ei_vtol", 417, "Real", "parameter", _C.ei_vtol, "", "EI shaper's tolerable vibration"),
+        Var("L_scale", 418, "Real", "parameter", _C.L_scale, "", _L_SCALE_DOC),
         *(
             Var(f"F_{a}[{i + 1}]", b + i, "Real", "calculatedParameter", None, u, f"LQR gain {a}")
             for a, b in (("x", 500), ("y", 510))
@@ -82,6 +94,10 @@ class AntiSwayController(CraneSlave):
     def make_core(self, p: dict[str, Any]) -> ControllerCore:
         if not 0 <= p["mode"] < len(MODES):
             raise ParameterError("mode", p["mode"], "must be 0 (feed-forward) or 1 (2-DOF)")
+        if not 0 <= p["shaper"] < len(SHAPERS):
+            raise ParameterError("shaper", p["shaper"], f"must be 0..{len(SHAPERS) - 1} {SHAPERS}")
+        if p["design_L"] < 0.0:
+            raise ParameterError("design_L", p["design_L"], "must be > 0 (or 0 for L0)")
         config = ControllerConfig(
             mode=MODES[p["mode"]],
             weights=LqrWeights(Q=tuple(p[f"Q[{i}]"] for i in range(1, 5)), R=p["R"]),
@@ -93,6 +109,11 @@ class AntiSwayController(CraneSlave):
             a_max_z=p["a_max_z"],
             u_max=p["u_max"],
             notch=p["notch"],
+            shaper=SHAPERS[p["shaper"]],
+            schedule_L=p["schedule_L"],
+            design_L=p["design_L"] or None,
+            ei_vtol=p["ei_vtol"],
+            L_scale=p["L_scale"],
         )
         params = CraneParameters(**{n: p[n] for n in _MODEL})
         self.memo["u"] = (0.0, 0.0, 0.0)

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from crane_components.errors import ParameterError
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
 from crane_components.uss import ObstacleRecognizer
@@ -34,6 +35,10 @@ _CONFIG = (  # PlannerConfig fields exposed: name, vr, type, unit, description
     ("unknown_as_obstacle", 415, "Boolean", "", "treat unknown cells as obstacles"),
     ("slide", 416, "Boolean", "", "slide along obstacles when the sphere collapses"),
     ("slide_below", 419, "Real", "m", "sphere radius below which steps use the free polytope"),
+    ("mode", 420, "Integer", "", "0 paper stop-and-go, 1 continuous (plan while moving)"),
+    ("escape", 421, "Boolean", "", "steer by a coarse global search (local-minimum escape)"),
+    ("lookahead", 422, "Real", "m", "continuous: plan the next NP this far before NP"),
+    ("continuous_margin", 423, "Real", "m", "continuous: extra slack of the NP hand-over"),
 )
 _R = tuple(f"r[{k}]" for k in range(1, 8))
 _RI = tuple(enumerate(_R))
@@ -73,6 +78,24 @@ class PathPlanner(CraneSlave):
             "0 moving, 1 reached, 2 stuck, 3 close",
         ),
         Var("r_fc", 104, "Real", "output", None, "m", "radius of the feasible sphere used"),
+        Var(
+            "reason_code",
+            105,
+            "Integer",
+            "output",
+            None,
+            "",
+            "why: crane_components.planner.REASON_TEXT (0 step, 1 reached, 2 no progress, ...)",
+        ),
+        Var(
+            "sensor_faults",
+            106,
+            "Integer",
+            "output",
+            None,
+            "",
+            "bit k: sensor k+1 silent for 1 s with the floor in range (dead or blind)",
+        ),
         Var("x_g", 400, "Real", "parameter", 1.05, "m", "goal G, x (paper: 1050 mm)"),
         Var("y_g", 401, "Real", "parameter", 0.65, "m", "goal G, y (paper: 650 mm)"),
         Var("z_g", 402, "Real", "parameter", 0.32, "m", "goal G, z (paper: 320 mm)"),
@@ -86,6 +109,8 @@ class PathPlanner(CraneSlave):
     def make_core(self, p: dict[str, Any]) -> SrinivasPlanner:
         params = CraneParameters(**{n: p[n] for n in ("L0", "load_radius", "load_height")})
         ws = workspace(p)
+        if not 0 <= p["mode"] <= 1:
+            raise ParameterError("mode", p["mode"], "must be 0 (stop-and-go) or 1 (continuous)")
         config = PlannerConfig(**{n: p[n] for n, *_ in _CONFIG})
         if p["known_map"]:
             self.memo["grid"] = grid_from_boxes(obstacles(p), ws, p["cell"])
@@ -109,9 +134,27 @@ class PathPlanner(CraneSlave):
         s = self.memo["step"]
         if s is None:  # before the first step: hold the load where it is
             v = self.values
-            return dict(x_n=v["x_load"], y_n=v["y_load"], z_n=v["z_load"], status=0, r_fc=0.0)
+            return dict(
+                x_n=v["x_load"],
+                y_n=v["y_load"],
+                z_n=v["z_load"],
+                status=0,
+                r_fc=0.0,
+                reason_code=0,
+                sensor_faults=0,
+            )
         x, y, z = (float(c) for c in s.np)
-        return dict(x_n=x, y_n=y, z_n=z, status=int(PlanStatus(s.status)), r_fc=float(s.r_fc))
+        rec = self.memo["recognizer"]
+        faults = rec.silent_mask(20) if rec is not None else 0
+        return dict(
+            x_n=x,
+            y_n=y,
+            z_n=z,
+            status=int(PlanStatus(s.status)),
+            r_fc=float(s.r_fc),
+            reason_code=int(s.code),
+            sensor_faults=int(faults),
+        )
 
     def snapshot(self) -> Any:
         return self._get_fmu_state()  # whole copy: the recognizer's grid changes in place

@@ -18,16 +18,29 @@ from pathlib import Path
 import numpy as np
 
 from crane_components.geometry import Box, cylinder_box_clearance
+from crane_components.planner import REASON_TEXT
 
 __all__ = [
+    "PLANNER_REASONS",
     "Collision",
     "TransportLayout",
     "layout_from_parameters",
+    "planner_reason",
     "read_results_csv",
     "transport_summary",
 ]
 
 MAX_OBSTACLES = 8
+#: The planner FMU's Integer ``reason_code`` -> text (crane_components.planner.REASON_TEXT).
+PLANNER_REASONS: dict[int, str] = dict(REASON_TEXT)
+
+
+def planner_reason(code: float | int | None) -> str | None:
+    """Text of a planner ``reason_code`` (None for None; unknown codes are named)."""
+    if code is None or (isinstance(code, float) and not math.isfinite(code)):
+        return None
+    c = int(code)
+    return PLANNER_REASONS.get(c, f"unknown reason code {c}")
 
 
 @dataclass(frozen=True)
@@ -70,25 +83,30 @@ def layout_from_parameters(
 ) -> TransportLayout:
     """Build the layout from the parameter bindings of the sensor, planner and plant.
 
+    The boxes are the union of the sensor's and the planner's obstacle slots.
+
     Parameters
     ----------
     sensor, planner, plant : mapping
         ``{variable: value}`` start values of each instance (SSP bindings).
         Missing entries take the FMUs' defaults (paper goal, load geometry).
     """
-    count = int(sensor.get("obstacle_count", 0))
-    boxes = []
-    for i in range(1, min(count, MAX_OBSTACLES) + 1):
-        p = f"obstacle[{i}]."
-        boxes.append(
-            Box(
-                float(sensor[p + "x_min"]),
-                float(sensor[p + "x_max"]),
-                float(sensor[p + "y_min"]),
-                float(sensor[p + "y_max"]),
-                float(sensor[p + "height"]),
+    # The true obstacles: the slots of the sensor and of the planner together. A run
+    # that blinds the sensor (its slots emptied) must still be rated against them.
+    boxes: list[Box] = []
+    for src in (sensor, planner):
+        count = int(src.get("obstacle_count", 0))
+        for i in range(1, min(count, MAX_OBSTACLES) + 1):
+            p = f"obstacle[{i}]."
+            b = Box(
+                float(src[p + "x_min"]),
+                float(src[p + "x_max"]),
+                float(src[p + "y_min"]),
+                float(src[p + "y_max"]),
+                float(src[p + "height"]),
             )
-        )
+            if b not in boxes:
+                boxes.append(b)
     goal = (
         float(planner.get("x_g", 1.05)),
         float(planner.get("y_g", 0.65)),
@@ -155,7 +173,11 @@ def transport_summary(
         tolerance and the planner reports reached), ``max_swing_deg`` (and per
         axis), ``residual_swing_deg`` (and per axis), ``final_error_mm`` (the load
         itself, swing included), ``final_rest_error_mm`` (its rest position),
-        ``min_clearance_mm``, ``collisions`` (count) and ``collision_events``.
+        ``min_clearance_mm``, ``collisions`` (count) and ``collision_events``
+        (start and end time [s], deepest point ``x, y, z`` [m], depth [mm]); when
+        the planner's ``reason_code`` (and ``sensor_faults``) were recorded, also
+        ``planner_reason_code``, ``planner_reason`` (its text, the last recorded
+        value: why the planner stopped) and ``sensor_faults`` (bitmask).
     """
     t = np.asarray(cols["time"], dtype=float)
     xl, yl, zl = (np.asarray(cols[f"{plant}.{v}"]) for v in ("x_load", "y_load", "z_load"))
@@ -217,6 +239,13 @@ def transport_summary(
         else:
             k += 1
     min_gap = float(np.min(gap)) if gap.size else math.inf
+    extra: dict[str, object] = {}
+    if planner and f"{planner}.reason_code" in cols and len(cols[f"{planner}.reason_code"]):
+        code = int(np.asarray(cols[f"{planner}.reason_code"])[-1])
+        extra["planner_reason_code"] = code
+        extra["planner_reason"] = planner_reason(code)
+    if planner and f"{planner}.sensor_faults" in cols and len(cols[f"{planner}.sensor_faults"]):
+        extra["sensor_faults"] = int(np.max(np.asarray(cols[f"{planner}.sensor_faults"])))
     return {
         "reached_goal": bool(reached),
         "transport_time_s": t_arr,
@@ -231,4 +260,5 @@ def transport_summary(
         "min_clearance_mm": min_gap * 1e3 if math.isfinite(min_gap) else None,
         "collisions": len(events),
         "collision_events": [e.__dict__ for e in events],
+        **extra,
     }

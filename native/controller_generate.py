@@ -33,7 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from fmus._slave import UNITS, Var  # noqa: E402
-from fmus.anti_sway_controller import AntiSwayController  # noqa: E402
+from fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController  # noqa: E402
 
 __all__ = [
     "MODEL_IDENTIFIER",
@@ -45,8 +45,11 @@ __all__ = [
 ]
 
 MODEL_IDENTIFIER = "AntiSwayControllerNative"
-#: The declarations of the Python AntiSwayController.fmu (the interface contract).
-VARIABLES: tuple[Var, ...] = AntiSwayController.VARIABLES
+#: The declarations of the Python AntiSwayController.fmu (the interface contract), without
+#: the parameters beyond the paper (input shapers, scheduling on L), not implemented in C.
+VARIABLES: tuple[Var, ...] = tuple(
+    v for v in AntiSwayController.VARIABLES if v.name not in EXTENSION_PARAMETERS
+)
 _CAUSALITY = {
     "input": "AC_INPUT",
     "output": "AC_OUTPUT",

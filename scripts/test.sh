@@ -7,4 +7,6 @@ scripts/setup.sh test,crosscheck,sweep
 # to cross-check the linear plant.
 [ -x .venv-qfmu/bin/python ] || PYTHON_BASE="${PYTHON:-python3}" bash native/install_qfmu.sh
 .venv/bin/ruff check .
+# tiny matrices: BLAS threads only contend on a 2-core machine
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 .venv/bin/python -m pytest -q "$@"

@@ -42,7 +42,8 @@ PINNED = {
         "x_t=0 y_t=1 r[1]=100 r[2]=101 r[3]=102 r[4]=103 r[5]=104 r[6]=105 r[7]=106 "
         "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
         "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
-        "mount_offset=211 x_size=220 y_size=221 z_size=222 obstacle_count=230 "
+        "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
+        "obstacle_count=230 "
         "obstacle[1].x_min=300 obstacle[1].x_max=301 obstacle[1].y_min=302 "
         "obstacle[1].y_max=303 obstacle[1].height=304 obstacle[2].x_min=310 "
         "obstacle[2].x_max=311 obstacle[2].y_min=312 obstacle[2].y_max=313 "
@@ -61,9 +62,11 @@ PINNED = {
     "PathPlanner": (
         "r[1]=0 r[2]=1 r[3]=2 r[4]=3 r[5]=4 r[6]=5 r[7]=6 x_t=10 y_t=11 vx_t=12 vy_t=13 "
         "x_load=14 y_load=15 z_load=16 x_n=100 y_n=101 z_n=102 status=103 r_fc=104 "
+        "reason_code=105 sensor_faults=106 "
         "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
         "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
-        "mount_offset=211 x_size=220 y_size=221 z_size=222 obstacle_count=230 "
+        "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
+        "obstacle_count=230 "
         "obstacle[1].x_min=300 obstacle[1].x_max=301 obstacle[1].y_min=302 "
         "obstacle[1].y_max=303 obstacle[1].height=304 obstacle[2].x_min=310 "
         "obstacle[2].x_max=311 obstacle[2].y_min=312 obstacle[2].y_max=313 "
@@ -81,14 +84,16 @@ PINNED = {
         "swing_angle_max=405 tracking_margin=406 sensor_margin=407 goal_tol=408 "
         "arrive_tol=409 settle_speed=410 max_steps=411 stuck_window=412 stuck_progress=413 "
         "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 "
-        "slide_below=419 L0=508 load_radius=512 load_height=513 "
+        "slide_below=419 mode=420 escape=421 lookahead=422 continuous_margin=423 "
+        "L0=508 load_radius=512 load_height=513 "
     ),
     "AntiSwayController": (
         "x_n=0 y_n=1 z_n=2 x_t=10 y_t=11 vx_t=12 vy_t=13 alpha=14 beta=15 dalpha=16 dbeta=17 "
         "L=18 z_load=19 u_x=100 u_y=101 u_z=102 x_r=103 y_r=104 z_r=105 vx_r=106 vy_r=107 "
         "K_x=200 K_y=201 T_x=202 T_y=203 K_z=204 T_z=205 D_x=206 D_y=207 L0=208 g=210 m=211 "
         "Q[1]=400 Q[2]=401 Q[3]=402 Q[4]=403 R=404 mode=405 v_max_x=406 v_max_y=407 "
-        "v_max_z=408 a_max=409 a_max_z=410 u_max=411 notch=412 control_period=413 F_x[1]=500 "
+        "v_max_z=408 a_max=409 a_max_z=410 u_max=411 notch=412 control_period=413 "
+        "shaper=414 schedule_L=415 design_L=416 ei_vtol=417 L_scale=418 F_x[1]=500 "
         "F_x[2]=501 F_x[3]=502 F_x[4]=503 F_y[1]=510 F_y[2]=511 F_y[3]=512 F_y[4]=513 "
     ),
 }

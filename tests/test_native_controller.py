@@ -46,6 +46,7 @@ from crane_components.controller import AntiSwayController as Core
 from crane_components.model import axis_state_space
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_components.plant import CranePlant as PlantCore
+from fmus.anti_sway_controller import EXTENSION_PARAMETERS
 from fmus.anti_sway_controller import AntiSwayController as Decl
 from fmus.native import CONTROLLER_IDENTIFIER, build_native_controller
 
@@ -271,14 +272,17 @@ def test_interface_equals_python_controller_fmu(native, tmp_path):
             for v in md.modelVariables
         }
 
-    assert table(native[1]) == table(py)
+    # the paper's contract: the Python FMU's parameters beyond the paper (input shapers,
+    # scheduling on L) are not implemented natively
+    contract = {k: v for k, v in table(py).items() if k not in EXTENSION_PARAMETERS}
+    assert table(native[1]) == contract
     units = {u.name: str(u.baseUnit) for u in native[1].unitDefinitions}
     assert units == {u.name: str(u.baseUnit) for u in py.unitDefinitions}
     assert [o.variable.name for o in native[1].outputs] == [o.variable.name for o in py.outputs]
     assert {u.variable.name for u in native[1].initialUnknowns} == {
         u.variable.name for u in py.initialUnknowns
     }
-    assert set(table(native[1])) == {v.name for v in Decl.VARIABLES}
+    assert set(table(native[1])) == {v.name for v in Decl.VARIABLES} - set(EXTENSION_PARAMETERS)
 
 
 # ---- LQR gains ---------------------------------------------------------------------------

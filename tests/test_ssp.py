@@ -270,7 +270,8 @@ def test_parameter_bindings_inline_ssv_and_system_prefixed(tmp_path, fmus):
         <ssd:Annotations>""",
     )
     # SSP 1.0 schema order: the system's ParameterBindings come before its Elements
-    body = """
+    body = (
+        """
     <ssd:ParameterBindings>
       <ssd:ParameterBinding><ssd:ParameterValues>
         <ssv:ParameterSet version="1.0" name="sys"><ssv:Parameters>
@@ -279,7 +280,9 @@ def test_parameter_bindings_inline_ssv_and_system_prefixed(tmp_path, fmus):
         </ssv:Parameters></ssv:ParameterSet>
       </ssd:ParameterValues></ssd:ParameterBinding>
       <ssd:ParameterBinding prefix="plant." source="params/plant_sys.ssv"/>
-    </ssd:ParameterBindings>""" + body
+    </ssd:ParameterBindings>"""
+        + body
+    )
     write(tmp_path / "SystemStructure.ssd", ssd_text(body, experiment()))
     with load_system(tmp_path) as loaded:
         assert loaded.problems == []

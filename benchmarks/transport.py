@@ -1,0 +1,176 @@
+"""Transport benchmark (issue 8): controller x planner combinations, paper and random layouts.
+
+For each combination the paper's experiment (§5, nonlinear plant, sensor noise)
+and ``--layouts N`` random obstacle layouts (:func:`master.layouts.random_layout`
+seeds ``0 .. N-1``, each with and without sensor noise) are run through the
+four FMUs and our master, every run in its own subprocess
+(:func:`master.sweep.execute_run`), several at a time. Each run stops
+``settle_after_s`` after the planner reports reached / stuck / too close.
+
+Columns: transport time, peak swing, residual swing 2 s after arrival, final
+position error, minimum clearance and collisions of the paper experiment; the
+success rate (goal reached, no collision), collision count and the planner's
+stop reasons over the layouts.
+
+    .venv/bin/python benchmarks/transport.py                 # table, 200 layouts
+    .venv/bin/python benchmarks/transport.py --layouts 20 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import tempfile
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
+
+__all__ = ["COMBINATIONS", "main", "run_combination"]
+
+#: Sensor noise of the "noisy" runs [m] (one HC-SR04 quantisation step).
+NOISE = 0.003
+#: Planner settings of the new modes (docs/beyond_paper_planning.md).
+_CONT = {"planner.mode": 1}
+_ESC = {"planner.escape": True}
+_FAST = {"controller.v_max_x": 0.15, "controller.v_max_y": 0.15, "controller.a_max": 0.3}
+#: label -> sweep parameters (variant + bindings). The paper's rows come first.
+COMBINATIONS: dict[str, dict[str, Any]] = {
+    "feedforward + paper planner": {"variant": "paper_feedforward"},
+    "2dof case2 + paper planner": {"variant": "paper_2dof_case2"},
+    "2dof case2 + paper planner + escape": {"variant": "paper_2dof_case2", **_ESC},
+    "2dof case2 + continuous": {"variant": "paper_2dof_case2", **_CONT},
+    "2dof case2 + continuous + escape": {"variant": "paper_2dof_case2", **_CONT, **_ESC},
+    "2dof case2 + continuous + escape, fast": {
+        "variant": "paper_2dof_case2",
+        **_CONT,
+        **_ESC,
+        **_FAST,
+    },
+}
+
+
+def _run(params: dict[str, Any], fmu_dir: str | None, timeout: float) -> dict[str, Any]:
+    """One isolated run; its whole summary.json (plus ``status`` / ``error``)."""
+    tmp = Path(tempfile.mkdtemp(prefix="crane_bench_"))
+    try:
+        point = RunPoint(0, "run", {}, params)
+        task = RunTask(
+            point=point,
+            run_dir=str(tmp / "run"),
+            timeout_s=timeout,
+            settle_after_s=2.5,
+            interval=0.01,
+            keep=True,
+            fmu_dir=fmu_dir,
+        )
+        row = execute_run(task)
+        summary: dict[str, Any] = {}
+        p = tmp / "run" / "summary.json"
+        if p.exists():
+            summary = json.loads(p.read_text())
+        summary["status"] = row["status"]
+        summary["error"] = row.get("error", "")
+        return summary
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _ok(s: dict[str, Any]) -> bool:
+    return bool(s.get("reached_goal")) and not s.get("collisions")
+
+
+def _stopped_with_reason(s: dict[str, Any]) -> bool:
+    return s.get("planner_status") in ("stuck", "too_close") and bool(s.get("planner_reason"))
+
+
+def run_combination(
+    label: str, n_layouts: int, workers: int, fmu_dir: str | None, timeout: float
+) -> dict[str, Any]:
+    """Paper experiment + layouts for one combination; one result row."""
+    base = dict(COMBINATIONS[label])
+    jobs: list[dict[str, Any]] = [{**base, "sensor_noise_std": NOISE, "stop_time": 60.0}]
+    for seed in range(n_layouts):
+        for noise in (0.0, NOISE):
+            jobs.append({**base, "layout_seed": seed, "sensor_noise_std": noise, "stop_time": 90.0})
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(lambda p: _run(p, fmu_dir, timeout), jobs))
+    paper, lay = results[0], results[1:]
+    reasons = Counter(
+        s.get("planner_reason") or s.get("error") or s.get("planner_status") or "?"
+        for s in lay
+        if not _ok(s)
+    )
+    n = len(lay)
+    return {
+        "mode": label,
+        "layouts": n_layouts,
+        "runs": n,
+        "success_rate": (sum(_ok(s) for s in lay) / n) if n else math.nan,
+        "collisions": int(sum(int(s.get("collisions") or 0) for s in lay))
+        + int(paper.get("collisions") or 0),
+        "unexplained_failures": sum(1 for s in lay if not _ok(s) and not _stopped_with_reason(s)),
+        "failure_reasons": dict(reasons),
+        "transport_time_s": paper.get("transport_time_s"),
+        "max_swing_deg": paper.get("max_swing_deg"),
+        "residual_swing_deg": paper.get("residual_swing_deg"),
+        "final_error_mm": paper.get("final_error_mm"),
+        "min_clearance_mm": paper.get("min_clearance_mm"),
+        "paper_collisions": paper.get("collisions"),
+        "paper_status": paper.get("planner_status"),
+    }
+
+
+def _fmt(v: Any, nd: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: print the table (or ``--json``); exit code 0."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--layouts", type=int, default=200, help="random layouts (seeds 0..N-1)")
+    ap.add_argument("--json", action="store_true", help="print a JSON list of row objects")
+    ap.add_argument("--workers", type=int, default=2, help="runs at a time")
+    ap.add_argument("--only", action="append", help="run only the combinations named")
+    ap.add_argument("--fmu-dir", default=None, help="folder of the four FMUs")
+    ap.add_argument("--timeout", type=float, default=300.0, help="wall limit per run [s]")
+    a = ap.parse_args(argv)
+    labels = a.only or list(COMBINATIONS)
+    rows = [run_combination(lb, a.layouts, a.workers, a.fmu_dir, a.timeout) for lb in labels]
+    if a.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    head = (
+        "| combination | transport [s] | peak swing [deg] | residual [deg] | final error [mm] "
+        "| min clearance [mm] | collisions | layouts | success |"
+    )
+    print(head)
+    print("|" + "---|" * 9)
+    for r in rows:
+        print(
+            f"| {r['mode']} | {_fmt(r['transport_time_s'])} | {_fmt(r['max_swing_deg'])} "
+            f"| {_fmt(r['residual_swing_deg'])} | {_fmt(r['final_error_mm'])} "
+            f"| {_fmt(r['min_clearance_mm'], 1)} | {r['collisions']} | {r['layouts']} "
+            f"| {100 * r['success_rate']:.1f} % |"
+        )
+    for r in rows:
+        if r["failure_reasons"]:
+            print(f"\n{r['mode']}: failures {r['failure_reasons']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
