@@ -66,6 +66,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         isolate=isolate,
         step_timeout=args.step_timeout,
         strict_order=args.strict_order,
+        settle_after_s=args.settle_after,
+        interval=args.interval,
     )
     report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
     s = report.summary
@@ -194,6 +196,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--strict-order",
         action="store_true",
         help="Gauss-Seidel: refuse an algebraic loop instead of cutting it",
+    )
+    r.add_argument(
+        "--settle-after",
+        type=float,
+        metavar="S",
+        help=(
+            "stop S seconds after the planner reports reached, stuck or too close "
+            "(use >= 3 s: residual swing is measured from 2 s after arrival)"
+        ),
+    )
+    r.add_argument(
+        "--interval", type=float, metavar="S", help="recording interval of results.csv [s]"
     )
     r.set_defaults(func=_cmd_run)
 

@@ -173,3 +173,29 @@ def test_output_dir_that_is_a_file(tmp_path: Path, built_fmus: Path) -> None:
     f.write_text("")
     r = cli("run", str(SCENARIO), "--out", str(f), "--stop-time", "0.1", "--quiet")
     assert r.returncode == 2 and "output directory" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_settle_after_stops_once_the_planner_is_done(tmp_path: Path, built_fmus: Path) -> None:
+    out = tmp_path / "settle"
+    r = cli(
+        "run",
+        str(SCENARIO),
+        "--out",
+        str(out),
+        "--quiet",
+        "--no-plots",
+        "--settle-after",
+        "3",
+        "--interval",
+        "0.01",
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ended"] == "planner_done" and s["planner_status"] == "reached"
+    assert s["reached_goal"] and s["collisions"] == 0
+    # stopped within one planner step after done + 3 s, well before the 60 s stop time
+    assert s["sim_time_s"] < 59.0
+    assert s["sim_time_s"] >= s["transport_time_s"] + 2.0
+    with open(out / "results.csv", newline="") as fh:
+        rows = sum(1 for _ in fh) - 1
+    assert rows == round(s["sim_time_s"] / 0.01) + 1  # every 10 ms, plus t = 0
