@@ -419,7 +419,7 @@ def crosscheck(
     out.mkdir(parents=True, exist_ok=True)
 
     peek = _peek_spec(path)
-    if peek is not None and not swaps:
+    if peek is not None:
         _ensure_our_fmus(peek)
     report = CrosscheckReport(scenario=name, out_dir=out, tools=wanted, tolerance=tolerance)
     with tempfile.TemporaryDirectory(prefix="crane-xcheck-") as tmp:

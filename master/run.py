@@ -273,7 +273,7 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     out = _writable_dir(Path(opts.out_dir) if opts.out_dir else Path("results") / name)
 
     peek = _peek_spec(path)
-    if peek is not None and not opts.swaps:
+    if peek is not None:  # swapped-out FMUs get built too: harmless, and simpler
         _ensure_our_fmus(peek)
     wall0 = time.perf_counter()
     loaded = open_system(
