@@ -12,9 +12,20 @@ Everything else lives here, once:
   here raises: a bad call is logged through the FMI logger with its status
   category and, in ``fmi2DoStep``, answered with ``fmi2Discard`` (the only other
   status pythonfmu can return), leaving the state untouched;
-* ``fmi2GetFMUstate`` captures the WHOLE adapter state (a deep copy of the core
+* ``fmi2GetFMUstate`` captures the WHOLE adapter state (a pickled copy of the core
   object plus every variable value); pythonfmu's default would capture only the
   registered variables.
+
+Per-step cost (see ``docs/performance.md``): ``fmi2Get*`` / ``fmi2Set*`` resolve
+a value reference with one dict look-up (tables built once, not pythonfmu's
+per-value ``isinstance`` and getter/setter lambdas); inputs are checked for
+finiteness when they are SET, so ``fmi2DoStep`` refuses a NaN/inf input without
+scanning them; and a step that fails half-way is rolled back from a checkpoint
+taken every :attr:`CraneSlave.CHECKPOINT_EVERY` steps (the core's own
+``get_state`` when it has one, else a ``pickle`` of the whole state) by replaying
+the journal of the steps since (their inputs): the cores are deterministic, so
+the replay ends exactly in the state before the failed step, and a step costs a
+copy of its inputs instead of a snapshot.
 """
 
 from __future__ import annotations
@@ -51,6 +62,24 @@ UNITS: dict[str, dict[str, int]] = {
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
+_NAN = math.nan
+
+
+class _PickledState:
+    """An adapter state frozen as pickle bytes (``fmi2FMUstate`` and step roll-back).
+
+    Taking it costs one ``pickle.dumps``; it is thawed (``pickle.loads``) only
+    when restored, and may be restored any number of times.
+    """
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def thaw(self) -> dict[str, Any]:
+        """A fresh copy of the state dict."""
+        return pickle.loads(self.data)
 
 
 @dataclass(frozen=True)
@@ -101,6 +130,8 @@ class CraneSlave(Fmi2Slave):
     """Base of the crane FMUs: see the module docstring. Subclasses set ``VARIABLES``."""
 
     VARIABLES: ClassVar[tuple[Var, ...]] = ()
+    #: Successful steps between two roll-back checkpoints (see :meth:`do_step`).
+    CHECKPOINT_EVERY: ClassVar[int] = 64
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -112,10 +143,29 @@ class CraneSlave(Fmi2Slave):
         self.memo: dict[str, Any] = {}  # adapter-side state (saved with the FMU state)
         self.phase = "instantiated"  # -> "initialization" -> "step" | "failed"
         self.failure = ""
+        self._checkpoint: Any = None  # roll-back point (see do_step) ...
+        self._journal: list[tuple[float, float, dict[str, Any]]] = []  # ... and steps since
         self._input_names = [v.name for v in self.VARIABLES if v.causality == "input"]
         self._real_inputs = [
             v.name for v in self.VARIABLES if v.causality == "input" and v.type == "Real"
         ]
+        # value-reference tables, built once: type -> {vr: name} (all variables of that
+        # type, for the getters) and type -> {vr: name} (inputs only, the setters' fast path)
+        self._decl = {v.vr: v for v in self.VARIABLES}
+        self._get_table = {t: {v.vr: v.name for v in self.VARIABLES if v.type == t} for t in _CAST}
+        self._out_table = {  # outputs and calculated parameters: what a master reads per step
+            t: {
+                v.vr: v.name
+                for v in self.VARIABLES
+                if v.type == t and v.causality not in ("input", "parameter")
+            }
+            for t in _CAST
+        }
+        self._set_table = {
+            t: {v.vr: v.name for v in self.VARIABLES if v.type == t and v.causality == "input"}
+            for t in _CAST
+        }
+        self._sync_inputs()
         for v in sorted(self.VARIABLES, key=lambda v: v.vr):
             fv = _TYPES[v.type](
                 v.name,
@@ -145,12 +195,26 @@ class CraneSlave(Fmi2Slave):
         raise NotImplementedError
 
     # ---- plumbing -------------------------------------------------------------
+    def _sync_inputs(self) -> None:
+        """Rebuild the input dict handed to :meth:`step_core` and the non-finite set."""
+        self._u: dict[str, Any] = {n: self.values[n] for n in self._input_names}
+        self._nonfinite: set[str] = {n for n in self._real_inputs if not math.isfinite(self._u[n])}
+
     def _get(self, name: str) -> Any:
         if name in self.values:
             return self.values[name]
         return self.outputs.get(name, math.nan)
 
     def _set(self, var: Var, value: Any) -> None:
+        if var.causality == "input":
+            x = _CAST[var.type](value)
+            self.values[var.name] = self._u[var.name] = x
+            if var.type == "Real":
+                if x - x:  # NaN: x is NaN or infinite
+                    self._nonfinite.add(var.name)
+                else:
+                    self._nonfinite.discard(var.name)
+            return
         if var.causality not in ("input", "parameter"):
             self.log(f"{var.name}: a {var.causality} cannot be set (ignored)", Fmi2Status.error)
             return
@@ -170,6 +234,7 @@ class CraneSlave(Fmi2Slave):
                     raise ValueError(f"parameter {name!r} = {value!r}: must be finite")
             self.core = self.make_core(params)
             self.outputs = self.read_outputs()
+            self._checkpoint, self._journal = None, []
         except Exception as exc:  # never let an exception reach pythonfmu (-> fmi2Fatal)
             self.failure = f"initialisation failed: {exc}"
             return False
@@ -203,32 +268,58 @@ class CraneSlave(Fmi2Slave):
                 Fmi2Status.discard,
             )
             return False
-        u = {n: self.values[n] for n in self._input_names}
-        for name in self._real_inputs:
-            if not math.isfinite(u[name]):
-                self.log(f"fmi2DoStep refused: input {name} = {u[name]!r}", Fmi2Status.discard)
-                return False
-        saved = self.snapshot()
+        if self._nonfinite:  # checked when set (see _set); report the first declared
+            name = next(n for n in self._real_inputs if n in self._nonfinite)
+            self.log(
+                f"fmi2DoStep refused: input {name} = {self.values[name]!r}", Fmi2Status.discard
+            )
+            return False
+        u = self._u  # the current inputs (live: step_core must neither keep nor change it)
+        if self._checkpoint is None or len(self._journal) >= self.CHECKPOINT_EVERY:
+            self._checkpoint, self._journal = self.snapshot(), []
+        before = self.outputs  # read_outputs returns a new dict: this one stays as it is
         try:
             self.step_core(current_time, step_size, u)
             self.outputs = self.read_outputs()
         except Exception as exc:  # never let an exception reach pythonfmu (-> fmi2Fatal)
-            self.restore(saved)
+            self._roll_back(before)
             self.log(f"fmi2DoStep at t = {current_time!r} refused: {exc}", Fmi2Status.discard)
             return False
+        self._journal.append((current_time, step_size, dict(u)))
         return True
 
-    def snapshot(self) -> Any:
-        """State taken before each step, to roll back if the core fails half-way.
+    def _roll_back(self, outputs: dict[str, Any]) -> None:
+        """Return to the state before a failed step: checkpoint, then the journal replayed.
 
-        The core's own ``get_state`` when it has one (cheap), else a deep copy.
+        The inputs and parameters stay as they are now (those of the failed step),
+        the outputs are those published before it.
+        """
+        values, checkpoint, journal = self.values, self._checkpoint, self._journal
+        try:
+            self.restore(checkpoint)  # (a whole-state restore also clears the journal)
+            for t, h, u in journal:
+                self.step_core(t, h, u)
+        except Exception as exc:  # a replay of steps that succeeded cannot fail; if it does:
+            self.phase = "failed"
+            self.failure = f"roll-back after a failed step failed: {exc}"
+            self.log(self.failure, Fmi2Status.error)
+        self.values, self.outputs = values, outputs
+        self._sync_inputs()
+        self._checkpoint, self._journal = None, []  # the checkpoint's objects are live now
+
+    def snapshot(self) -> Any:
+        """The roll-back checkpoint (taken every :attr:`CHECKPOINT_EVERY` steps).
+
+        The core's own ``get_state`` when it has one (cheap), else the whole
+        state pickled (:meth:`_get_fmu_state`). :meth:`restore` puts it back and
+        the steps taken since are replayed from their recorded inputs.
         """
         if hasattr(self.core, "get_state"):
             return self.core.get_state(), dict(self.outputs), dict(self.memo)
         return self._get_fmu_state()
 
     def restore(self, saved: Any) -> None:
-        """Undo a failed step (see :meth:`snapshot`)."""
+        """Put a checkpoint of :meth:`snapshot` back (see :meth:`do_step`)."""
         if isinstance(saved, tuple):
             self.core.set_state(saved[0])
             self.outputs, self.memo = saved[1], saved[2]
@@ -239,57 +330,115 @@ class CraneSlave(Fmi2Slave):
         self.phase = "terminated"
 
     # ---- whole-state save / restore (fmi2Get/SetFMUstate, serialisation) ---------
-    def _get_fmu_state(self) -> dict[str, Any]:
-        return copy.deepcopy(
-            {
-                "core": self.core,
-                "values": self.values,
-                "outputs": self.outputs,
-                "memo": self.memo,
-                "phase": self.phase,
-                "failure": self.failure,
-            }
-        )
+    def _get_fmu_state(self) -> _PickledState:
+        state = {
+            "core": self.core,
+            "values": self.values,
+            "outputs": self.outputs,
+            "memo": self.memo,
+            "phase": self.phase,
+            "failure": self.failure,
+        }
+        return _PickledState(pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
 
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        s = copy.deepcopy(state)  # the saved state may be restored again later
+    def _set_fmu_state(self, state: _PickledState | dict[str, Any]) -> None:
+        # a fresh copy every time: the saved state may be restored again later
+        s = state.thaw() if isinstance(state, _PickledState) else copy.deepcopy(state)
         self.core, self.values, self.outputs = s["core"], s["values"], s["outputs"]
         self.memo = s["memo"]
         self.phase, self.failure = s["phase"], s["failure"]
+        self._sync_inputs()
+        self._checkpoint, self._journal = None, []
 
     @staticmethod
-    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+    def _fmu_state_to_bytes(state: _PickledState | dict[str, Any]) -> bytes:
+        if isinstance(state, _PickledState):
+            return state.data
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
 
     @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
-        return pickle.loads(state)
+    def _fmu_state_from_bytes(state: bytes) -> _PickledState:
+        return _PickledState(bytes(state))
 
     # ---- no exception may escape to pythonfmu's native wrapper --------------------
-    def _safe(self, what: str, vrs: list[int], fn: Any, *args: Any) -> Any:
-        try:
-            return fn(vrs, *args)
-        except Exception as exc:
-            self.log(f"{what}: bad value reference or type in {list(vrs)}: {exc}", Fmi2Status.error)
-            return None
+    # One dict look-up per value reference (tables built in __init__); a value
+    # reference that is unknown or of another type lands in the except branch.
+    def _bad(self, what: str, vrs: list[int], exc: Exception) -> None:
+        self.log(f"{what}: bad value reference or type in {list(vrs)}: {exc}", Fmi2Status.error)
+
+    def _read(self, typ: str, vrs: list[int]) -> list[Any]:
+        cast, o = _CAST[typ], self.outputs
+        try:  # the common case: outputs only, all computed
+            return [cast(o[n]) for n in map(self._out_table[typ].__getitem__, vrs)]
+        except KeyError:
+            pass
+        names, v = self._get_table[typ], self.values
+        return [cast(v[n]) if n in v else cast(o.get(n, _NAN)) for n in map(names.__getitem__, vrs)]
+
+    def _write_other(self, typ: str, vr: int, x: Any) -> None:
+        """Set a variable that is not an input of type ``typ`` (the general path)."""
+        var = self._decl[vr]  # KeyError: unknown value reference
+        if var.type != typ:
+            raise TypeError(f"variable {var.name!r} (vr {vr}) is {var.type}, not {typ}")
+        self._set(var, x)
+
+    def _write(self, typ: str, vrs: list[int], values: list[Any]) -> None:
+        fast, v, u, cast = self._set_table[typ], self.values, self._u, _CAST[typ]
+        for vr, x in zip(vrs, values, strict=True):
+            n = fast.get(vr)
+            if n is None:
+                self._write_other(typ, vr, x)
+            else:
+                v[n] = u[n] = cast(x)
+
+    def _write_real(self, vrs: list[int], values: list[float]) -> None:
+        fast, v, u, bad = self._set_table["Real"], self.values, self._u, self._nonfinite
+        for vr, x in zip(vrs, values, strict=True):
+            n = fast.get(vr)
+            if n is None:
+                self._write_other("Real", vr, x)
+                continue
+            v[n] = u[n] = x = float(x)
+            if x - x:  # NaN (x is NaN or infinite)
+                bad.add(n)
+            elif bad:
+                bad.discard(n)
 
     def get_real(self, vrs: list[int]) -> list[float]:
-        r = self._safe("fmi2GetReal", vrs, super().get_real)
-        return r if r is not None else [math.nan] * len(vrs)
+        try:
+            return self._read("Real", vrs)
+        except Exception as exc:
+            self._bad("fmi2GetReal", vrs, exc)
+            return [math.nan] * len(vrs)
 
     def get_integer(self, vrs: list[int]) -> list[int]:
-        r = self._safe("fmi2GetInteger", vrs, super().get_integer)
-        return r if r is not None else [0] * len(vrs)
+        try:
+            return self._read("Integer", vrs)
+        except Exception as exc:
+            self._bad("fmi2GetInteger", vrs, exc)
+            return [0] * len(vrs)
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
-        r = self._safe("fmi2GetBoolean", vrs, super().get_boolean)
-        return r if r is not None else [False] * len(vrs)
+        try:
+            return self._read("Boolean", vrs)
+        except Exception as exc:
+            self._bad("fmi2GetBoolean", vrs, exc)
+            return [False] * len(vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        self._safe("fmi2SetReal", vrs, super().set_real, values)
+        try:
+            self._write_real(vrs, values)
+        except Exception as exc:
+            self._bad("fmi2SetReal", vrs, exc)
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
-        self._safe("fmi2SetInteger", vrs, super().set_integer, values)
+        try:
+            self._write("Integer", vrs, values)
+        except Exception as exc:
+            self._bad("fmi2SetInteger", vrs, exc)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
-        self._safe("fmi2SetBoolean", vrs, super().set_boolean, values)
+        try:
+            self._write("Boolean", vrs, values)
+        except Exception as exc:
+            self._bad("fmi2SetBoolean", vrs, exc)

@@ -621,6 +621,7 @@ class Execution:
         self.init_rounds = 0
         self.init_settled = False
         self._loop_wall = 0.0
+        self._plans: list[tuple] | None = None  # built by the first _advance
 
     # ------------------------------------------------------------------
     # names and values
@@ -900,79 +901,140 @@ class Execution:
         return self.result()
 
     def _step_node(self, node: _Node, t: float) -> None:
+        """Step one node, with its counters (the loop inlines the successful path)."""
         t0 = perf_counter()
         try:
             status = node.slave.do_step(t, node.h)
         except FmuError as exc:
-            node.wall += perf_counter() - t0
-            if exc.status == "fmi2Discard" and self._on_discard == "continue":
-                node.discards += 1
-                node.steps += 1
-                _log.warning("%s (continuing: on_discard='continue')", exc)
-                return
-            node.failed = True
-            raise
+            self._step_failed(node, exc, t0, t)
+            return
         node.wall += perf_counter() - t0
         node.steps += 1
         if status == 1:
-            node.warnings += 1
-            log = node.slave.get_log()
-            _log.warning(
-                "component %r at t=%.9g s: fmi2DoStep returned fmi2Warning%s",
-                node.name,
-                t,
-                f": {log[-1]}" if log else "",
-            )
+            self._step_warning(node, t)
+
+    def _step_failed(self, node: _Node, exc: FmuError, t0: float, t: float) -> None:
+        """A ``do_step`` raised: count a tolerated discard, else mark the node and re-raise."""
+        node.wall += perf_counter() - t0
+        if exc.status == "fmi2Discard" and self._on_discard == "continue":
+            node.discards += 1
+            node.steps += 1
+            _log.warning("%s (continuing: on_discard='continue')", exc)
+            return
+        node.failed = True
+        raise exc
+
+    def _step_warning(self, node: _Node, t: float) -> None:
+        node.warnings += 1
+        log = node.slave.get_log()
+        _log.warning(
+            "component %r at t=%.9g s: fmi2DoStep returned fmi2Warning%s",
+            node.name,
+            t,
+            f": {log[-1]}" if log else "",
+        )
 
     def _due(self, n: int) -> tuple[_Node, ...]:  # pragma: no cover - exotic step ratios
         return tuple(node for node in self._ordered if n % node.k == 0)
 
-    def _advance(self, count: int) -> None:
-        """The loop: ``count`` ticks (no allocation beyond the time floats)."""
+    def _plan(self, n: int) -> tuple:
+        """What tick ``n`` does, flattened (cached per slot of the schedule's period).
+
+        Jacobi: ``(gathers, writers, steps, readers)`` with the gathers and writers
+        of every node due at ``n``, ``(node, do_step, h)`` of each, and the readers
+        of the nodes due at ``n + 1`` (whose step ends at ``n + 1``). Gauss-Seidel:
+        one ``(gathers, writers, (node, do_step, h), readers)`` per due node, in order.
+        """
         sched = self._schedule
         period = len(sched)
-        observers = self._observers
+        due = sched[n % period] if period else self._due(n)
+        if self._gauss_seidel:
+            return tuple(
+                (tuple(d.gathers), tuple(d.writers), (d, d.slave.do_step, d.h), tuple(d.readers))
+                for d in due
+            )
+        after = sched[(n + 1) % period] if period else self._due(n + 1)
+        return (
+            tuple(g for d in due for g in d.gathers),
+            tuple(w for d in due for w in d.writers),
+            tuple((d, d.slave.do_step, d.h) for d in due),
+            tuple(r for d in after for r in d.readers),
+        )
+
+    def _advance(self, count: int) -> None:
+        """The loop: ``count`` ticks (no allocation beyond the time floats).
+
+        Everything that does not change from tick to tick is resolved once: the
+        plan of each slot of the schedule (:meth:`_plan`: the numpy gathers, the
+        bound ``fmi2Set*`` writers, the ``do_step`` methods, the bound ``fmi2Get*``
+        readers), so that a tick is a few flat loops of calls.
+        """
+        sched = self._schedule
+        period = len(sched)
+        plans = self._plans
+        if plans is None:
+            plans = self._plans = [self._plan(r) for r in range(period)] if period else []
+        observers = tuple(self._observers)
         take = np.take
         gauss_seidel = self._gauss_seidel
         time_of = self._clock.time
-        step_node = self._step_node
+        pc = perf_counter
         n = self._tick
         end = n + count
-        wall0 = perf_counter()
+        t = time_of(n)
+        wall0 = pc()
+        node = None
         try:
             while n < end:
-                t = time_of(n)
-                due = sched[n % period] if period else self._due(n)
+                plan = plans[n % period] if period else self._plan(n)
                 if gauss_seidel:
-                    for node in due:
-                        for src, idx, buf in node.gathers:
+                    for gathers, writers, (node, do_step, h), readers in plan:
+                        for src, idx, buf in gathers:
                             take(src, idx, out=buf, mode="clip")
-                        for write in node.writers:
+                        for write in writers:
                             write()
-                        step_node(node, t)
-                        for read in node.readers:
+                        t0 = pc()
+                        try:
+                            status = do_step(t, h)
+                        except FmuError as exc:
+                            self._step_failed(node, exc, t0, t)
+                            status = 0
+                        else:
+                            node.wall += pc() - t0
+                            node.steps += 1
+                        if status:
+                            self._step_warning(node, t)
+                        for read in readers:
                             read()
                 else:
-                    for node in due:
-                        for src, idx, buf in node.gathers:
-                            take(src, idx, out=buf, mode="clip")
-                        for write in node.writers:
-                            write()
-                    for node in due:
-                        step_node(node, t)
-                    for node in sched[(n + 1) % period] if period else self._due(n + 1):
-                        for read in node.readers:
-                            read()
+                    gathers, writers, steps, readers = plan
+                    for src, idx, buf in gathers:
+                        take(src, idx, out=buf, mode="clip")
+                    for write in writers:
+                        write()
+                    for node, do_step, h in steps:
+                        t0 = pc()
+                        try:
+                            status = do_step(t, h)
+                        except FmuError as exc:
+                            self._step_failed(node, exc, t0, t)
+                            continue
+                        node.wall += pc() - t0
+                        node.steps += 1
+                        if status:
+                            self._step_warning(node, t)
+                    for read in readers:
+                        read()
                 n += 1
                 self._tick = n
                 t = time_of(n)
                 for obs in observers:
                     obs.observe(self, n, t)
         except BaseException as exc:
-            self._loop_wall += perf_counter() - wall0
+            self._loop_wall += pc() - wall0
             self._shutdown(exc)
             raise
-        self._loop_wall += perf_counter() - wall0
+        self._loop_wall += pc() - wall0
 
     # ------------------------------------------------------------------
     # results and shutdown

@@ -3,6 +3,11 @@
 The FMU is extracted once into a temporary folder, its value references are
 resolved once, and every exchange is one batched ``fmi2Get*`` / ``fmi2Set*``
 call on preallocated ctypes arrays pointing at the engine's numpy buffers.
+The per-step calls (``fmi2DoStep`` and the bound readers and writers) go to
+ctypes function pointers of the FMU's library bound here once, with their
+argument types, and check the returned status themselves: FMPy's wrapper
+(a Python frame, a dict look-up and a call-logger test per call) is used for
+loading, instantiation and the calls made once.
 The FMU's log messages arrive through a logger callback and are kept in a
 bounded queue so that an :class:`~master.errors.FmuError` can cite them. The
 temporary folder is removed by :meth:`FmpySlave.free` in every path.
@@ -45,6 +50,7 @@ import weakref
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fmpy import calloc as ctypes_calloc
@@ -83,6 +89,7 @@ _KINDS = {
 }
 _CTYPES = {"real": fmi2Real, "integer": fmi2Integer, "boolean": fmi2Boolean}
 _FATAL = 4  # fmi2Fatal
+_WARNING = 1  # fmi2Warning: the worst status that is not an error
 
 
 def _status_name(code: int) -> str:
@@ -233,6 +240,10 @@ class FmpySlave(Slave):
             finally:  # pythonfmu creates its PyState in fmi2Instantiate, even when that fails
                 _release_pythonfmu_state(self._fmu)
             self._instantiated = True
+            self._comp = ctypes.c_void_p(self._fmu.component)
+            self._step = self._c_function(
+                "fmi2DoStep", [ctypes.c_void_p, fmi2Real, fmi2Real, fmi2Boolean]
+            )
         except BaseException:
             self.free()
             raise
@@ -269,24 +280,42 @@ class FmpySlave(Slave):
         """From ``ModelStructure/Outputs`` (None when ``dependencies`` is absent)."""
         return self._feedthrough.get(output)
 
+    def _c_function(self, name: str, argtypes: list) -> Any:
+        """A ctypes pointer to ``name`` of the FMU's library, typed, returning the status.
+
+        ``dll[name]`` makes a new function object (``dll.name`` would return the
+        one FMPy has configured), so FMPy's own bindings stay untouched.
+        """
+        f = self._fmu.dll[name]
+        f.argtypes = argtypes
+        f.restype = ctypes.c_int
+        return f
+
+    def _failed(self, status: int, call: str) -> FmuError:
+        """The error of a per-step call that returned ``status`` (> fmi2Warning)."""
+        if status == _FATAL:
+            self._fatal = True
+        return FmuError(self.name, self._time, _status_name(status), self._recent_log(), call)
+
     def reader(self, kind: str, references: Sequence[int], out: np.ndarray) -> Callable[[], None]:
         """One batched ``fmi2Get<kind>`` into ``out`` (pointers resolved now)."""
         n = len(references)
         self._check_buffer(kind, n, out)
         vr = (fmi2ValueReference * n)(*references)
-        ptr = out.ctypes.data_as(ctypes.POINTER(_CTYPES[kind]))
-        fmu = self._fmu
-        f = {"real": fmu.fmi2GetReal, "integer": fmu.fmi2GetInteger, "boolean": fmu.fmi2GetBoolean}[
-            kind
-        ]
-        comp = fmu.component
+        ctype = ctypes.POINTER(_CTYPES[kind])
+        ptr = out.ctypes.data_as(ctype)
         call = f"fmi2Get{kind.capitalize()}"
+        f = self._c_function(
+            call, [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t, ctype]
+        )
+        comp = ctypes.c_void_p(self._fmu.component)
+        nvr = ctypes.c_size_t(n)
+        failed = self._failed
 
         def read() -> None:
-            try:
-                f(comp, vr, n, ptr)
-            except FMICallException as exc:
-                raise self._error(exc, call) from None
+            status = f(comp, vr, nvr, ptr)
+            if status > _WARNING:
+                raise failed(status, call)
 
         read.keep = (vr, out)  # the arrays must outlive the call
         return read
@@ -298,19 +327,20 @@ class FmpySlave(Slave):
         n = len(references)
         self._check_buffer(kind, n, values)
         vr = (fmi2ValueReference * n)(*references)
-        ptr = values.ctypes.data_as(ctypes.POINTER(_CTYPES[kind]))
-        fmu = self._fmu
-        f = {"real": fmu.fmi2SetReal, "integer": fmu.fmi2SetInteger, "boolean": fmu.fmi2SetBoolean}[
-            kind
-        ]
-        comp = fmu.component
+        ctype = ctypes.POINTER(_CTYPES[kind])
+        ptr = values.ctypes.data_as(ctype)
         call = f"fmi2Set{kind.capitalize()}"
+        f = self._c_function(
+            call, [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t, ctype]
+        )
+        comp = ctypes.c_void_p(self._fmu.component)
+        nvr = ctypes.c_size_t(n)
+        failed = self._failed
 
         def write() -> None:
-            try:
-                f(comp, vr, n, ptr)
-            except FMICallException as exc:
-                raise self._error(exc, call) from None
+            status = f(comp, vr, nvr, ptr)
+            if status > _WARNING:
+                raise failed(status, call)
 
         write.keep = (vr, values)
         return write
@@ -364,9 +394,12 @@ class FmpySlave(Slave):
     def do_step(self, t: float, h: float) -> int:
         """``fmi2DoStep(t, h)``; returns 0 or 1, raises FmuError on worse statuses."""
         self._time = t
-        status = self._call("fmi2DoStep", t, h, fmi2True)
+        self._mark = self._count
+        status = self._step(self._comp, t, h, fmi2True)
+        if status > _WARNING:
+            raise self._failed(status, "fmi2DoStep")
         self._time = t + h
-        return int(status)
+        return status
 
     def terminate(self) -> None:
         """``fmi2Terminate``."""
