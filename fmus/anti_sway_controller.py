@@ -117,6 +117,7 @@ class AntiSwayController(CraneSlave):
         )
         params = CraneParameters(**{n: p[n] for n in _MODEL})
         self.memo["u"] = (0.0, 0.0, 0.0)
+        self.memo["gains"] = None  # the calculated parameters, filled once from the new core
         return ControllerCore(params, config, p["control_period"])
 
     def _build(self) -> bool:
@@ -140,6 +141,12 @@ class AntiSwayController(CraneSlave):
             v = self.values
             ref = (v["x_t"], v["y_t"], v["z_load"], 0.0, 0.0)
         out.update(zip(("x_r", "y_r", "z_r", "vx_r", "vy_r"), ref, strict=True))
-        for a, F in (("x", c.F_x), ("y", c.F_y)):
-            out.update({f"F_{a}[{i + 1}]": float(F[i]) for i in range(4)})
+        gains = self.memo.get("gains")
+        if gains is None:  # fixed after initialisation: built once, not every step
+            gains = self.memo["gains"] = {
+                f"F_{a}[{i + 1}]": float(F[i])
+                for a, F in (("x", c.F_x), ("y", c.F_y))
+                for i in range(4)
+            }
+        out.update(gains)
         return out
