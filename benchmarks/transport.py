@@ -39,10 +39,18 @@ __all__ = ["COMBINATIONS", "main", "run_combination"]
 
 #: Sensor noise of the "noisy" runs [m] (one HC-SR04 quantisation step).
 NOISE = 0.003
-#: Planner settings of the new modes (docs/beyond_paper_planning.md).
+#: Planner settings of the new modes (docs/results.md, "Beyond the paper").
 _CONT = {"planner.mode": 1}
 _ESC = {"planner.escape": True}
 _FAST = {"controller.v_max_x": 0.15, "controller.v_max_y": 0.15, "controller.a_max": 0.3}
+#: guarded unknown cells (docs/model/planner.md, "Guarded unknown")
+_GUARD = {"planner.unknown_policy": 1}
+_SCHED_NOTCH = {"controller.schedule_L": True}
+_SCHED_ZVD = {"controller.shaper": 3, "controller.schedule_L": True}
+#: the sensor fan (both the sensor's and the planner's copy) turned from +x to the
+#: paper's start-goal bearing atan2(0.55, 1.0) = 28.8 deg: detours to +y stay in view
+_TOWARD_GOAL = {"sensor.heading": math.atan2(0.55, 1.0), "planner.heading": math.atan2(0.55, 1.0)}
+_NEW = {"variant": "paper_2dof_case2", **_CONT, **_ESC, **_GUARD, **_FAST}
 #: label -> sweep parameters (variant + bindings). The paper's rows come first.
 COMBINATIONS: dict[str, dict[str, Any]] = {
     "feedforward + paper planner": {"variant": "paper_feedforward"},
@@ -56,10 +64,40 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
         **_ESC,
         **_FAST,
     },
+    "2dof case2 + paper planner + guarded": {"variant": "paper_2dof_case2", **_GUARD},
+    "new: cont + escape + guarded, fast, sched notch": {**_NEW, **_SCHED_NOTCH},
+    "new: cont + escape + guarded, fast, sched ZVD": {**_NEW, **_SCHED_ZVD},
+    "new: cont + escape + guarded, fast, sched ZVD, fan toward the goal": {
+        **_NEW,
+        **_SCHED_ZVD,
+        **_TOWARD_GOAL,
+    },
+    "new: cont + escape + guarded, fast, sched notch, L x0.8": {
+        **_NEW,
+        **_SCHED_NOTCH,
+        "controller.L_scale": 0.8,
+    },
+    "new: cont + escape + guarded, fast, sched notch, L x1.2": {
+        **_NEW,
+        **_SCHED_NOTCH,
+        "controller.L_scale": 1.2,
+    },
+    "new: cont + escape + guarded, fast, sched ZVD, L x0.8": {
+        **_NEW,
+        **_SCHED_ZVD,
+        "controller.L_scale": 0.8,
+    },
+    "new: cont + escape + guarded, fast, sched ZVD, L x1.2": {
+        **_NEW,
+        **_SCHED_ZVD,
+        "controller.L_scale": 1.2,
+    },
 }
 
 
-def _run(params: dict[str, Any], fmu_dir: str | None, timeout: float) -> dict[str, Any]:
+def _run(
+    params: dict[str, Any], fmu_dir: str | None, timeout: float, settle: float = 2.5
+) -> dict[str, Any]:
     """One isolated run; its whole summary.json (plus ``status`` / ``error``)."""
     tmp = Path(tempfile.mkdtemp(prefix="crane_bench_"))
     try:
@@ -68,7 +106,7 @@ def _run(params: dict[str, Any], fmu_dir: str | None, timeout: float) -> dict[st
             point=point,
             run_dir=str(tmp / "run"),
             timeout_s=timeout,
-            settle_after_s=2.5,
+            settle_after_s=settle,
             interval=0.01,
             keep=True,
             fmu_dir=fmu_dir,
@@ -94,16 +132,38 @@ def _stopped_with_reason(s: dict[str, Any]) -> bool:
 
 
 def run_combination(
-    label: str, n_layouts: int, workers: int, fmu_dir: str | None, timeout: float
+    label: str,
+    n_layouts: int,
+    workers: int,
+    fmu_dir: str | None,
+    timeout: float,
+    first_seed: int = 0,
+    stop_time: float = 60.0,
 ) -> dict[str, Any]:
-    """Paper experiment + layouts for one combination; one result row."""
+    """Paper experiment + layouts for one combination; one result row.
+
+    The paper run settles 10 s after arrival (residual swing from 2 s after it);
+    the layout runs 2.5 s, all stop at ``stop_time`` [s] at the latest.
+    """
     base = dict(COMBINATIONS[label])
-    jobs: list[dict[str, Any]] = [{**base, "sensor_noise_std": NOISE, "stop_time": 60.0}]
-    for seed in range(n_layouts):
+    jobs: list[tuple[dict[str, Any], float]] = [
+        ({**base, "sensor_noise_std": NOISE, "stop_time": stop_time}, 10.0)
+    ]
+    for seed in range(first_seed, first_seed + n_layouts):
         for noise in (0.0, NOISE):
-            jobs.append({**base, "layout_seed": seed, "sensor_noise_std": noise, "stop_time": 90.0})
+            jobs.append(
+                (
+                    {
+                        **base,
+                        "layout_seed": seed,
+                        "sensor_noise_std": noise,
+                        "stop_time": stop_time,
+                    },
+                    2.5,
+                )
+            )
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(lambda p: _run(p, fmu_dir, timeout), jobs))
+        results = list(pool.map(lambda j: _run(j[0], fmu_dir, timeout, j[1]), jobs))
     paper, lay = results[0], results[1:]
     reasons = Counter(
         s.get("planner_reason") or s.get("error") or s.get("planner_status") or "?"
@@ -127,6 +187,20 @@ def run_combination(
         "min_clearance_mm": paper.get("min_clearance_mm"),
         "paper_collisions": paper.get("collisions"),
         "paper_status": paper.get("planner_status"),
+        "paper_reason": paper.get("planner_reason"),
+        "residual_swing_x_deg": paper.get("residual_swing_x_deg"),
+        "residual_swing_y_deg": paper.get("residual_swing_y_deg"),
+        "failures": [
+            {
+                "seed": j[0].get("layout_seed"),
+                "noise": j[0].get("sensor_noise_std"),
+                "status": s.get("planner_status"),
+                "code": s.get("planner_reason_code"),
+                "collisions": s.get("collisions"),
+            }
+            for j, s in zip(jobs[1:], lay, strict=True)
+            if not _ok(s)
+        ],
     }
 
 
@@ -147,9 +221,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", action="append", help="run only the combinations named")
     ap.add_argument("--fmu-dir", default=None, help="folder of the four FMUs")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall limit per run [s]")
+    ap.add_argument("--first-seed", type=int, default=0, help="first layout seed")
+    ap.add_argument("--stop-time", type=float, default=60.0, help="simulated time per run [s]")
     a = ap.parse_args(argv)
     labels = a.only or list(COMBINATIONS)
-    rows = [run_combination(lb, a.layouts, a.workers, a.fmu_dir, a.timeout) for lb in labels]
+    rows = [
+        run_combination(lb, a.layouts, a.workers, a.fmu_dir, a.timeout, a.first_seed, a.stop_time)
+        for lb in labels
+    ]
     if a.json:
         print(json.dumps(rows, indent=1))
         return 0
@@ -164,10 +243,10 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['mode']} | {_fmt(r['transport_time_s'])} | {_fmt(r['max_swing_deg'])} "
             f"| {_fmt(r['residual_swing_deg'])} | {_fmt(r['final_error_mm'])} "
             f"| {_fmt(r['min_clearance_mm'], 1)} | {r['collisions']} | {r['layouts']} "
-            f"| {100 * r['success_rate']:.1f} % |"
+            f"| {_fmt(100 * r['success_rate'], 1)} % |"
         )
     for r in rows:
-        if r["failure_reasons"]:
+        if r["layouts"] and r["failure_reasons"]:
             print(f"\n{r['mode']}: failures {r['failure_reasons']}")
     return 0
 

@@ -3,7 +3,11 @@
 Each cell holds a state (``UNKNOWN``, ``FREE`` or ``OCCUPIED``) and a
 recognised top height [m]. Obstacles have flat tops, so an occupied cell is a
 column ``[cell footprint] x [0, height]``. Unknown cells are kept apart from
-free ones; a planner decides how to treat them.
+free ones; a planner decides how to treat them. Each cell also carries a
+``bound``: the lowest height at which the sensor saw free space over it, i.e.
+the tallest an obstacle there can be without having been seen (``inf``: no
+information). The guarded planner policy (``PlannerConfig.unknown_policy = 1``)
+treats an unknown cell as a column of that height.
 """
 
 from __future__ import annotations
@@ -38,6 +42,10 @@ class HeightGrid:
         ``UNKNOWN``, ``FREE`` or ``OCCUPIED`` per cell.
     height : ndarray of float, shape (nx, ny)
         Recognised top height per cell [m]; 0 for free and unknown cells.
+    bound : ndarray of float, shape (nx, ny)
+        Upper bound of an unseen obstacle's top per cell [m]: the lowest free
+        sensor ray recorded over the cell (``inf``: none; the obstacle recognizer
+        fills it in). Meaningful for unknown cells.
     """
 
     def __init__(self, workspace: Workspace | None = None, cell: float = 0.05) -> None:
@@ -47,6 +55,7 @@ class HeightGrid:
         self.ny = max(1, math.ceil(self.workspace.y_size / self.cell - 1e-9))
         self.state = np.zeros((self.nx, self.ny), dtype=np.int8)
         self.height = np.zeros((self.nx, self.ny), dtype=float)
+        self.bound = np.full((self.nx, self.ny), np.inf)
         ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny), indexing="ij")
         self._lo = np.stack(
             [ix.ravel() * self.cell, iy.ravel() * self.cell, np.zeros(ix.size)], axis=1
@@ -64,6 +73,7 @@ class HeightGrid:
         g = HeightGrid(self.workspace, self.cell)
         g.state[:] = self.state
         g.height[:] = self.height
+        g.bound[:] = self.bound
         return g
 
     def cell_of(self, x: float, y: float) -> tuple[int, int] | None:

@@ -39,7 +39,7 @@ import numpy as np
 from ._checks import nonnegative, positive
 from .errors import InputError, ParameterError
 from .geometry import Box, Workspace
-from .grid import FREE, OCCUPIED, HeightGrid
+from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
 from .params import DEFAULT_PARAMETERS, CraneParameters
 
 __all__ = [
@@ -83,9 +83,10 @@ class PlanReason(IntEnum):
     SUBGOAL = 8
     LOCAL_MINIMUM = 9
     CONTINUOUS = 10
+    UNSEEN = 11
 
 
-#: Code -> short text (docs/beyond_paper_planning.md has the table).
+#: Code -> short text (docs/results.md, "Beyond the paper", has the table).
 REASON_TEXT: dict[int, str] = {
     0: "moving: Srinivas / polytope step toward the goal",
     1: "goal reached",
@@ -98,6 +99,7 @@ REASON_TEXT: dict[int, str] = {
     8: "moving: step toward a subgoal of the coarse search (escape)",
     9: "moving: local-minimum escape step perpendicular to the goal direction",
     10: "moving: next position planned ahead while moving (continuous mode)",
+    11: "stuck: the way on leads through space the sensors have not seen (guarded unknown)",
 }
 
 
@@ -218,6 +220,28 @@ class PlannerConfig:
         length, and "no path on the known map" ends the run as STUCK.
     search_dz : float
         Vertical lattice step of the coarse search [m].
+    unknown_policy : int
+        0: the paper's rule, unknown cells are free (or the constant columns of
+        ``unknown_as_obstacle``). 1: guarded: an unknown cell is an obstacle
+        column as tall as the tallest obstacle the sensor could have missed
+        there (the grid's ``bound``: the lowest free ray recorded over the cell;
+        the workspace height where no ray passed), except in the start zone
+        (see ``start_zone``). The load then only moves through space seen to be
+        free or above what could hide in unseen space; where that leaves no way
+        on it stops as STUCK with reason code 11 (docs/model/planner.md,
+        "Guarded unknown").
+    start_zone : float
+        Guarded policy: radius of the start zone around the load's start axis
+        (X-Y) [m]. Unknown cells whose centre lies within it are columns of at
+        most ``start_zone_height``; unknown cells that come within the load
+        radius plus the margin of the start axis (the load's own pad) are free.
+        Precondition: no obstacle in the pad cells, none taller than
+        ``start_zone_height`` in the zone cells (the sensor fan cannot see the
+        floor within 0.35 m of the trolley; ``master.layouts.random_layout``
+        keeps its boxes out accordingly).
+    start_zone_height : float
+        Guarded policy: the tallest obstacle allowed in the start zone [m]; the
+        load hoists above it (plus the margin) before it leaves the pad.
     """
 
     C_o: float = 0.3
@@ -244,6 +268,9 @@ class PlannerConfig:
     continuous_margin: float = 0.02
     escape: bool = False
     search_dz: float = 0.04
+    unknown_policy: int = 0
+    start_zone: float = 0.25
+    start_zone_height: float = 0.15
 
     def __post_init__(self) -> None:
         nonnegative("C_o", self.C_o)
@@ -274,6 +301,16 @@ class PlannerConfig:
         nonnegative("continuous_margin", self.continuous_margin)
         if isinstance(self.mode, bool) or self.mode not in (0, 1):
             raise ParameterError("mode", self.mode, "must be 0 (stop-and-go) or 1 (continuous)")
+        if isinstance(self.unknown_policy, bool) or self.unknown_policy not in (0, 1):
+            raise ParameterError(
+                "unknown_policy", self.unknown_policy, "must be 0 (unknown = free) or 1 (guarded)"
+            )
+        if self.unknown_policy == 1 and self.unknown_as_obstacle:
+            raise ParameterError(
+                "unknown_as_obstacle", True, "cannot be combined with unknown_policy = 1"
+            )
+        nonnegative("start_zone", self.start_zone)
+        nonnegative("start_zone_height", self.start_zone_height)
 
     def margin(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
         """Total safety margin subtracted from the load clearance [m].
@@ -463,6 +500,9 @@ class SrinivasPlanner:
     config : PlannerConfig, optional
     params : CraneParameters, optional
         Supplies the load radius/height and the rope length L0.
+    start : ndarray, shape (2,) or (3,), optional
+        The load's start (X-Y used) [m]: centre of the guarded policy's start
+        zone. Default: the rest position given to the first :meth:`update`.
 
     Notes
     -----
@@ -480,6 +520,7 @@ class SrinivasPlanner:
         workspace: Workspace | None = None,
         config: PlannerConfig = PlannerConfig(),
         params: CraneParameters = DEFAULT_PARAMETERS,
+        start: np.ndarray | None = None,
     ) -> None:
         if not isinstance(config, PlannerConfig):
             raise ParameterError("config", config, "must be a PlannerConfig")
@@ -515,6 +556,12 @@ class SrinivasPlanner:
             if config.unknown_as_obstacle
             else None
         )
+        self._start0: np.ndarray | None = None
+        if start is not None:
+            st = np.asarray(start, dtype=float).ravel()
+            if st.shape[0] not in (2, 3) or not np.all(np.isfinite(st)):
+                raise ParameterError("start", start, "must be a finite 2- or 3-vector [m]")
+            self._start0 = st[:2].copy()
         self._search = None
         if config.escape:
             from .search import CoarseSearch
@@ -541,6 +588,9 @@ class SrinivasPlanner:
         self._grid_state: np.ndarray | None = None
         self._grid_height: np.ndarray | None = None
         self._cost = math.inf
+        self._start = None if self._start0 is None else self._start0.copy()
+        self._eff_cache: tuple[tuple, HeightGrid] | None = None
+        self._last_eff: HeightGrid | None = None
 
     def get_state(self) -> dict[str, Any]:
         """Return a deep copy of the whole mutable state (for FMU state saving)."""
@@ -554,6 +604,7 @@ class SrinivasPlanner:
                 "grid_state": self._grid_state,
                 "grid_height": self._grid_height,
                 "cost": self._cost,
+                "start": self._start,
             }
         )
 
@@ -569,6 +620,8 @@ class SrinivasPlanner:
             self._grid_state = s["grid_state"]
             self._grid_height = s["grid_height"]
             self._cost = float(s.get("cost", math.inf))
+            self._start = s.get("start", self._start0)
+            self._eff_cache = None
         except (KeyError, TypeError, ValueError) as exc:
             raise ParameterError(
                 "state", type(state).__name__, f"not a planner state ({exc})"
@@ -598,6 +651,98 @@ class SrinivasPlanner:
             raise InputError("grid", type(grid).__name__, "must be a HeightGrid")
         if grid.workspace != self.workspace:
             raise InputError("grid", grid.workspace, "workspace differs from the planner's")
+
+    # ------------------------------------------------------------------ guarded unknown
+    @property
+    def start(self) -> np.ndarray | None:
+        """Centre of the start zone (X-Y) [m]; None until known."""
+        return None if self._start is None else self._start.copy()
+
+    def planning_grid(self, grid: HeightGrid) -> HeightGrid:
+        """The grid the planner plans on (the recognised one under the paper's policy).
+
+        Guarded policy (``unknown_policy = 1``): a copy without unknown cells.
+        Each unknown cell becomes an obstacle column of height
+        ``u = min(bound, Z)`` (Z the workspace height), at most
+        ``start_zone_height`` in the start zone, and free in the load's pad
+        (docs/model/planner.md, "Guarded unknown"); ``u <= 0`` is free.
+
+        Parameters
+        ----------
+        grid : HeightGrid
+            Recognised obstacles, with the sensor's ``bound`` per cell.
+
+        Returns
+        -------
+        HeightGrid
+            The same object (paper policy) or a cached derived grid.
+        """
+        self._check_grid(grid)
+        return self._effective(grid)
+
+    def _effective(self, grid: HeightGrid) -> HeightGrid:
+        cfg = self.config
+        if cfg.unknown_policy == 0 or getattr(grid, "_planning", False):
+            return grid
+        st = None if self._start is None else self._start.tobytes()
+        key = (grid.state.tobytes(), grid.height.tobytes(), grid.bound.tobytes(), st)
+        if self._eff_cache is not None and self._eff_cache[0] == key:
+            return self._eff_cache[1]
+        nx, ny = grid.nx, grid.ny
+        u = np.minimum(grid.bound, self.workspace.z_size)
+        zone = np.zeros((nx, ny), dtype=bool)
+        pad = np.zeros((nx, ny), dtype=bool)
+        if self._start is not None:
+            lo = grid._lo[:, :2].reshape(nx, ny, 2)
+            hi = grid._hi_xy.reshape(nx, ny, 2)
+            s = self._start
+            centre = np.linalg.norm(0.5 * (lo + hi) - s, axis=-1)
+            nearest = np.linalg.norm(np.clip(s, lo, hi) - s, axis=-1)
+            zone = centre <= cfg.start_zone + 1e-12
+            pad = nearest <= self.params.load_radius + self.margin + 1e-12
+            u = np.where(zone, np.minimum(u, cfg.start_zone_height), u)
+            u = np.where(pad, 0.0, u)
+        unk = grid.state == UNKNOWN
+        col = unk & (u > 0.0)
+        eff = grid.copy()
+        eff.state[unk] = FREE
+        eff.state[col] = OCCUPIED
+        eff.height[col] = u[col]
+        eff._planning = True  # type: ignore[attr-defined]
+        eff._unseen = col  # type: ignore[attr-defined]
+        # the coarse search's guide: never-seen cells outside the start zone may be
+        # seen later, so the search takes them to be free (the step still guards them)
+        guide = eff.copy()
+        open_ = col & ~np.isfinite(grid.bound) & ~zone
+        guide.state[open_] = FREE
+        guide.height[open_] = 0.0
+        eff._guide = guide  # type: ignore[attr-defined]
+        self._eff_cache = (key, eff)
+        return eff
+
+    def _unseen_near(self, T: np.ndarray, grid: HeightGrid) -> str | None:
+        """If unseen-cell columns bound the load's way on: a description, else None."""
+        mask = getattr(grid, "_unseen", None)
+        if mask is None or not np.any(mask):
+            return None
+        m = mask.ravel()
+        lo = grid._lo[m]
+        hi = np.column_stack([grid._hi_xy[m], grid.height.ravel()[m]])
+        gap, _ = load_clearance(T, lo, hi, self.params.load_radius, self.params.load_height)
+        k = int(np.argmin(gap))
+        if gap[k] > self.margin + self.config.r_fc_max + grid.cell:
+            return None
+        return (
+            f"unseen cell at ({lo[k, 0]:.2f}, {lo[k, 1]:.2f}) m taken as a column "
+            f"{hi[k, 2]:.3f} m tall, {gap[k]:.3f} m from the load"
+        )
+
+    def _stuck_code(self, T: np.ndarray, code: int, reason: str) -> tuple[int, str]:
+        grid = self._last_eff
+        why = None if grid is None else self._unseen_near(T, grid)
+        if why is None:
+            return code, reason
+        return int(PlanReason.UNSEEN), f"{reason}; {why} (guarded unknown)"
 
     # ------------------------------------------------------------------ geometry
     def _obstacles(
@@ -633,7 +778,7 @@ class SrinivasPlanner:
         """
         T = self._check_T(T)
         self._check_grid(grid)
-        gap, _, obs = self._obstacles(T, grid)
+        gap, _, obs = self._obstacles(T, self._effective(grid))
         return (float(gap.min()) if gap.size else math.inf), obs
 
     def _clip_step(self, T: np.ndarray, target: np.ndarray, r: float) -> np.ndarray:
@@ -761,6 +906,8 @@ class SrinivasPlanner:
         """
         T = self._check_T(T)
         self._check_grid(grid)
+        grid = self._effective(grid)
+        self._last_eff = grid
         cfg = self.config
         G = self.goal
         to_goal = G - T
@@ -784,17 +931,15 @@ class SrinivasPlanner:
         code = int(PlanReason.STEP)
         note = ""
         if self._search is not None:
-            res = self._search.subgoal(T, grid)
+            res = self._search.subgoal(T, getattr(grid, "_guide", grid))
             if res.subgoal is None:
-                return PlanStep(
-                    T.copy(),
-                    PlanStatus.STUCK,
-                    r_fc,
-                    obs,
+                c4, why = self._stuck_code(
+                    T,
+                    int(PlanReason.NO_PATH),
                     f"no path to the goal on the known map ({res.reason}, margin "
                     f"{self.margin:.4f} m)",
-                    int(PlanReason.NO_PATH),
                 )
+                return PlanStep(T.copy(), PlanStatus.STUCK, r_fc, obs, why, c4)
             self._cost = res.cost_to_go
             if float(np.linalg.norm(res.subgoal - G)) > 1e-9:
                 G = res.subgoal
@@ -917,6 +1062,9 @@ class SrinivasPlanner:
             raise InputError("speed", speed, "must be finite and >= 0 [m/s]")
         self._check_grid(grid)
         P = T if rest is None else self._check_T(rest)
+        if self._start is None:
+            self._start = P[:2].copy()
+        grid = self._effective(grid)
         if self._terminal:
             assert self._step is not None
             return self._step
@@ -1040,27 +1188,21 @@ class SrinivasPlanner:
             self._best = dist
             self._best_at = self._steps
         if self._steps - self._best_at >= cfg.stuck_window:
+            code, why = self._stuck_code(
+                T,
+                int(PlanReason.NO_PROGRESS),
+                f"no progress: best distance to goal {self._best:.3f} m not improved by "
+                f"{cfg.stuck_progress} m in {cfg.stuck_window} steps",
+            )
             return self._finish(
-                PlanStep(
-                    T.copy(),
-                    PlanStatus.STUCK,
-                    step.r_fc,
-                    step.obstacle,
-                    f"no progress: best distance to goal {self._best:.3f} m not improved by "
-                    f"{cfg.stuck_progress} m in {cfg.stuck_window} steps",
-                    int(PlanReason.NO_PROGRESS),
-                )
+                PlanStep(T.copy(), PlanStatus.STUCK, step.r_fc, step.obstacle, why, code)
             )
         if self._steps >= cfg.max_steps:
+            code, why = self._stuck_code(
+                T, int(PlanReason.MAX_STEPS), f"max_steps = {cfg.max_steps} exceeded"
+            )
             return self._finish(
-                PlanStep(
-                    T.copy(),
-                    PlanStatus.STUCK,
-                    step.r_fc,
-                    step.obstacle,
-                    f"max_steps = {cfg.max_steps} exceeded",
-                    int(PlanReason.MAX_STEPS),
-                )
+                PlanStep(T.copy(), PlanStatus.STUCK, step.r_fc, step.obstacle, why, code)
             )
         self._step = step
         return step

@@ -623,6 +623,9 @@ class ObstacleRecognizer:
         free = ~occ & (self.ceiling <= self.floor_tol)
         self.grid.state[:] = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN))
         self.grid.height[:] = np.where(occ, lower, 0.0)
+        # tallest unseen obstacle per cell: the lowest free ray over it, plus the
+        # error of a ray height (an obstacle reaching that ray would have echoed)
+        self.grid.bound[:] = self.ceiling + self.refute_tol
 
     def update(
         self, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None = None

@@ -39,6 +39,15 @@ _CONFIG = (  # PlannerConfig fields exposed: name, vr, type, unit, description
     ("escape", 421, "Boolean", "", "steer by a coarse global search (local-minimum escape)"),
     ("lookahead", 422, "Real", "m", "continuous: plan the next NP this far before NP"),
     ("continuous_margin", 423, "Real", "m", "continuous: extra slack of the NP hand-over"),
+    (
+        "unknown_policy",
+        424,
+        "Integer",
+        "",
+        "0 unknown cells free (paper), 1 guarded: unknown = column as tall as could hide there",
+    ),
+    ("start_zone", 425, "Real", "m", "guarded: radius of the start zone around the start axis"),
+    ("start_zone_height", 426, "Real", "m", "guarded: tallest obstacle allowed in the start zone"),
 )
 _R = tuple(f"r[{k}]" for k in range(1, 8))
 _RI = tuple(enumerate(_R))
@@ -111,6 +120,10 @@ class PathPlanner(CraneSlave):
         ws = workspace(p)
         if not 0 <= p["mode"] <= 1:
             raise ParameterError("mode", p["mode"], "must be 0 (stop-and-go) or 1 (continuous)")
+        if not 0 <= p["unknown_policy"] <= 1:
+            raise ParameterError(
+                "unknown_policy", p["unknown_policy"], "must be 0 (free) or 1 (guarded)"
+            )
         config = PlannerConfig(**{n: p[n] for n, *_ in _CONFIG})
         if p["known_map"]:
             self.memo["grid"] = grid_from_boxes(obstacles(p), ws, p["cell"])
@@ -119,6 +132,7 @@ class PathPlanner(CraneSlave):
             rec = ObstacleRecognizer(ws, p["cell"], sensor_config(p), params)
             self.memo["recognizer"], self.memo["grid"] = rec, rec.grid
         self.memo["step"] = None
+        # the guarded policy's start zone is centred where the load rests at the first step
         return SrinivasPlanner(np.array([p["x_g"], p["y_g"], p["z_g"]]), ws, config, params)
 
     def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:

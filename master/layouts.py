@@ -13,6 +13,15 @@ Guarantees of :func:`random_layout` (checked by ``tests/test_sweep.py``):
 - every box lies inside the workspace;
 - the footprints keep ``load_radius + margin`` away from the start and the
   goal (in X-Y), so the load neither starts nor ends touching a box;
+- the start zone of the guarded planner policy is respected (``start_pad``,
+  ``start_zone``; ``docs/model/planner.md``, "Guarded unknown"): no footprint
+  comes within ``start_pad`` (0.17 m) of the start, so no box lies in a grid
+  cell of the load's pad (cells within load radius + planner margin, 93 mm, of
+  the start axis; a cell's points lie within 93 mm + the 71 mm cell diagonal),
+  and no box taller than ``start_zone_height`` (0.15 m) comes within
+  ``start_zone`` (0.29 m: zone radius 0.25 m + half a cell diagonal) of it. The
+  sensor fan cannot see the floor within 0.35 m of the trolley, so a box there
+  would never be recognised before the load reached it;
 - footprints keep at least ``min_gap`` apart from each other, which is wider
   than the load: disjoint boxes narrower than the workspace cannot wall the
   goal off, so a collision-free path always exists (a potential-field planner
@@ -73,12 +82,14 @@ def _place(
     min_gap: float,
     size: tuple[float, float],
     path_spread: float,
+    start_rules: tuple[float, float, float] = (0.0, 0.0, math.inf),
 ) -> list[Box] | None:
     """Place ``n`` boxes one after the other; None when one finds no room."""
     sx, sy, gx, gy = ends
     length = math.hypot(gx - sx, gy - sy) or 1.0
     ux, uy = (gx - sx) / length, (gy - sy) / length
     lo_size, hi_size = size
+    pad, zone, zone_h = start_rules
     boxes: list[Box] = []
     for k in range(n):
         for _ in range(_BOX_TRIES):
@@ -95,6 +106,9 @@ def _place(
             h = _mm(min(lo_h + (hi_h - lo_h) * rng.random(), ws.z_size))
             box = Box(x0, x1, y0, y1, h)
             if footprint_distance(box, sx, sy) < clear or footprint_distance(box, gx, gy) < clear:
+                continue
+            d_start = footprint_distance(box, sx, sy)
+            if d_start < pad or (box.height > zone_h and d_start < zone):
                 continue
             if any(_gap(box, other) < min_gap for other in boxes):
                 continue
@@ -119,6 +133,9 @@ def random_layout(
     min_gap: float = 0.15,
     size: tuple[float, float] = (0.08, 0.25),
     path_spread: float = 0.12,
+    start_pad: float = 0.17,
+    start_zone: float = 0.29,
+    start_zone_height: float = 0.15,
 ) -> tuple[Box, ...]:
     """A reproducible random obstacle layout.
 
@@ -146,6 +163,12 @@ def random_layout(
     path_spread : float
         Standard deviation [m] of a box centre's offset from the start-goal
         line in X-Y; the position along the line is uniform on 15-85 %.
+    start_pad : float
+        No footprint comes within this X-Y distance of the start [m] (the
+        guarded planner's pad cells stay empty). 0 switches it off.
+    start_zone, start_zone_height : float
+        No box taller than ``start_zone_height`` [m] comes within
+        ``start_zone`` [m] of the start (the guarded planner's start zone).
 
     Returns
     -------
@@ -172,6 +195,9 @@ def random_layout(
         raise ParameterError("size", size, "need 0 < min <= max < the workspace's smaller side")
     if margin < 0:
         raise ParameterError("margin", margin, "must be >= 0")
+    for name, v in (("start_pad", start_pad), ("start_zone", start_zone)):
+        if not v >= 0:
+            raise ParameterError(name, v, "must be >= 0 [m]")
     rng = random.Random(f"crane-cosim-layout:{int(seed)}")
     if n_boxes is None:
         n = min_boxes + min(int(rng.random() * (max_boxes - min_boxes + 1)), max_boxes - min_boxes)
@@ -184,7 +210,16 @@ def random_layout(
     gx, gy = float(goal[0]), float(goal[1])
     for _ in range(_LAYOUT_TRIES):  # a dead end (no room for the next box): start over
         boxes = _place(
-            rng, n, tall, ws, (sx, sy, gx, gy), load_radius + margin, min_gap, size, path_spread
+            rng,
+            n,
+            tall,
+            ws,
+            (sx, sy, gx, gy),
+            load_radius + margin,
+            min_gap,
+            size,
+            path_spread,
+            (start_pad, start_zone, start_zone_height),
         )
         if boxes is not None:
             break

@@ -85,6 +85,7 @@ PINNED = {
         "arrive_tol=409 settle_speed=410 max_steps=411 stuck_window=412 stuck_progress=413 "
         "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 "
         "slide_below=419 mode=420 escape=421 lookahead=422 continuous_margin=423 "
+        "unknown_policy=424 start_zone=425 start_zone_height=426 "
         "L0=508 load_radius=512 load_height=513 "
     ),
     "AntiSwayController": (

@@ -1,11 +1,12 @@
 """The paper's transport experiment (§5) end to end, through ``crane-cosim run``.
 
 Builds the FMUs into ``fmus/build`` (where the committed scenarios point), then
-runs the 2-DOF Case 2 and the feed-forward scenario in fresh subprocesses (a
-rebuilt pythonfmu FMU must not be loaded into a process that already ran the
-old one) and checks the claims of §5 on their ``summary.json``: both reach the
-goal without touching an obstacle, and the 2-DOF controller swings less than the
-feed-forward one. About 15-25 s on two cores. The first tests check, on the
+runs the three paper variants (2-DOF Case 2, feed-forward, 2-DOF Case 1) in
+fresh subprocesses (a rebuilt pythonfmu FMU must not be loaded into a process
+that already ran the old one) and checks the claims of §5 on their
+``summary.json``: all reach the goal without touching an obstacle, and the 2-DOF
+controller swings less than the feed-forward one. About 40-60 s on two cores
+(Case 1 simulates 75 s). The first tests check, on the
 planner core alone, the two rules of the on-line loop the experiment relies on
 (docs/results.md): arrival judged on the load's rest position, and the re-plan
 test on the free polytope.
@@ -26,7 +27,7 @@ from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner,
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = Path(sys.executable).with_name("crane-cosim")
-VARIANTS = ("paper_2dof_case2", "paper_feedforward")
+VARIANTS = ("paper_2dof_case2", "paper_feedforward", "paper_2dof_case1")
 
 
 def _cli(*args: str) -> list[str]:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from crane_components.errors import ParameterError
 from crane_components.geometry import Box
@@ -141,3 +143,107 @@ def test_cosim_no_path_stops_with_its_reason(tmp_path: Path) -> None:
     assert s["planner_reason_code"] == int(PlanReason.NO_PATH)
     assert "no path" in s["planner_reason"]
     assert s["collisions"] == 0
+
+
+# --------------------------------------------------------------------------- guarded unknown
+# The paper's "unknown = free" rule against the guarded policy (unknown_policy = 1),
+# with the real sensor model and recognizer on a kinematic trolley (the load at rest
+# below it, 0.1 m/s horizontal, 0.05 m/s hoist). Clearances against the true boxes.
+
+START = np.array([0.05, 0.10, 0.0])
+GOAL = np.array([1.05, 0.65, 0.32])
+
+
+def _drive(boxes, sensor=None, t_max=60.0, **cfg):
+    """(last step, minimum true clearance [m]) of a kinematic drive with sensing."""
+    from crane_components.geometry import cylinder_box_clearance
+    from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner
+
+    sensor = sensor or SensorConfig()
+    arr = UltrasonicArray(boxes, config=sensor)
+    rec = ObstacleRecognizer(config=sensor)
+    pl = SrinivasPlanner(GOAL, config=PlannerConfig(**cfg))
+    T, speed, worst, t, dt = START.copy(), 0.0, math.inf, 0.0, 0.05
+    while t < t_max:
+        step = pl.update(T, speed, rec.update(arr.measure(T[0], T[1]), T[0], T[1]))
+        if step.status != PlanStatus.MOVING:
+            return step, worst
+        s = step.np - T
+        k = min(1.0, 0.005 / max(math.hypot(s[0], s[1]), 1e-12), 0.0025 / max(abs(s[2]), 1e-12))
+        T, speed, t = T + k * s, (0.0 if k >= 1.0 else 0.1), t + dt
+        worst = min([worst] + [cylinder_box_clearance(T, 0.05, 0.03, b) for b in boxes])
+    raise AssertionError("neither reached nor stopped")
+
+
+def test_planning_grid_makes_unknown_cells_columns_of_their_bound() -> None:
+    from crane_components.grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
+    from crane_components.planner import PlannerConfig, SrinivasPlanner
+
+    g = HeightGrid()
+    g.state[:] = UNKNOWN
+    g.bound[:] = np.inf
+    g.bound[10, 5] = 0.12  # a free ray passed 0.12 m above this cell
+    g.state[12, 5] = FREE
+    pl = SrinivasPlanner(GOAL, config=PlannerConfig(unknown_policy=1), start=START)
+    eff = pl.planning_grid(g)
+    assert not np.any(eff.state == UNKNOWN)
+    assert eff.state[10, 5] == OCCUPIED and eff.height[10, 5] == pytest.approx(0.12)
+    assert eff.state[12, 5] == FREE
+    assert eff.height[20, 10] == pytest.approx(0.35)  # never seen: the workspace height
+    # the pad: cells within R + margin (92.7 mm) of the start axis (0.05, 0.10) are free
+    assert eff.state[2, 3] == FREE  # nearest point (0.10, 0.15): 70.7 mm
+    assert eff.state[3, 2] == OCCUPIED  # nearest point (0.15, 0.10): 100 mm
+    # the zone: centre within 0.25 m -> at most start_zone_height
+    assert eff.height[3, 2] == pytest.approx(0.15)  # centre (0.175, 0.125): 127 mm
+    assert eff.height[6, 2] == pytest.approx(0.35)  # centre (0.325, 0.125): 276 mm
+    # the paper policy hands the grid through
+    assert SrinivasPlanner(GOAL).planning_grid(g) is g
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    i=st.integers(4, 18),
+    j=st.integers(1, 12),
+    h=st.floats(0.02, 0.34),
+    x=st.floats(0.05, 0.6),
+    y=st.floats(0.05, 0.7),
+)
+def test_bound_of_a_cell_covered_by_a_box_is_not_below_the_box(i, j, h, x, y) -> None:
+    """A box covering whole cells: no unknown cell's bound is below its top."""
+    box = Box(0.05 * i, 0.05 * (i + 2), 0.05 * j, 0.05 * (j + 2), h)
+    arr = UltrasonicArray([box])
+    rec = ObstacleRecognizer()
+    for k in range(6):
+        xt = min(x + 0.02 * k, 1.2)
+        rec.update(arr.measure(xt, y), xt, y)
+    g = rec.grid
+    cells = g.state[i : i + 2, j : j + 2]
+    bound = g.bound[i : i + 2, j : j + 2]
+    assert np.all(bound[cells == 0] >= h - 1e-9)
+
+
+def test_box_in_the_start_blind_zone_guarded_policy_passes_over_it() -> None:
+    """A low box 0.12-0.22 m ahead of the start axis: the fan never sees it."""
+    box = Box(0.17, 0.27, 0.04, 0.22, 0.12)
+    rec = ObstacleRecognizer()
+    arr = UltrasonicArray([box])
+    for _ in range(5):
+        rec.update(arr.measure(0.05, 0.10), 0.05, 0.10)
+    assert not np.any(rec.grid.state[3:6, 0:5] == 2)  # not recognised from the start
+    _paper, worst0 = _drive([box])
+    assert worst0 < 0.0  # unknown = free: the load runs into it
+    step, worst = _drive([box], unknown_policy=1)
+    assert worst > 0.0  # guarded: never touches it
+    assert step.code in (int(PlanReason.REACHED), int(PlanReason.UNSEEN))
+
+
+@pytest.mark.parametrize("mask", [0b0011100, 0b0010000, 0b0110000])
+def test_dead_sensors_guarded_policy_never_collides(mask: int) -> None:
+    """Three dead middle sensors; a dead sensor in the direction of travel (29 deg)."""
+    from master.scenario import PAPER_LAYOUT
+
+    step, worst = _drive(list(PAPER_LAYOUT), SensorConfig(dead_mask=mask), unknown_policy=1)
+    assert worst > 0.0
+    if step.code != int(PlanReason.REACHED):
+        assert step.code == int(PlanReason.UNSEEN)
+        assert "unseen cell" in step.reason and "guarded unknown" in step.reason

@@ -208,3 +208,37 @@ def test_random_layouts_end_reached_or_stuck_with_reason(seed: int) -> None:
     if step.status == PlanStatus.STUCK:
         assert step.code in (PlanReason.NO_PROGRESS, PlanReason.MAX_STEPS, PlanReason.NO_PATH)
         assert step.reason
+
+
+def test_guarded_policy_is_opt_in_and_validated() -> None:
+    assert PlannerConfig().unknown_policy == 0
+    with pytest.raises(ParameterError, match="unknown_policy"):
+        PlannerConfig(unknown_policy=2)
+    with pytest.raises(ParameterError, match="unknown_as_obstacle"):
+        PlannerConfig(unknown_policy=1, unknown_as_obstacle=True)
+    with pytest.raises(ParameterError, match="start_zone"):
+        PlannerConfig(start_zone=-0.1)
+
+
+def test_random_layouts_keep_the_guarded_start_zone() -> None:
+    """No footprint within 0.17 m of the start, nothing above 0.15 m within 0.29 m."""
+    sx, sy = PAPER_START[0], PAPER_START[1]
+    for seed in range(200):
+        for b in random_layout(seed):
+            dx = max(b.x_min - sx, 0.0, sx - b.x_max)
+            dy = max(b.y_min - sy, 0.0, sy - b.y_max)
+            d = math.hypot(dx, dy)
+            assert d >= 0.17 - 1e-9
+            assert b.height <= 0.15 or d >= 0.29 - 1e-9
+    # the pad cells of the planner (nearest point within R + margin = 92.7 mm of the
+    # start axis) lie within 92.7 mm + one cell diagonal (70.7 mm) < 0.17 m of it
+    assert R + MARGIN + 0.05 * math.sqrt(2.0) < 0.17
+
+
+def test_guarded_policy_on_a_fully_known_map_changes_nothing() -> None:
+    """No unknown cells: the guarded planner takes the paper planner's steps."""
+    for name in ("line", "goal_60mm"):
+        boxes, start, goal = CASES[name]
+        a = teleport(boxes, start, goal, escape=True)
+        b = teleport(boxes, start, goal, escape=True, unknown_policy=1)
+        assert a[0].status == b[0].status and a[1] == b[1]
