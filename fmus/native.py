@@ -131,6 +131,84 @@ def _zip(target: Path, files: dict[str, bytes]) -> Path:
     return target
 
 
+def _compile_and_pack(
+    out_dir: Path,
+    *,
+    identifier: str,
+    slave: type,
+    xml: bytes | str,
+    header_name: str,
+    header: bytes,
+    sources: dict[str, bytes],
+    c_sources: tuple[str, ...],
+    doc_md: str,
+    tmp_prefix: str,
+) -> Path:
+    """Compile a generated native FMU with gcc and pack it (shared by both native builds).
+
+    Parameters
+    ----------
+    out_dir : Path
+        Destination folder.
+    identifier : str
+        Model identifier (library and archive name).
+    slave : type
+        The Python adapter whose variables the documentation table lists.
+    xml : bytes or str
+        The generated ``modelDescription.xml``.
+    header_name, header : str, bytes
+        The generated variable header and its file name.
+    sources : dict
+        ``{file name: bytes}`` of the C sources and headers to compile and ship.
+    c_sources : tuple of str
+        The translation units passed to gcc.
+    doc_md : str
+        The FMU's documentation page (Markdown).
+    tmp_prefix : str
+        Prefix of the temporary build folder.
+
+    Returns
+    -------
+    Path
+        ``out_dir / f"{identifier}.fmu"``.
+    """
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise FileNotFoundError("gcc not found on PATH")
+    include = fmi_include_dir()
+    lib = f"{identifier}.so"
+    with tempfile.TemporaryDirectory(prefix=tmp_prefix) as tmp:
+        t = Path(tmp)
+        for name, data in sources.items():
+            (t / name).write_bytes(data)
+        (t / header_name).write_bytes(header)
+        subprocess.run(
+            [gcc, *_CFLAGS, "-shared", "-I", str(include), "-I", ".", "-o", lib, *c_sources, "-lm"],
+            cwd=t,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        binary = (t / lib).read_bytes()
+    page = (
+        doc_md.rstrip()
+        + "\n\n## Variables\n\n"
+        + variable_table(slave)
+        + "\n## Requirements of the machine that runs it\n\n"
+        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
+        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
+    )
+    files = {
+        "modelDescription.xml": xml,
+        f"binaries/linux64/{lib}": binary,
+        "documentation/index.html": markdown_to_html(page, identifier).encode(),
+        f"documentation/{identifier}.md": page.encode(),
+        f"sources/{header_name}": header,
+        **{f"sources/{n}": d for n, d in sources.items()},
+    }
+    return _zip(Path(out_dir) / f"{identifier}.fmu", files)
+
+
 def build_native_plant(out_dir: Path) -> Path:
     """Generate, compile (gcc) and pack ``CranePlantNative.fmu``.
 
@@ -152,10 +230,6 @@ def build_native_plant(out_dir: Path) -> Path:
         If the compilation fails (gcc's messages are in the exception's ``stderr``).
     """
     gen = _generator()
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise FileNotFoundError("gcc not found on PATH")
-    include = fmi_include_dir()
     sources = {n: (NATIVE_DIR / n).read_bytes() for n in (*C_SOURCES, *_HEADERS)}
     doc_md = (NATIVE_DIR / f"{MODEL_IDENTIFIER}.md").read_text(encoding="utf-8")
     digest = hashlib.sha256(f"{_FORMAT}\0".encode())
@@ -176,37 +250,18 @@ def build_native_plant(out_dir: Path) -> Path:
         source_files=C_SOURCES,
         generation_tool="crane-cosim fmus.native (native/generate.py, gcc)",
     )
-    with tempfile.TemporaryDirectory(prefix="crane_native_") as tmp:
-        t = Path(tmp)
-        for name, data in sources.items():
-            (t / name).write_bytes(data)
-        (t / "cp_variables.h").write_bytes(header)
-        lib = f"{MODEL_IDENTIFIER}.so"
-        subprocess.run(
-            [gcc, *_CFLAGS, "-shared", "-I", str(include), "-I", ".", "-o", lib, *C_SOURCES, "-lm"],
-            cwd=t,
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-        binary = (t / lib).read_bytes()
-    page = (
-        doc_md.rstrip()
-        + "\n\n## Variables\n\n"
-        + variable_table(CranePlant)
-        + "\n## Requirements of the machine that runs it\n\n"
-        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
-        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
+    return _compile_and_pack(
+        out_dir,
+        identifier=MODEL_IDENTIFIER,
+        slave=CranePlant,
+        xml=xml,
+        header_name="cp_variables.h",
+        header=header,
+        sources=sources,
+        c_sources=C_SOURCES,
+        doc_md=doc_md,
+        tmp_prefix="crane_native_",
     )
-    files = {
-        "modelDescription.xml": xml,
-        f"binaries/linux64/{lib}": binary,
-        "documentation/index.html": markdown_to_html(page, MODEL_IDENTIFIER).encode(),
-        f"documentation/{MODEL_IDENTIFIER}.md": page.encode(),
-        "sources/cp_variables.h": header,
-        **{f"sources/{n}": d for n, d in sources.items()},
-    }
-    return _zip(Path(out_dir) / f"{MODEL_IDENTIFIER}.fmu", files)
 
 
 def build_native_controller(out_dir: Path) -> Path:
@@ -237,10 +292,6 @@ def build_native_controller(out_dir: Path) -> Path:
     from fmus.anti_sway_controller import AntiSwayController
 
     gen = _generator("controller_generate.py")
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise FileNotFoundError("gcc not found on PATH")
-    include = fmi_include_dir()
     names = (*CONTROLLER_SOURCES, *_CONTROLLER_HEADERS)
     sources = {n: (NATIVE_DIR / n).read_bytes() for n in names}
     doc_md = (NATIVE_DIR / "controller_doc.md").read_text(encoding="utf-8")
@@ -263,38 +314,18 @@ def build_native_controller(out_dir: Path) -> Path:
         source_files=CONTROLLER_SOURCES,
         generation_tool="crane-cosim fmus.native (native/controller_generate.py, gcc)",
     )
-    lib = f"{CONTROLLER_IDENTIFIER}.so"
-    with tempfile.TemporaryDirectory(prefix="crane_native_ctl_") as tmp:
-        t = Path(tmp)
-        for name, data in sources.items():
-            (t / name).write_bytes(data)
-        (t / "ac_variables.h").write_bytes(header)
-        cmd = [gcc, *_CFLAGS, "-shared", "-I", str(include), "-I", ".", "-o", lib]
-        subprocess.run(
-            [*cmd, *CONTROLLER_SOURCES, "-lm"],
-            cwd=t,
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-        binary = (t / lib).read_bytes()
-    page = (
-        doc_md.rstrip()
-        + "\n\n## Variables\n\n"
-        + variable_table(AntiSwayController)
-        + "\n## Requirements of the machine that runs it\n\n"
-        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
-        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
+    return _compile_and_pack(
+        out_dir,
+        identifier=CONTROLLER_IDENTIFIER,
+        slave=AntiSwayController,
+        xml=xml,
+        header_name="ac_variables.h",
+        header=header,
+        sources=sources,
+        c_sources=CONTROLLER_SOURCES,
+        doc_md=doc_md,
+        tmp_prefix="crane_native_ctl_",
     )
-    files = {
-        "modelDescription.xml": xml,
-        f"binaries/linux64/{lib}": binary,
-        "documentation/index.html": markdown_to_html(page, CONTROLLER_IDENTIFIER).encode(),
-        f"documentation/{CONTROLLER_IDENTIFIER}.md": page.encode(),
-        "sources/ac_variables.h": header,
-        **{f"sources/{n}": d for n, d in sources.items()},
-    }
-    return _zip(Path(out_dir) / f"{CONTROLLER_IDENTIFIER}.fmu", files)
 
 
 # ---- qfmu ---------------------------------------------------------------------------
