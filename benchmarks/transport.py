@@ -51,6 +51,8 @@ _SCHED_ZVD = {"controller.shaper": 3, "controller.schedule_L": True}
 #: paper's start-goal bearing atan2(0.55, 1.0) = 28.8 deg: detours to +y stay in view
 _TOWARD_GOAL = {"sensor.heading": math.atan2(0.55, 1.0), "planner.heading": math.atan2(0.55, 1.0)}
 _NEW = {"variant": "paper_2dof_case2", **_CONT, **_ESC, **_GUARD, **_FAST}
+#: the best combination: ``beyond_paper`` (steered fan, fast hoist, time limit 90 s)
+BEYOND = "beyond: cont + escape + guarded, steered fan, fast + fast hoist, sched ZVD"
 #: label -> sweep parameters (variant + bindings). The paper's rows come first.
 COMBINATIONS: dict[str, dict[str, Any]] = {
     "feedforward + paper planner": {"variant": "paper_feedforward"},
@@ -72,6 +74,10 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
         **_SCHED_ZVD,
         **_TOWARD_GOAL,
     },
+    # the scenario folder scenarios/beyond_paper (master.scenario.BEYOND_VARIANTS)
+    BEYOND: {"variant": "beyond_paper"},
+    f"{BEYOND}, L x0.8": {"variant": "beyond_paper", "controller.L_scale": 0.8},
+    f"{BEYOND}, L x1.2": {"variant": "beyond_paper", "controller.L_scale": 1.2},
     "new: cont + escape + guarded, fast, sched notch, L x0.8": {
         **_NEW,
         **_SCHED_NOTCH,

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import nonnegative, positive
+from ._checks import finite_input, nonnegative, positive
 from .errors import InputError, ParameterError
 from .geometry import Box, Workspace
 from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
@@ -84,6 +84,8 @@ class PlanReason(IntEnum):
     LOCAL_MINIMUM = 9
     CONTINUOUS = 10
     UNSEEN = 11
+    NO_PROGRESS_TIME = 12
+    TIME_LIMIT = 13
 
 
 #: Code -> short text (docs/results.md, "Beyond the paper", has the table).
@@ -100,6 +102,8 @@ REASON_TEXT: dict[int, str] = {
     9: "moving: local-minimum escape step perpendicular to the goal direction",
     10: "moving: next position planned ahead while moving (continuous mode)",
     11: "stuck: the way on leads through space the sensors have not seen (guarded unknown)",
+    12: "stuck: no progress toward the goal within stuck_time seconds",
+    13: "stuck: time_limit exceeded before the goal was reached",
 }
 
 
@@ -242,6 +246,18 @@ class PlannerConfig:
     start_zone_height : float
         Guarded policy: the tallest obstacle allowed in the start zone [m]; the
         load hoists above it (plus the margin) before it leaves the pad.
+    stuck_time : float
+        STUCK (code 12) when the best distance to the goal (escape: the path
+        length) has not improved by ``stuck_progress`` for this long [s]. Needs
+        the time passed to :meth:`SrinivasPlanner.update`; ``inf``: off.
+    time_limit : float
+        STUCK (code 13) when the goal is not reached this long after the first
+        :meth:`SrinivasPlanner.update` [s]; ``inf``: off.
+    fan_lookahead : float
+        Steered sensor fan: the fan looks at the point this far along the way
+        on [m] (escape: along the coarse path; otherwise along the step
+        direction). Default 0.43 m, the middle of the fan's floor footprint
+        (:meth:`SrinivasPlanner.fan_heading`).
     """
 
     C_o: float = 0.3
@@ -271,6 +287,9 @@ class PlannerConfig:
     unknown_policy: int = 0
     start_zone: float = 0.25
     start_zone_height: float = 0.15
+    stuck_time: float = 30.0
+    time_limit: float = 300.0
+    fan_lookahead: float = 0.43
 
     def __post_init__(self) -> None:
         nonnegative("C_o", self.C_o)
@@ -311,6 +330,11 @@ class PlannerConfig:
             )
         nonnegative("start_zone", self.start_zone)
         nonnegative("start_zone_height", self.start_zone_height)
+        for name in ("stuck_time", "time_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0.0:
+                raise ParameterError(name, v, "must be > 0 [s] (inf: off)")
+        positive("fan_lookahead", self.fan_lookahead)
 
     def margin(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
         """Total safety margin subtracted from the load clearance [m].
@@ -591,6 +615,10 @@ class SrinivasPlanner:
         self._start = None if self._start0 is None else self._start0.copy()
         self._eff_cache: tuple[tuple, HeightGrid] | None = None
         self._last_eff: HeightGrid | None = None
+        self._look: np.ndarray | None = None
+        self._t0: float | None = None
+        self._now: float | None = None
+        self._best_t: float | None = None
 
     def get_state(self) -> dict[str, Any]:
         """Return a deep copy of the whole mutable state (for FMU state saving)."""
@@ -605,6 +633,10 @@ class SrinivasPlanner:
                 "grid_height": self._grid_height,
                 "cost": self._cost,
                 "start": self._start,
+                "look": self._look,
+                "t0": self._t0,
+                "now": self._now,
+                "best_t": self._best_t,
             }
         )
 
@@ -621,6 +653,10 @@ class SrinivasPlanner:
             self._grid_height = s["grid_height"]
             self._cost = float(s.get("cost", math.inf))
             self._start = s.get("start", self._start0)
+            self._look = s.get("look")
+            self._t0 = s.get("t0")
+            self._now = s.get("now")
+            self._best_t = s.get("best_t")
             self._eff_cache = None
         except (KeyError, TypeError, ValueError) as exc:
             raise ParameterError(
@@ -889,7 +925,7 @@ class SrinivasPlanner:
 
     # ------------------------------------------------------------------ one step
     def next_position(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
-        """One application of eqs. (5)-(7): the next position from T (pure).
+        """One application of eqs. (5)-(7): the next position from T.
 
         Parameters
         ----------
@@ -903,8 +939,59 @@ class SrinivasPlanner:
         PlanStep
             Status ``REACHED`` (NP = G), ``TOO_CLOSE`` (NP = T) or ``MOVING``;
             never ``STUCK`` (that needs the history, see :meth:`update`).
+
+        Notes
+        -----
+        Pure but for two caches: the point a steered sensor fan should look at
+        (:meth:`fan_heading`) and the progress measure of the STUCK rules.
         """
         T = self._check_T(T)
+        self._search_ahead: np.ndarray | None = None
+        step = self._next_position(T, grid)
+        if self._search_ahead is not None:
+            self._look = self._search_ahead
+        else:
+            s = step.np - T
+            s[2] = 0.0
+            n = math.hypot(s[0], s[1])
+            if n < 1e-3:  # no horizontal step: look toward the goal
+                s = self.goal - T
+                s[2] = 0.0
+                n = math.hypot(s[0], s[1])
+            if n >= 1e-3:
+                self._look = T + s * (self.config.fan_lookahead / n)
+        return step
+
+    def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
+        """Bearing a steered sensor fan should face [rad], in (-pi, pi].
+
+        The fan looks at the point ``fan_lookahead`` along the way on, as
+        planned at the last planning step (escape: along the coarse path, the
+        cells the load will need next; otherwise along the step, or toward the
+        goal when the step is vertical).
+
+        Parameters
+        ----------
+        x_t, y_t : float
+            Trolley position [m] (the fan's pivot).
+        current : float
+            The fan's present bearing [rad]: kept before the first plan and when
+            the look point is above the trolley (within 1 cm horizontally).
+
+        Returns
+        -------
+        float
+            [rad]
+        """
+        look = self._look
+        if look is None:
+            return float(current)
+        dx, dy = float(look[0]) - float(x_t), float(look[1]) - float(y_t)
+        if math.hypot(dx, dy) < 0.01:
+            return float(current)
+        return math.atan2(dy, dx)
+
+    def _next_position(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
         self._check_grid(grid)
         grid = self._effective(grid)
         self._last_eff = grid
@@ -931,7 +1018,8 @@ class SrinivasPlanner:
         code = int(PlanReason.STEP)
         note = ""
         if self._search is not None:
-            res = self._search.subgoal(T, getattr(grid, "_guide", grid))
+            res = self._search.subgoal(T, getattr(grid, "_guide", grid), cfg.fan_lookahead)
+            self._search_ahead = res.ahead
             if res.subgoal is None:
                 c4, why = self._stuck_code(
                     T,
@@ -1024,6 +1112,7 @@ class SrinivasPlanner:
         speed: float,
         grid: HeightGrid,
         rest: np.ndarray | None = None,
+        t: float | None = None,
     ) -> PlanStep:
         """On-line stop-and-go (paper Fig. 5): keep NP until arrival, then re-plan.
 
@@ -1049,6 +1138,9 @@ class SrinivasPlanner:
             plan made from the swinging load feeds the swing back into the
             trolley command, which pumps an undamped swing up. Default: T
             (plan from the load itself).
+        t : float, optional
+            Time of the call [s]: enables the time rules ``stuck_time`` and
+            ``time_limit`` (codes 12 and 13). Default: no time rules.
 
         Returns
         -------
@@ -1073,6 +1165,10 @@ class SrinivasPlanner:
             return self._finish(
                 PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached", 1)
             )
+        if t is not None:
+            late = self._time_rules(P, float(finite_input("t", t)))
+            if late is not None:
+                return late
         if rest is not None:
             gap, _ = self.clearance(T, grid)
             if gap <= 0.0:
@@ -1099,6 +1195,30 @@ class SrinivasPlanner:
                         return ahead
                 return cur
         return self._plan(P, grid)
+
+    def _time_rules(self, P: np.ndarray, t: float) -> PlanStep | None:
+        """STUCK by time (codes 12, 13) or None; starts the clocks at the first call."""
+        cfg = self.config
+        if self._t0 is None:
+            self._t0 = t
+        if self._best_t is None:
+            self._best_t = t
+        self._now = t
+        code, why = 0, ""
+        if t - self._t0 > cfg.time_limit:
+            code = int(PlanReason.TIME_LIMIT)
+            why = f"time_limit = {cfg.time_limit:g} s exceeded at t = {t:.2f} s"
+        elif t - self._best_t > cfg.stuck_time:
+            code = int(PlanReason.NO_PROGRESS_TIME)
+            why = (
+                f"no progress: best distance to goal {self._best:.3f} m not improved by "
+                f"{cfg.stuck_progress} m in {cfg.stuck_time:g} s (since t = {self._best_t:.2f} s)"
+            )
+        if not code:
+            return None
+        code, why = self._stuck_code(P, code, why)
+        r_fc = self._step.r_fc if self._step is not None else 0.0
+        return self._finish(PlanStep(P.copy(), PlanStatus.STUCK, r_fc, None, why, code))
 
     def _plan_ahead(self, P: np.ndarray, cur: PlanStep, grid: HeightGrid) -> PlanStep | None:
         """Continuous mode: the next NP planned from the current NP, if the hand-over is safe.
@@ -1187,6 +1307,7 @@ class SrinivasPlanner:
         if dist < self._best - cfg.stuck_progress:
             self._best = dist
             self._best_at = self._steps
+            self._best_t = self._now
         if self._steps - self._best_at >= cfg.stuck_window:
             code, why = self._stuck_code(
                 T,

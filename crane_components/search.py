@@ -94,11 +94,16 @@ class SearchResult:
         Length of the lattice path from the load to the goal [m] (``inf``: none).
     reason : str
         What was found.
+    ahead : ndarray, shape (3,), or None
+        The point of the shortest path ``ahead`` metres along it from the load
+        (the goal when the path is shorter) [m]: where a steered sensor fan
+        should look. None when no path exists or none was asked for.
     """
 
     subgoal: np.ndarray | None
     cost_to_go: float
     reason: str
+    ahead: np.ndarray | None = None
 
 
 class CoarseSearch:
@@ -257,7 +262,7 @@ class CoarseSearch:
             self._key = key
 
     # ------------------------------------------------------------------ queries
-    def subgoal(self, T: np.ndarray, grid: HeightGrid) -> SearchResult:
+    def subgoal(self, T: np.ndarray, grid: HeightGrid, ahead: float | None = None) -> SearchResult:
         """The subgoal for a step from T: farthest visible point of the shortest path.
 
         Parameters
@@ -266,6 +271,9 @@ class CoarseSearch:
             Load position [m].
         grid : HeightGrid
             Recognised obstacles (the field is rebuilt when it changed).
+        ahead : float, optional
+            Also return the path point this far along the path [m]
+            (:attr:`SearchResult.ahead`).
         """
         self.update(grid)
         assert self._dist is not None and self._pred is not None
@@ -277,7 +285,10 @@ class CoarseSearch:
             and float(np.linalg.norm(self.goal - T)) <= self.horizon
         ):
             return SearchResult(
-                self.goal.copy(), float(np.linalg.norm(self.goal - T)), "goal in sight"
+                self.goal.copy(),
+                float(np.linalg.norm(self.goal - T)),
+                "goal in sight",
+                None if ahead is None else self._along(T, self.goal, ahead),
             )
         # start: the nearby reachable node with the smallest (distance to it + cost-to-go)
         pts = self._points(np.arange(n))
@@ -288,7 +299,12 @@ class CoarseSearch:
             if close.size:  # free space around the load, none of it joined to the goal
                 return SearchResult(None, math.inf, "no lattice path joins the load to the goal")
             # squeezed off the lattice (inside the margin of the nodes): no guidance
-            return SearchResult(self.goal.copy(), math.inf, "load off the lattice")
+            return SearchResult(
+                self.goal.copy(),
+                math.inf,
+                "load off the lattice",
+                None if ahead is None else self._along(T, self.goal, ahead),
+            )
         order = near[np.argsort(d[near] + self._dist[near])]
         start = None
         for k in order[:12]:
@@ -298,23 +314,49 @@ class CoarseSearch:
         if start is None:
             start = int(order[0])
         cost = float(d[start] + self._dist[start])
-        # walk toward the goal; keep the farthest node in line of sight
+        # walk toward the goal; keep the farthest node in line of sight (and the
+        # node `ahead` metres along the path from the load, for the sensor fan)
         best = self._point(start)
         k = start
         travelled = 0.0
+        along = float(d[start])
         prev = best
+        look = None if ahead is None or along < ahead else best.copy()
+        first: np.ndarray | None = None
         while k != n and k >= 0:
             k = int(self._pred[k])
             if k < 0:
                 break
             p = self._point(k)
-            travelled += float(np.linalg.norm(p - prev))
+            step = float(np.linalg.norm(p - prev))
+            travelled += step
+            along += step
             prev = p
+            if first is None:
+                first = p
+            if look is None and ahead is not None and along >= ahead:
+                look = p.copy()
             if travelled > self.horizon:
-                break
+                if look is not None or ahead is None:
+                    break
+                continue
             if self._clear(T, p, lo, hi):
                 best = p
-        return SearchResult(best, cost, "subgoal on the shortest lattice path")
+        if ahead is not None and look is None:
+            look = prev.copy()  # the path ends (at the goal) before `ahead`
+        if first is not None and float(np.linalg.norm(best - T)) < 1e-9:
+            # the load sits on a node and no farther node is in line of sight (the
+            # next edge grazes a column corner): aim at the next node; the step
+            # itself stays inside the free sphere / polytope
+            best = first
+        return SearchResult(best, cost, "subgoal on the shortest lattice path", look)
+
+    @staticmethod
+    def _along(T: np.ndarray, target: np.ndarray, distance: float) -> np.ndarray:
+        """The point ``distance`` from T toward ``target``, at most ``target`` [m]."""
+        s = np.asarray(target, dtype=float) - T
+        n = float(np.linalg.norm(s))
+        return np.asarray(target, dtype=float).copy() if n <= distance else T + s * (distance / n)
 
     def reachable(self, grid: HeightGrid) -> bool:
         """True if some lattice node is joined to the goal."""

@@ -41,11 +41,13 @@ __all__ = [
     "DENSE_RINGS",
     "FREE_RINGS",
     "SENSOR_RINGS",
+    "FanTurret",
     "ObstacleRecognizer",
     "SensorConfig",
     "UltrasonicArray",
     "cone_directions",
     "first_hits",
+    "wrap_angle",
 ]
 
 #: Pattern the recognizer uses to cover the cone's cross-section at the echo (61 rays):
@@ -186,6 +188,43 @@ class SensorConfig:
     def height(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
         """Mounting height of the sensors above the floor [m]."""
         return params.suspension_height if self.mount_height is None else self.mount_height
+
+
+def wrap_angle(a: float) -> float:
+    """The angle ``a`` [rad] wrapped into (-pi, pi]."""
+    w = math.remainder(float(a), 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
+class FanTurret:
+    """A servo that turns the sensor fan about the vertical axis (beyond the paper).
+
+    The paper's fan faces a fixed direction. A steered fan looks where the
+    load will go: its bearing follows a commanded bearing at a limited turn
+    rate, along the shorter way round.
+
+    Parameters
+    ----------
+    heading : float
+        Initial bearing of the middle sensor [rad].
+    rate : float
+        Largest turn rate [rad/s] (> 0).
+    """
+
+    def __init__(self, heading: float, rate: float) -> None:
+        self.heading = wrap_angle(finite("heading", heading))
+        self.rate = positive("rate", rate)
+
+    def step(self, command: float, dt: float) -> float:
+        """Turn toward ``command`` [rad] for ``dt`` [s]; the new bearing [rad]."""
+        c = finite_input("heading_cmd", command)
+        dt = float(dt)
+        if not math.isfinite(dt) or dt < 0.0:
+            raise InputError("dt", dt, "must be finite and >= 0 [s]")
+        err = wrap_angle(c - self.heading)
+        lim = self.rate * dt
+        self.heading = wrap_angle(self.heading + max(-lim, min(lim, err)))
+        return self.heading
 
 
 def cone_directions(

@@ -48,6 +48,9 @@ _CONFIG = (  # PlannerConfig fields exposed: name, vr, type, unit, description
     ),
     ("start_zone", 425, "Real", "m", "guarded: radius of the start zone around the start axis"),
     ("start_zone_height", 426, "Real", "m", "guarded: tallest obstacle allowed in the start zone"),
+    ("fan_lookahead", 428, "Real", "m", "steered fan: look this far along the way on"),
+    ("stuck_time", 429, "Real", "s", "STUCK (code 12) without progress for this long"),
+    ("time_limit", 430, "Real", "s", "STUCK (code 13) when the goal is not reached by then"),
 )
 _R = tuple(f"r[{k}]" for k in range(1, 8))
 _RI = tuple(enumerate(_R))
@@ -59,6 +62,7 @@ _POSE = (
     ("x_load", 14, "m", "load position x (bottom-face centre), T", _P.x0),
     ("y_load", 15, "m", "load position y, T", _P.y0),
     ("z_load", 16, "m", "load position z, T", _P.z0),
+    ("fan_heading", 17, "rad", "bearing of the sensor fan for r[k] (when fan_steering)", 0.0),
 )
 
 
@@ -105,12 +109,30 @@ class PathPlanner(CraneSlave):
             "",
             "bit k: sensor k+1 silent for 1 s with the floor in range (dead or blind)",
         ),
+        Var(
+            "heading_cmd",
+            107,
+            "Real",
+            "output",
+            None,
+            "rad",
+            "bearing the sensor fan should face (fan_steering; else the parameter heading)",
+        ),
         Var("x_g", 400, "Real", "parameter", 1.05, "m", "goal G, x (paper: 1050 mm)"),
         Var("y_g", 401, "Real", "parameter", 0.65, "m", "goal G, y (paper: 650 mm)"),
         Var("z_g", 402, "Real", "parameter", 0.32, "m", "goal G, z (paper: 320 mm)"),
         *(Var(n, vr, t, "parameter", getattr(_C, n), u, d) for n, vr, t, u, d in _CONFIG),
         Var("cell", 417, "Real", "parameter", 0.05, "m", "grid cell edge"),
         Var("known_map", 418, "Boolean", "parameter", False, "", "plan on the obstacle slots"),
+        Var(
+            "fan_steering",
+            427,
+            "Boolean",
+            "parameter",
+            False,
+            "",
+            "true: read r[k] at the input fan_heading and steer the fan (heading_cmd)",
+        ),
         *crane_parameter_vars(500, ("L0", "load_radius", "load_height")),
         *sensor_vars(),
     )
@@ -132,17 +154,24 @@ class PathPlanner(CraneSlave):
             rec = ObstacleRecognizer(ws, p["cell"], sensor_config(p), params)
             self.memo["recognizer"], self.memo["grid"] = rec, rec.grid
         self.memo["step"] = None
+        self.memo["steer"] = bool(p["fan_steering"])
+        self.memo["heading_cmd"] = float(p["heading"])
         # the guarded policy's start zone is centred where the load rests at the first step
         return SrinivasPlanner(np.array([p["x_g"], p["y_g"], p["z_g"]]), ws, config, params)
 
     def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:
         rec = self.memo["recognizer"]
+        steer = self.memo["steer"]
         if rec is not None:
-            self.memo["grid"] = rec.update(np.array([u[n] for n in _R]), u["x_t"], u["y_t"])
+            h_fan = u["fan_heading"] if steer else None
+            r = np.array([u[n] for n in _R])
+            self.memo["grid"] = rec.update(r, u["x_t"], u["y_t"], h_fan)
         T = np.array([u["x_load"], u["y_load"], u["z_load"]])
         speed = math.hypot(u["vx_t"], u["vy_t"])
         rest = np.array([u["x_t"], u["y_t"], u["z_load"]])  # where the load hangs at rest
-        self.memo["step"] = self.core.update(T, speed, self.memo["grid"], rest)
+        self.memo["step"] = self.core.update(T, speed, self.memo["grid"], rest, t)
+        if steer:
+            self.memo["heading_cmd"] = self.core.fan_heading(u["x_t"], u["y_t"], u["fan_heading"])
 
     def read_outputs(self) -> dict[str, Any]:
         s = self.memo["step"]
@@ -156,6 +185,7 @@ class PathPlanner(CraneSlave):
                 r_fc=0.0,
                 reason_code=0,
                 sensor_faults=0,
+                heading_cmd=self.memo["heading_cmd"],
             )
         x, y, z = (float(c) for c in s.np)
         rec = self.memo["recognizer"]
@@ -168,6 +198,7 @@ class PathPlanner(CraneSlave):
             r_fc=float(s.r_fc),
             reason_code=int(s.code),
             sensor_faults=int(faults),
+            heading_cmd=float(self.memo["heading_cmd"]),
         )
 
     def snapshot(self) -> Any:

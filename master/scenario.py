@@ -23,10 +23,12 @@ from crane_components.geometry import Box, Workspace
 from .system import Component, Connection, ParameterValue, SystemSpec
 
 __all__ = [
+    "BEYOND_VARIANTS",
     "PAPER_GOAL",
     "PAPER_LAYOUT",
     "PAPER_START",
     "PAPER_VARIANTS",
+    "VARIANTS",
     "CraneScenario",
     "crane_system",
     "write_scenario",
@@ -98,6 +100,12 @@ class CraneScenario:
         0.1 m) instead of to the sphere [m]. 0.1 m: whenever the sphere is
         smaller than the step cap (see docs/results.md); the core's default,
         0.02 m, keeps the paper's sphere step except when it has collapsed.
+    steer_fan : bool
+        Beyond the paper: the sensor fan turns toward where the load will go
+        (``fan_steering`` of sensor and planner, and two more connections:
+        ``planner.heading_cmd -> sensor.heading_cmd`` and
+        ``sensor.fan_heading -> planner.fan_heading``). Default: the paper's
+        fixed fan.
     extra : mapping
         ``{"instance.variable": value}`` further parameter bindings.
     """
@@ -118,6 +126,7 @@ class CraneScenario:
     dropout_prob: float = 0.0
     seed: int = 0
     slide_below: float = 0.10
+    steer_fan: bool = False
     extra: Mapping[str, ParameterValue] | None = None
 
 
@@ -131,7 +140,7 @@ def _obstacle_parameters(boxes: Sequence[Box]) -> dict[str, ParameterValue]:
     return p
 
 
-def _connections() -> list[Connection]:
+def _connections(steer_fan: bool = False) -> list[Connection]:
     c: list[Connection] = []
 
     def link(a: str, av: str, b: str, bv: str | None = None) -> None:
@@ -149,6 +158,9 @@ def _connections() -> list[Connection]:
         link("plant", v, "controller")
     for v in ("u_x", "u_y", "u_z"):
         link("controller", v, "plant")
+    if steer_fan:
+        link("planner", "heading_cmd", "sensor")
+        link("sensor", "fan_heading", "planner")
     return c
 
 
@@ -179,6 +191,8 @@ def crane_system(scenario: CraneScenario | None = None, fmu_dir: Path | None = N
         "dropout_prob": float(s.dropout_prob),
         "seed": int(s.seed),
     }
+    if s.steer_fan:
+        sensor_cfg["fan_steering"] = True
     params: dict[str, dict[str, ParameterValue]] = {
         "plant": {"linear": bool(s.linear_plant), "x0": sx, "y0": sy, "z0": sz},
         "sensor": {**sensor_cfg, **obstacles},
@@ -214,7 +228,7 @@ def crane_system(scenario: CraneScenario | None = None, fmu_dir: Path | None = N
     return SystemSpec(
         name=s.name,
         components=comps,
-        connections=tuple(_connections()),
+        connections=tuple(_connections(bool(s.steer_fan))),
         start_time=0.0,
         stop_time=float(s.stop_time),
         base_step=float(s.base_step),
@@ -230,6 +244,33 @@ PAPER_VARIANTS: dict[str, CraneScenario] = {
     ),
     "paper_feedforward": CraneScenario("paper_feedforward", mode="feedforward", weights=CASE2),
 }
+
+#: The best combination of the beyond-the-paper modes (docs/results.md, "Beyond
+#: the paper"): planning while moving with escape and guarded unknown cells, the
+#: steered sensor fan, a faster reference (0.2 m/s and 0.4 m/s2 in X-Y, the
+#: hoist at 0.1 m/s and 0.2 m/s2) and the ZVD shaper scheduled on the rope
+#: length, on the paper's layout, start and goal.
+BEYOND_EXTRA: dict[str, ParameterValue] = {
+    "planner.mode": 1,
+    "planner.escape": True,
+    "planner.unknown_policy": 1,
+    "planner.lookahead": 0.2,
+    "planner.time_limit": 90.0,
+    "controller.v_max_x": 0.2,
+    "controller.v_max_y": 0.2,
+    "controller.a_max": 0.4,
+    "controller.v_max_z": 0.1,
+    "controller.a_max_z": 0.2,
+    "controller.shaper": 3,
+    "controller.schedule_L": True,
+}
+BEYOND_VARIANTS: dict[str, CraneScenario] = {
+    "beyond_paper": CraneScenario(
+        "beyond_paper", mode="2dof", weights=CASE2, steer_fan=True, extra=BEYOND_EXTRA
+    ),
+}
+#: Every named variant (sweeps and benchmarks select them by name).
+VARIANTS: dict[str, CraneScenario] = {**PAPER_VARIANTS, **BEYOND_VARIANTS}
 
 
 def write_scenario(spec: SystemSpec, folder: Path, fmu_dir: Path | None = None) -> Path:

@@ -56,7 +56,7 @@ from crane_components.geometry import Box
 from crane_components.params import DEFAULT_PARAMETERS
 
 from .errors import ConfigError
-from .scenario import FMU_FILES, PAPER_VARIANTS, CraneScenario
+from .scenario import FMU_FILES, VARIANTS, CraneScenario
 
 __all__ = [
     "FIGURES",
@@ -328,10 +328,10 @@ def parse_sweep(data: Mapping[str, Any], source: Path | None = None) -> SweepSpe
         base.update(extra)
     for k in base:
         _check_name(k, src)
-    if "variant" in base and base["variant"] not in PAPER_VARIANTS:
+    if "variant" in base and base["variant"] not in VARIANTS:
         raise ConfigError(
             f"{_where(src)}base.variant = {base['variant']!r}: expected one of "
-            f"{', '.join(PAPER_VARIANTS)}"
+            f"{', '.join(VARIANTS)}"
         )
     grid = {k: _values(k, v, src) for k, v in dict(data.get("grid", {})).items()}
     zipped = {k: _values(k, v, src) for k, v in dict(data.get("zip", {})).items()}
@@ -577,9 +577,9 @@ def scenario_for(
         A value out of range (from the geometry and layout code).
     """
     variant = params.get("variant", "paper_2dof_case2")
-    if variant not in PAPER_VARIANTS:
-        raise ConfigError(f"variant = {variant!r}: expected one of {', '.join(PAPER_VARIANTS)}")
-    sc = replace(PAPER_VARIANTS[variant], name=name)
+    if variant not in VARIANTS:
+        raise ConfigError(f"variant = {variant!r}: expected one of {', '.join(VARIANTS)}")
+    sc = replace(VARIANTS[variant], name=name)
     changes: dict[str, Any] = {}
     extra: dict[str, Any] = dict(sc.extra or {})
     q = list(sc.weights.Q)

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from master.scenario import PAPER_VARIANTS, crane_system, write_scenario
+from master.scenario import VARIANTS, crane_system, write_scenario
 
 HERE = Path(__file__).resolve().parent
 
 
 def main() -> None:
-    """Write every paper variant into ``scenarios/<name>/``."""
-    for name, scenario in PAPER_VARIANTS.items():
+    """Write every variant (the paper's and ``beyond_paper``) into ``scenarios/<name>/``."""
+    for name, scenario in VARIANTS.items():
         print(write_scenario(crane_system(scenario), HERE / name))
 
 

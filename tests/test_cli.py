@@ -37,9 +37,9 @@ def test_help_of_every_command() -> None:
 
 def test_scenarios_are_up_to_date(tmp_path: Path) -> None:
     """The committed scenario folders are what master.scenario generates."""
-    from master.scenario import PAPER_VARIANTS, crane_system, write_scenario
+    from master.scenario import VARIANTS, crane_system, write_scenario
 
-    for name, scenario in PAPER_VARIANTS.items():
+    for name, scenario in VARIANTS.items():
         folder = tmp_path / "scenarios" / name
         write_scenario(crane_system(scenario), folder, fmu_dir=tmp_path / "fmus" / "build")
         committed = ROOT / "scenarios" / name / "SystemStructure.ssd"

@@ -39,7 +39,8 @@ PINNED = {
         "load_height=213 x0=214 y0=215 z0=216 linear=230 max_substep=231 "
     ),
     "UltrasonicSensor": (
-        "x_t=0 y_t=1 r[1]=100 r[2]=101 r[3]=102 r[4]=103 r[5]=104 r[6]=105 r[7]=106 "
+        "x_t=0 y_t=1 heading_cmd=2 r[1]=100 r[2]=101 r[3]=102 r[4]=103 r[5]=104 r[6]=105 "
+        "r[7]=106 fan_heading=107 fan_steering=214 fan_rate=215 "
         "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
         "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
         "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
@@ -61,8 +62,8 @@ PINNED = {
     ),
     "PathPlanner": (
         "r[1]=0 r[2]=1 r[3]=2 r[4]=3 r[5]=4 r[6]=5 r[7]=6 x_t=10 y_t=11 vx_t=12 vy_t=13 "
-        "x_load=14 y_load=15 z_load=16 x_n=100 y_n=101 z_n=102 status=103 r_fc=104 "
-        "reason_code=105 sensor_faults=106 "
+        "x_load=14 y_load=15 z_load=16 fan_heading=17 x_n=100 y_n=101 z_n=102 status=103 "
+        "r_fc=104 reason_code=105 sensor_faults=106 heading_cmd=107 "
         "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
         "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
         "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
@@ -85,7 +86,8 @@ PINNED = {
         "arrive_tol=409 settle_speed=410 max_steps=411 stuck_window=412 stuck_progress=413 "
         "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 "
         "slide_below=419 mode=420 escape=421 lookahead=422 continuous_margin=423 "
-        "unknown_policy=424 start_zone=425 start_zone_height=426 "
+        "unknown_policy=424 start_zone=425 start_zone_height=426 fan_steering=427 "
+        "fan_lookahead=428 stuck_time=429 time_limit=430 "
         "L0=508 load_radius=512 load_height=513 "
     ),
     "AntiSwayController": (

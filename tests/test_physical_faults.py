@@ -156,23 +156,12 @@ GOAL = np.array([1.05, 0.65, 0.32])
 
 def _drive(boxes, sensor=None, t_max=60.0, **cfg):
     """(last step, minimum true clearance [m]) of a kinematic drive with sensing."""
-    from crane_components.geometry import cylinder_box_clearance
-    from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner
+    from crane_components.kinematic import kinematic_drive
+    from crane_components.planner import PlannerConfig
 
-    sensor = sensor or SensorConfig()
-    arr = UltrasonicArray(boxes, config=sensor)
-    rec = ObstacleRecognizer(config=sensor)
-    pl = SrinivasPlanner(GOAL, config=PlannerConfig(**cfg))
-    T, speed, worst, t, dt = START.copy(), 0.0, math.inf, 0.0, 0.05
-    while t < t_max:
-        step = pl.update(T, speed, rec.update(arr.measure(T[0], T[1]), T[0], T[1]))
-        if step.status != PlanStatus.MOVING:
-            return step, worst
-        s = step.np - T
-        k = min(1.0, 0.005 / max(math.hypot(s[0], s[1]), 1e-12), 0.0025 / max(abs(s[2]), 1e-12))
-        T, speed, t = T + k * s, (0.0 if k >= 1.0 else 0.1), t + dt
-        worst = min([worst] + [cylinder_box_clearance(T, 0.05, 0.03, b) for b in boxes])
-    raise AssertionError("neither reached nor stopped")
+    r = kinematic_drive(boxes, START, GOAL, PlannerConfig(**cfg), sensor, t_max=t_max)
+    assert not r.timed_out, "neither reached nor stopped"
+    return r.step, r.min_clearance
 
 
 def test_planning_grid_makes_unknown_cells_columns_of_their_bound() -> None:

@@ -165,12 +165,14 @@ def scenario_exact(d: Path) -> dict:
     f.init()
     cfg = SensorConfig(noise_std=0.002, dropout_prob=0.1, seed=3)
     core = UltrasonicArray(BOXES, Workspace(), cfg)
-    a, b = [f.get(*f.outputs())], [core.measure(0.05, 0.10).tolist()]
+    ranges = [f"r[{i}]" for i in range(1, 8)]
+    a, b = [f.get(*ranges)], [core.measure(0.05, 0.10).tolist()]
     for k in range(40):
         x, y = 0.05 + 0.02 * k, 0.10 + 0.012 * k
         f.set(x_t=x, y_t=y)
         assert f.step(0.05 * k, 0.05) == 0
-        a.append(f.get(*f.outputs()))
+        assert f.get("fan_heading") == [0.0]  # the paper's fixed fan
+        a.append(f.get(*ranges))
         b.append(core.measure(x, y).tolist())
     res["sensor"] = [a, b]
     f.free()

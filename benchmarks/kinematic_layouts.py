@@ -1,0 +1,105 @@
+"""Kinematic drives on the random layouts: planner + sensing without the plant (issues 5, 8).
+
+A quick stand-in for ``benchmarks/transport.py`` when only planning and
+sensing matter (:func:`crane_components.kinematic.kinematic_drive`: ideal
+trolley at 0.1 m/s, hoist 0.05 m/s, no swing). For each fan setting it drives
+:func:`master.layouts.random_layout` seeds ``0 .. N-1``, each with and
+without 3 mm sensor noise, with the planner in continuous + escape + guarded
+mode, and prints success, collisions, the smallest true clearance and the
+stop codes.
+
+    .venv/bin/python benchmarks/kinematic_layouts.py --layouts 200 --fan fixed --fan steer
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections import Counter
+from multiprocessing import Pool
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from crane_components.kinematic import kinematic_drive  # noqa: E402
+from crane_components.planner import PlannerConfig  # noqa: E402
+from crane_components.uss import SensorConfig  # noqa: E402
+from master.layouts import random_layout  # noqa: E402
+from master.scenario import PAPER_GOAL, PAPER_START  # noqa: E402
+
+__all__ = ["FANS", "drive_one", "main"]
+
+#: Sensor noise of the noisy drives [m].
+NOISE = 0.003
+#: fan setting -> (initial bearing [rad], steered)
+FANS: dict[str, tuple[float, bool]] = {
+    "fixed": (0.0, False),
+    "toward-goal": (
+        math.atan2(PAPER_GOAL[1] - PAPER_START[1], PAPER_GOAL[0] - PAPER_START[0]),
+        False,
+    ),
+    "steer": (0.0, True),
+}
+
+
+def drive_one(job: tuple[str, int, float]) -> dict[str, Any]:
+    """One drive: ``(fan, seed, noise)`` -> a result row."""
+    fan, seed, noise = job
+    heading, steer = FANS[fan]
+    sensor = SensorConfig(noise_std=noise, seed=seed, heading=heading)
+    cfg = PlannerConfig(mode=1, escape=True, unknown_policy=1)
+    r = kinematic_drive(
+        random_layout(seed), PAPER_START, PAPER_GOAL, cfg, sensor, steer=steer, t_max=400.0
+    )
+    return {
+        "fan": fan,
+        "seed": seed,
+        "noise": noise,
+        "code": int(r.step.code),
+        "status": int(r.step.status),
+        "time_s": round(r.time, 2),
+        "timed_out": r.timed_out,
+        "min_clearance_mm": 1e3 * r.min_clearance,
+        "reason": r.step.reason,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: one summary line per fan setting (or ``--json`` rows); exit code 0."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--layouts", type=int, default=200, help="random layouts (seeds 0..N-1)")
+    ap.add_argument("--fan", action="append", choices=list(FANS), help="fan setting(s)")
+    ap.add_argument("--workers", type=int, default=2, help="drives at a time")
+    ap.add_argument("--json", action="store_true", help="print every drive as JSON")
+    a = ap.parse_args(argv)
+    fans = a.fan or ["fixed", "steer"]
+    jobs = [(f, s, n) for f in fans for s in range(a.layouts) for n in (0.0, NOISE)]
+    t0 = time.perf_counter()
+    with Pool(a.workers) as pool:
+        rows = pool.map(drive_one, jobs, chunksize=1)
+    wall = time.perf_counter() - t0
+    if a.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    for f in fans:
+        mine = [r for r in rows if r["fan"] == f]
+        ok = sum(r["code"] == 1 for r in mine)
+        codes = Counter(r["code"] for r in mine if r["code"] != 1)
+        print(
+            f"{f}: reached {ok}/{len(mine)} ({100 * ok / len(mine):.1f} %), "
+            f"collisions {sum(r['min_clearance_mm'] < 0 for r in mine)}, "
+            f"smallest clearance {min(r['min_clearance_mm'] for r in mine):.1f} mm, "
+            f"timed out {sum(r['timed_out'] for r in mine)}, stops {dict(sorted(codes.items()))}"
+        )
+    print(f"wall {wall:.0f} s for {len(rows)} drives, {a.workers} workers")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

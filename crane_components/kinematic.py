@@ -1,0 +1,136 @@
+"""Kinematic drives: the planner, the sensor model and the recognizer on an ideal trolley.
+
+A fast stand-in for the co-simulation when only the planning and sensing
+matter (tests, quick layout studies such as ``benchmarks/kinematic_layouts.py``):
+no plant dynamics, no swing, no controller. Each period ``dt`` the sensor
+reads at the trolley, the recognizer fuses the reading, the planner updates,
+and the load moves straight toward the planner's NP by at most
+``speed * dt`` horizontally and ``hoist_speed * dt`` vertically (both scaled
+together, so it stays on the segment). The load hangs below the trolley
+(no swing), so the trolley position is the load's X-Y. The true clearance of
+the load column to every box is recorded after each move.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._checks import positive
+from .geometry import Box, cylinder_box_clearance
+from .params import DEFAULT_PARAMETERS, CraneParameters
+from .planner import PlannerConfig, PlanStatus, PlanStep, SrinivasPlanner
+from .uss import FanTurret, ObstacleRecognizer, SensorConfig, UltrasonicArray
+
+__all__ = ["DriveResult", "kinematic_drive"]
+
+
+@dataclass
+class DriveResult:
+    """Outcome of :func:`kinematic_drive`.
+
+    Parameters
+    ----------
+    step : PlanStep
+        The planner's last step (terminal unless ``timed_out``).
+    min_clearance : float
+        Smallest true clearance of the load column to a box over the drive [m]
+        (negative: contact; ``inf`` without boxes).
+    time : float
+        Time at the end [s].
+    timed_out : bool
+        ``t_max`` was reached with the planner still moving.
+    headings : list of float
+        Fan bearing of every reading [rad].
+    """
+
+    step: PlanStep
+    min_clearance: float
+    time: float
+    timed_out: bool
+    headings: list[float] = field(default_factory=list)
+
+
+def kinematic_drive(
+    boxes: Sequence[Box],
+    start: Sequence[float],
+    goal: Sequence[float],
+    planner: PlannerConfig | None = None,
+    sensor: SensorConfig | None = None,
+    *,
+    steer: bool = False,
+    fan_rate: float = math.pi,
+    speed: float = 0.1,
+    hoist_speed: float = 0.05,
+    dt: float = 0.05,
+    t_max: float = 400.0,
+    params: CraneParameters = DEFAULT_PARAMETERS,
+) -> DriveResult:
+    """Drive the load from ``start`` to ``goal`` with on-line sensing and planning.
+
+    Parameters
+    ----------
+    boxes : sequence of Box
+        True obstacles [m].
+    start, goal : sequence of float
+        Load bottom-face centre at the start and the goal [m].
+    planner : PlannerConfig, optional
+        Planner configuration (default: the paper's).
+    sensor : SensorConfig, optional
+        Sensor configuration (default: the paper's fixed fan, no noise).
+    steer : bool
+        Steer the fan with :meth:`SrinivasPlanner.fan_heading` through a
+        :class:`~crane_components.uss.FanTurret`.
+    fan_rate : float
+        Turret rate [rad/s].
+    speed, hoist_speed : float
+        Largest horizontal and vertical load speeds [m/s].
+    dt : float
+        Period of sensor, planner and motion [s].
+    t_max : float
+        Give up after this long [s] (``timed_out``).
+    params : CraneParameters
+        Load radius and height, rope length.
+
+    Returns
+    -------
+    DriveResult
+    """
+    for name, v in (("speed", speed), ("hoist_speed", hoist_speed), ("dt", dt)):
+        positive(name, v)
+    positive("t_max", t_max)
+    scfg = sensor or SensorConfig()
+    arr = UltrasonicArray(boxes, config=scfg, params=params)
+    rec = ObstacleRecognizer(config=scfg, params=params)
+    pl = SrinivasPlanner(
+        np.asarray(goal, dtype=float), config=planner or PlannerConfig(), params=params
+    )
+    turret = FanTurret(scfg.heading, fan_rate)
+    R, h_load = params.load_radius, params.load_height
+    T = np.asarray(start, dtype=float).copy()
+    v, worst, t = 0.0, math.inf, 0.0
+    headings: list[float] = []
+    step: PlanStep | None = None
+    while t < t_max:
+        h = turret.heading
+        headings.append(h)
+        grid = rec.update(arr.measure(T[0], T[1], h), T[0], T[1], h)
+        step = pl.update(T, v, grid, t=t)
+        if steer:
+            turret.step(pl.fan_heading(T[0], T[1], h), dt)
+        if step.status != PlanStatus.MOVING:
+            return DriveResult(step, worst, t, False, headings)
+        s = step.np - T
+        k = min(
+            1.0,
+            speed * dt / max(math.hypot(s[0], s[1]), 1e-12),
+            hoist_speed * dt / max(abs(s[2]), 1e-12),
+        )
+        T, v, t = T + k * s, (0.0 if k >= 1.0 else speed), t + dt
+        for b in boxes:
+            worst = min(worst, cylinder_box_clearance(T, R, h_load, b))
+    assert step is not None  # t_max > 0: at least one period ran
+    return DriveResult(step, worst, t, True, headings)
