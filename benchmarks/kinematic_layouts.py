@@ -65,7 +65,7 @@ def drive_one(job: tuple[str, int, float]) -> dict[str, Any]:
         "status": int(r.step.status),
         "time_s": round(r.time, 2),
         "timed_out": r.timed_out,
-        "min_clearance_mm": 1e3 * r.min_clearance,
+        "min_clearance_mm": 1e3 * r.min_clearance if math.isfinite(r.min_clearance) else None,
         "reason": r.step.reason,
     }
 
@@ -91,10 +91,11 @@ def main(argv: list[str] | None = None) -> int:
         mine = [r for r in rows if r["fan"] == f]
         ok = sum(r["code"] == 1 for r in mine)
         codes = Counter(r["code"] for r in mine if r["code"] != 1)
+        clear = [r["min_clearance_mm"] for r in mine if r["min_clearance_mm"] is not None]
         print(
             f"{f}: reached {ok}/{len(mine)} ({100 * ok / len(mine):.1f} %), "
-            f"collisions {sum(r['min_clearance_mm'] < 0 for r in mine)}, "
-            f"smallest clearance {min(r['min_clearance_mm'] for r in mine):.1f} mm, "
+            f"collisions {sum(c < 0 for c in clear)}, "
+            f"smallest clearance {min(clear, default=math.inf):.1f} mm, "
             f"timed out {sum(r['timed_out'] for r in mine)}, stops {dict(sorted(codes.items()))}"
         )
     print(f"wall {wall:.0f} s for {len(rows)} drives, {a.workers} workers")

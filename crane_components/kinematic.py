@@ -113,6 +113,8 @@ def kinematic_drive(
     T = np.asarray(start, dtype=float).copy()
     v, worst, t = 0.0, math.inf, 0.0
     headings: list[float] = []
+    for b in boxes:
+        worst = min(worst, cylinder_box_clearance(T, R, h_load, b))
     step: PlanStep | None = None
     while t < t_max:
         h = turret.heading

@@ -247,12 +247,13 @@ class PlannerConfig:
         Guarded policy: the tallest obstacle allowed in the start zone [m]; the
         load hoists above it (plus the margin) before it leaves the pad.
     stuck_time : float
-        STUCK (code 12) when the best distance to the goal (escape: the path
-        length) has not improved by ``stuck_progress`` for this long [s]. Needs
-        the time passed to :meth:`SrinivasPlanner.update`; ``inf``: off.
+        STUCK (code 12; code 11 when unseen cells bound the way on) when the
+        best distance to the goal (escape: the path length) has not improved by
+        ``stuck_progress`` for this long [s]. Needs the time passed to
+        :meth:`SrinivasPlanner.update`; 0 or ``inf``: off.
     time_limit : float
         STUCK (code 13) when the goal is not reached this long after the first
-        :meth:`SrinivasPlanner.update` [s]; ``inf``: off.
+        timed :meth:`SrinivasPlanner.update` [s]; 0 or ``inf``: off.
     fan_lookahead : float
         Steered sensor fan: the fan looks at the point this far along the way
         on [m] (escape: along the coarse path; otherwise along the step
@@ -332,8 +333,8 @@ class PlannerConfig:
         nonnegative("start_zone_height", self.start_zone_height)
         for name in ("stuck_time", "time_limit"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0.0:
-                raise ParameterError(name, v, "must be > 0 [s] (inf: off)")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0.0:
+                raise ParameterError(name, v, "must be >= 0 [s] (0 or inf: off)")
         positive("fan_lookahead", self.fan_lookahead)
 
     def margin(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
@@ -531,7 +532,7 @@ class SrinivasPlanner:
     Notes
     -----
     Call order: :meth:`update` once per planner period with the measured load
-    position and speed and the current grid; :meth:`next_position` is the pure
+    position and speed and the current grid; :meth:`next_position` is the history-free
     one-step rule and may be called at any time. :meth:`get_state` /
     :meth:`set_state` save and restore everything (the object is also
     ``copy.deepcopy``-able). :meth:`reset` returns to the state after
@@ -925,7 +926,7 @@ class SrinivasPlanner:
 
     # ------------------------------------------------------------------ one step
     def next_position(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
-        """One application of eqs. (5)-(7): the next position from T.
+        """One application of eqs. (5)-(7): the next position from T (no history).
 
         Parameters
         ----------
@@ -1165,10 +1166,7 @@ class SrinivasPlanner:
             return self._finish(
                 PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached", 1)
             )
-        if t is not None:
-            late = self._time_rules(P, float(finite_input("t", t)))
-            if late is not None:
-                return late
+        t_now = None if t is None else float(finite_input("t", t))
         if rest is not None:
             gap, _ = self.clearance(T, grid)
             if gap <= 0.0:
@@ -1182,6 +1180,10 @@ class SrinivasPlanner:
                         int(PlanReason.LOAD_CONTACT),
                     )
                 )
+        if t_now is not None:
+            late = self._time_rules(P, t_now)
+            if late is not None:
+                return late
         cur = self._step
         if cur is not None:
             rest_len = float(np.linalg.norm(P - cur.np))
@@ -1205,18 +1207,19 @@ class SrinivasPlanner:
             self._best_t = t
         self._now = t
         code, why = 0, ""
-        if t - self._t0 > cfg.time_limit:
-            code = int(PlanReason.TIME_LIMIT)
+        if 0.0 < cfg.time_limit < math.inf and t - self._t0 > cfg.time_limit:
+            code = int(PlanReason.TIME_LIMIT)  # kept as 13 even beside unseen cells
             why = f"time_limit = {cfg.time_limit:g} s exceeded at t = {t:.2f} s"
-        elif t - self._best_t > cfg.stuck_time:
+        elif 0.0 < cfg.stuck_time < math.inf and t - self._best_t > cfg.stuck_time:
             code = int(PlanReason.NO_PROGRESS_TIME)
             why = (
                 f"no progress: best distance to goal {self._best:.3f} m not improved by "
                 f"{cfg.stuck_progress} m in {cfg.stuck_time:g} s (since t = {self._best_t:.2f} s)"
             )
+            # as for the step rule: unseen cells that bound the way on are the reason
+            code, why = self._stuck_code(P, code, why)
         if not code:
             return None
-        code, why = self._stuck_code(P, code, why)
         r_fc = self._step.r_fc if self._step is not None else 0.0
         return self._finish(PlanStep(P.copy(), PlanStatus.STUCK, r_fc, None, why, code))
 
@@ -1234,10 +1237,10 @@ class SrinivasPlanner:
         key = (cur.np.tobytes(), grid.state.tobytes(), grid.height.tobytes())
         if getattr(self, "_ahead_rejected", None) == key:
             return None
-        saved_cost = self._cost
+        saved_cost, saved_look = self._cost, self._look
         step = self.next_position(cur.np, grid)
         if step.status != PlanStatus.MOVING or step.code == int(PlanReason.HOLDING):
-            self._cost = saved_cost
+            self._cost, self._look = saved_cost, saved_look
             self._ahead_rejected = key
             return None
         a = cur.np - P
@@ -1253,7 +1256,7 @@ class SrinivasPlanner:
                 if np.any(normals @ s_ < -slack - 1e-12):
                     ok = False
         if not ok:
-            self._cost = saved_cost
+            self._cost, self._look = saved_cost, saved_look
             self._ahead_rejected = key
             return None
         step = PlanStep(

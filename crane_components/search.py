@@ -88,16 +88,19 @@ class SearchResult:
     Parameters
     ----------
     subgoal : ndarray, shape (3,), or None
-        The farthest point of the shortest lattice path visible from the load [m];
-        None when no path exists.
+        The farthest point of the shortest lattice path visible from the load [m]
+        (when the load sits on a node and no farther node is in line of sight:
+        the next node of the path); None when no path exists.
     cost_to_go : float
         Length of the lattice path from the load to the goal [m] (``inf``: none).
     reason : str
         What was found.
     ahead : ndarray, shape (3,), or None
-        The point of the shortest path ``ahead`` metres along it from the load
-        (the goal when the path is shorter) [m]: where a steered sensor fan
-        should look. None when no path exists or none was asked for.
+        The point of the shortest path ``ahead`` metres along it from the load,
+        the distance measured horizontally (the fan pivots on the trolley; a
+        hoist adds nothing), or the goal when the path is shorter [m]: where a
+        steered sensor fan should look. None when no path exists or none was
+        asked for.
     """
 
     subgoal: np.ndarray | None
@@ -319,7 +322,7 @@ class CoarseSearch:
         best = self._point(start)
         k = start
         travelled = 0.0
-        along = float(d[start])
+        along = float(np.hypot(*(pts[start, :2] - T[:2])))
         prev = best
         look = None if ahead is None or along < ahead else best.copy()
         first: np.ndarray | None = None
@@ -328,9 +331,8 @@ class CoarseSearch:
             if k < 0:
                 break
             p = self._point(k)
-            step = float(np.linalg.norm(p - prev))
-            travelled += step
-            along += step
+            travelled += float(np.linalg.norm(p - prev))
+            along += float(np.hypot(p[0] - prev[0], p[1] - prev[1]))
             prev = p
             if first is None:
                 first = p
@@ -353,9 +355,9 @@ class CoarseSearch:
 
     @staticmethod
     def _along(T: np.ndarray, target: np.ndarray, distance: float) -> np.ndarray:
-        """The point ``distance`` from T toward ``target``, at most ``target`` [m]."""
+        """The point ``distance`` (horizontally) from T toward ``target``, at most it [m]."""
         s = np.asarray(target, dtype=float) - T
-        n = float(np.linalg.norm(s))
+        n = float(np.hypot(s[0], s[1]))
         return np.asarray(target, dtype=float).copy() if n <= distance else T + s * (distance / n)
 
     def reachable(self, grid: HeightGrid) -> bool:

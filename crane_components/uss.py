@@ -47,6 +47,7 @@ __all__ = [
     "UltrasonicArray",
     "cone_directions",
     "first_hits",
+    "turn_toward",
     "wrap_angle",
 ]
 
@@ -217,14 +218,36 @@ class FanTurret:
 
     def step(self, command: float, dt: float) -> float:
         """Turn toward ``command`` [rad] for ``dt`` [s]; the new bearing [rad]."""
-        c = finite_input("heading_cmd", command)
-        dt = float(dt)
-        if not math.isfinite(dt) or dt < 0.0:
-            raise InputError("dt", dt, "must be finite and >= 0 [s]")
-        err = wrap_angle(c - self.heading)
-        lim = self.rate * dt
-        self.heading = wrap_angle(self.heading + max(-lim, min(lim, err)))
+        self.heading = turn_toward(self.heading, command, self.rate, dt)
         return self.heading
+
+
+def turn_toward(heading: float, command: float, rate: float, dt: float) -> float:
+    """The bearing after turning from ``heading`` toward ``command`` for ``dt``.
+
+    Parameters
+    ----------
+    heading, command : float
+        Present and commanded bearing [rad].
+    rate : float
+        Largest turn rate [rad/s].
+    dt : float
+        Duration [s] (>= 0).
+
+    Returns
+    -------
+    float
+        The new bearing, wrapped into (-pi, pi] [rad]; the shorter way round,
+        by at most ``rate * dt``.
+    """
+    c = finite_input("heading_cmd", command)
+    dt = float(dt)
+    if not math.isfinite(dt) or dt < 0.0:
+        raise InputError("dt", dt, "must be finite and >= 0 [s]")
+    h = float(heading)
+    err = wrap_angle(c - h)
+    lim = float(rate) * dt
+    return wrap_angle(h + max(-lim, min(lim, err)))
 
 
 def cone_directions(

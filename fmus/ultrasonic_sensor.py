@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from crane_components._checks import positive
 from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.uss import FanTurret, UltrasonicArray
+from crane_components.uss import UltrasonicArray, turn_toward, wrap_angle
 from fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
 from fmus._slave import CraneSlave, Var
 
@@ -63,23 +64,27 @@ class UltrasonicSensor(CraneSlave):
 
     def make_core(self, p: dict[str, Any]) -> UltrasonicArray:
         core = UltrasonicArray(obstacles(p), workspace(p), sensor_config(p), DEFAULT_PARAMETERS)
-        turret = FanTurret(p["heading"], p["fan_rate"])
-        self.memo["turret"] = turret if p["fan_steering"] else None
-        self.memo["h"] = turret.heading
-        # initial reading
-        self.memo["r"] = core.measure(self.values["x_t"], self.values["y_t"], turret.heading)
+        self.memo["rate"] = positive("fan_rate", p["fan_rate"])
+        self.memo["steer"] = bool(p["fan_steering"])
+        # the fan's bearing: a plain float, so that every state copy holds it
+        self.memo["h"] = wrap_angle(p["heading"]) if self.memo["steer"] else float(p["heading"])
+        x, y = self.values["x_t"], self.values["y_t"]  # the initial reading
+        self.memo["r"] = (
+            core.measure(x, y, self.memo["h"]) if self.memo["steer"] else core.measure(x, y)
+        )
         return core
 
     def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:
-        turret = self.memo["turret"]
-        if turret is None:  # sampled at t, held until t + h
+        if not self.memo["steer"]:  # the paper's fixed fan: sampled at t, held until t + h
             self.memo["r"] = self.core.measure(u["x_t"], u["y_t"])
             return
-        self.memo["h"] = turret.heading
-        self.memo["r"] = self.core.measure(u["x_t"], u["y_t"], turret.heading)
-        turret.step(u["heading_cmd"], h)  # the bearing of the next reading
+        m = self.memo
+        m["r"] = self.core.measure(u["x_t"], u["y_t"], m["h"])  # the bearing of this reading ...
+        m["h_out"] = m["h"]
+        m["h"] = turn_toward(m["h"], u["heading_cmd"], m["rate"], h)  # ... then the turn
 
     def read_outputs(self) -> dict[str, Any]:
-        out = {n: float(r) for n, r in zip(_R, self.memo["r"], strict=True)}
-        out["fan_heading"] = float(self.memo["h"])
+        m = self.memo
+        out = {n: float(r) for n, r in zip(_R, m["r"], strict=True)}
+        out["fan_heading"] = float(m.get("h_out", m["h"]))
         return out

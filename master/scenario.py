@@ -214,6 +214,10 @@ def crane_system(scenario: CraneScenario | None = None, fmu_dir: Path | None = N
         inst, _, var = full.partition(".")
         if inst not in params or not var:
             raise ValueError(f"extra parameter {full!r}: expected '<instance>.<variable>'")
+        if var == "fan_steering":
+            # one side alone, or both without the two connections, would fuse the
+            # ranges at the wrong bearing: only steer_fan switches it (and wires it)
+            raise ValueError(f"extra parameter {full!r}: use CraneScenario(steer_fan=True)")
         params[inst][var] = value
     steps = {
         "plant": s.fast_step,
@@ -266,7 +270,12 @@ BEYOND_EXTRA: dict[str, ParameterValue] = {
 }
 BEYOND_VARIANTS: dict[str, CraneScenario] = {
     "beyond_paper": CraneScenario(
-        "beyond_paper", mode="2dof", weights=CASE2, steer_fan=True, extra=BEYOND_EXTRA
+        "beyond_paper",
+        mode="2dof",
+        weights=CASE2,
+        steer_fan=True,
+        stop_time=100.0,  # beyond the planner's time_limit (90 s): every run ends with a status
+        extra=BEYOND_EXTRA,
     ),
 }
 #: Every named variant (sweeps and benchmarks select them by name).

@@ -264,6 +264,18 @@ def test_state_save_restore_continues_identically(built: Path) -> None:
     assert c1 == c2
 
 
+def test_steered_sensor_matches_core_and_turret_and_restores_mid_turn(built: Path) -> None:
+    r = _scenario("steer", built)
+    fmu, core = r["exact"]
+    assert fmu == core  # ranges at the bearing reported, bit for bit
+    h = np.unwrap([row[-1] for row in fmu])
+    assert np.max(np.abs(np.diff(h))) <= 1.5 * 0.05 + 1e-12  # fan_rate 1.5 rad/s
+    # 3.0 -> -2.5 rad the short way: on through +pi (0.78 rad), not back (5.5 rad)
+    assert h[-1] == pytest.approx(-2.5 + 2 * math.pi) and np.all(np.diff(h) >= 0)
+    a, b, first = r["state"]
+    assert a == b == first
+
+
 def test_instances_and_fmus_are_independent(built: Path) -> None:
     fmu, core = _scenario("independent", built)["plants"]
     assert fmu == core

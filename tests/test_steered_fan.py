@@ -74,15 +74,15 @@ def test_turret_rejects_bad_values() -> None:
 
 
 # ----------------------------------------------------------------------------- look-ahead
-def _search(boxes: list[Box]) -> tuple[CoarseSearch, SrinivasPlanner]:
+def _search() -> CoarseSearch:
     pl = SrinivasPlanner(GOAL, config=PlannerConfig(escape=True))
     assert pl._search is not None
-    return pl._search, pl
+    return pl._search
 
 
 def test_search_look_ahead_point_lies_on_the_path_at_the_distance() -> None:
     wall = Box(0.5, 0.6, 0.0, 0.55, 0.34)  # tall: the path goes round its +y end
-    s, _pl = _search([wall])
+    s = _search()
     grid = grid_from_boxes([wall])
     T = np.array([0.3, 0.2, 0.1])
     res = s.subgoal(T, grid, ahead=0.43)
@@ -100,14 +100,12 @@ def test_search_look_ahead_point_lies_on_the_path_at_the_distance() -> None:
 def test_planner_fan_heading_follows_the_way_on() -> None:
     pl = SrinivasPlanner(GOAL, config=PlannerConfig())
     assert pl.fan_heading(0.05, 0.1, 0.7) == 0.7  # before the first plan: keep
-    grid = grid_from_boxes([])
-    pl.update(START, 0.0, grid)
-    step = pl.current
-    assert step is not None
-    s = step.np - START
-    if math.hypot(s[0], s[1]) < 1e-3:  # a vertical first step: toward the goal
-        s = GOAL - START
-    assert pl.fan_heading(START[0], START[1], 0.0) == pytest.approx(math.atan2(s[1], s[0]))
+    # no obstacle: the steps go straight at the goal, and so does the fan
+    pl.update(START, 0.0, grid_from_boxes([]))
+    assert pl.fan_heading(START[0], START[1], 0.0) == pytest.approx(math.atan2(0.55, 1.0))
+    # a look point above the trolley axis (within 1 cm): keep the bearing
+    pl._look = np.array([START[0] + 0.005, START[1], 0.3])
+    assert pl.fan_heading(START[0], START[1], -1.2) == -1.2
     # escape: toward the coarse path round a tall wall, not toward the goal
     wall = Box(0.5, 0.6, 0.0, 0.55, 0.34)
     pe = SrinivasPlanner(GOAL, config=PlannerConfig(escape=True))
@@ -145,9 +143,16 @@ def test_time_limit_ends_stuck_with_code_13() -> None:
     step, t = _held(cfg, 60.0)
     assert step.code == int(PlanReason.TIME_LIMIT) and 2.0 < t <= 2.1 + 1e-9
     with pytest.raises(ParameterError, match="time_limit"):
-        PlannerConfig(time_limit=0.0)
+        PlannerConfig(time_limit=-1.0)
     with pytest.raises(ParameterError, match="stuck_time"):
         PlannerConfig(stuck_time=-1.0)
+    # 0 (an FMU cannot take inf) and inf switch a rule off
+    for off in (0.0, math.inf):
+        step, _t = _held(
+            PlannerConfig(time_limit=off, stuck_time=off, max_steps=10_000, stuck_window=10_000),
+            20.0,
+        )
+        assert step.status == PlanStatus.MOVING
 
 
 def test_time_rules_need_the_time_and_do_not_touch_a_moving_run() -> None:
@@ -157,8 +162,12 @@ def test_time_rules_need_the_time_and_do_not_touch_a_moving_run() -> None:
     for _ in range(200):  # 10 s of calls without t: no time rule
         step = pl.update(START, 0.0, grid)
     assert step.status == PlanStatus.MOVING
-    with pytest.raises(InputError, match="t"):
+    with pytest.raises(InputError, match="input 't' = nan"):
         pl.update(START, 0.0, grid, t=math.nan)
+    # a load that keeps making progress is not stopped by stuck_time (it takes
+    # 11-15 s, far beyond stuck_time = 3 s), and arrives
+    r = kinematic_drive([], START, GOAL, PlannerConfig(stuck_time=3.0), t_max=60.0)
+    assert r.step.status == PlanStatus.REACHED and r.time > 3 * 3.0
 
 
 # ----------------------------------------------------------------------------- drives

@@ -392,6 +392,52 @@ def scenario_bad(d: Path) -> dict:
     return res
 
 
+def scenario_steer(d: Path) -> dict:
+    """The steered sensor FMU against the core + turret, and its state mid-turn."""
+    from crane_components.uss import FanTurret
+
+    res = {}
+    slots = {}
+    for k, b in enumerate(BOXES, 1):
+        for fld in ("x_min", "x_max", "y_min", "y_max", "height"):
+            slots[f"obstacle[{k}]__{fld}"] = getattr(b, fld)
+    kw = dict(obstacle_count=2, fan_steering=True, fan_rate=1.5, heading=0.3, **slots)
+    f = Fmu(d / "UltrasonicSensor.fmu", "uss", **kw)
+    f.set(x_t=0.05, y_t=0.10)
+    f.init()
+    core = UltrasonicArray(BOXES, Workspace(), SensorConfig(heading=0.3))
+    tur = FanTurret(0.3, 1.5)
+    ranges = [f"r[{i}]" for i in range(1, 8)]
+    a, b = [], []
+
+    def cmd(k: int) -> float:  # swings through +-pi (wrap-around) and back
+        return 3.0 if k < 25 else -2.5
+
+    for k in range(50):
+        x, y = 0.05 + 0.015 * k, 0.10 + 0.01 * k
+        f.set(x_t=x, y_t=y, heading_cmd=cmd(k))
+        assert f.step(0.05 * k, 0.05) == 0
+        a.append(f.get(*ranges, "fan_heading"))
+        h = tur.heading
+        b.append([*core.measure(x, y, h).tolist(), h])
+        tur.step(cmd(k), 0.05)
+        if k == 19:
+            st = f.s.getFMUstate()
+    res["exact"] = [a, b]
+    runs = []
+    for _ in range(2):  # restore the state saved mid-turn: the same continuation
+        f.s.setFMUstate(st)
+        seq = []
+        for k in range(20, 50):
+            f.set(x_t=0.05 + 0.015 * k, y_t=0.10 + 0.01 * k, heading_cmd=cmd(k))
+            f.step(0.05 * k, 0.05)
+            seq.append(f.get(*ranges, "fan_heading"))
+        runs.append(seq)
+    res["state"] = [runs[0], runs[1], a[20:]]
+    f.free()
+    return res
+
+
 if __name__ == "__main__":
     scenario, fmu_dir = sys.argv[1], Path(sys.argv[2])
     result = globals()[f"scenario_{scenario}"](fmu_dir)
