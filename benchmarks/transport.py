@@ -78,6 +78,8 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
     BEYOND: {"variant": "beyond_paper"},
     f"{BEYOND}, L x0.8": {"variant": "beyond_paper", "controller.L_scale": 0.8},
     f"{BEYOND}, L x1.2": {"variant": "beyond_paper", "controller.L_scale": 1.2},
+    # the faster, less calm shaper: peak swing above the planner's 2-deg swing margin
+    f"{BEYOND}, ZV": {"variant": "beyond_paper", "controller.shaper": 2},
     "new: cont + escape + guarded, fast, sched notch, L x0.8": {
         **_NEW,
         **_SCHED_NOTCH,

@@ -1,0 +1,123 @@
+"""Draw the beyond-the-paper figures: our best combination beside the paper's controllers.
+
+Runs the committed scenarios ``paper_feedforward``, ``paper_2dof_case2`` and
+``beyond_paper`` with ``crane-cosim run`` (FMUs from ``fmus/build``, built
+first if missing) and writes ``beyond_path_xy.png``, ``beyond_path_xz.png``
+and ``beyond_swing.png`` next to this script.
+
+Run: ``.venv/bin/python docs/figures/make_comparison_figure.py``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Rectangle
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(ROOT))
+
+from master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
+
+MM = 1e3
+RUNS = (
+    ("paper_feedforward", "paper: feed-forward", "tab:orange"),
+    ("paper_2dof_case2", "paper: 2-DOF Case 2", "tab:blue"),
+    ("beyond_paper", "ours: beyond_paper", "tab:green"),
+)
+
+
+def _run(name: str, out: Path) -> tuple[dict[str, np.ndarray], dict]:
+    exe = Path(sys.executable).with_name("crane-cosim")
+    cmd = [str(exe), "run", str(ROOT / "scenarios" / name), "--out", str(out)]
+    subprocess.run([*cmd, "--quiet", "--no-plots"], check=True, cwd=ROOT)
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    head, data = rows[0], np.array(rows[1:], dtype=float)
+    cols = {h: data[:, i] for i, h in enumerate(head)}
+    return cols, json.loads((out / "summary.json").read_text())
+
+
+def main() -> None:
+    """Write the three PNG files."""
+    if not (ROOT / "fmus" / "build" / "PathPlanner.fmu").exists():
+        subprocess.run([sys.executable, "-m", "fmus.build"], check=True, cwd=ROOT)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [(_run(n, Path(tmp) / n), label, c) for n, label, c in RUNS]
+    S, G = np.array(PAPER_START) * MM, np.array(PAPER_GOAL) * MM
+
+    fig, ax = plt.subplots(figsize=(7, 4.8))
+    for b in PAPER_LAYOUT:
+        ax.add_patch(
+            Rectangle(
+                (b.x_min * MM, b.y_min * MM),
+                (b.x_max - b.x_min) * MM,
+                (b.y_max - b.y_min) * MM,
+                color="0.6",
+                alpha=0.7,
+            )
+        )
+        ax.text(b.x_min * MM + 5, b.y_min * MM + 8, f"{b.height * MM:.0f} mm", fontsize=8)
+    for (cols, summ), label, c in runs:
+        t_arr = summ.get("transport_time_s")
+        lab = f"{label} ({t_arr:.1f} s)" if t_arr else label
+        ax.plot(cols["plant.x_load"] * MM, cols["plant.y_load"] * MM, color=c, label=lab)
+    ax.plot(*S[:2], "ko")
+    ax.plot(*G[:2], "k*", ms=12)
+    ax.set(xlim=(0, 1200), ylim=(0, 750), aspect="equal", xlabel="x [mm]", ylabel="y [mm]")
+    ax.set_title("Load path, X-Y (paper layout, nonlinear plant)")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "beyond_path_xy.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for (cols, _s), label, c in runs:
+        ax.plot(cols["plant.x_load"] * MM, cols["plant.z_load"] * MM, color=c, label=label)
+    for b in PAPER_LAYOUT:
+        ax.add_patch(
+            Rectangle((b.x_min * MM, 0), (b.x_max - b.x_min) * MM, b.height * MM, color="0.6")
+        )
+    ax.plot(G[0], G[2], "k*", ms=12)
+    ax.set(xlim=(0, 1200), ylim=(0, 350), xlabel="x [mm]", ylabel="z (load bottom) [mm]")
+    ax.set_title("Load path, X-Z")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "beyond_path_xz.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    for (cols, summ), label, c in runs:
+        swing = np.degrees(np.hypot(cols["plant.alpha"], cols["plant.beta"]))
+        ax.plot(cols["time"], swing, color=c, lw=0.9, label=label)
+        if summ.get("transport_time_s"):
+            ax.axvline(summ["transport_time_s"], color=c, ls="--", lw=0.8)
+    ax.set(xlim=(0, 45), xlabel="time [s]", ylabel="swing |(alpha, beta)| [deg]")
+    ax.set_title("Swing (dashed: arrival)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "beyond_swing.png", dpi=110)
+    plt.close(fig)
+    for (_c, summ), label, _col in runs:
+        print(
+            label,
+            {
+                k: summ.get(k)
+                for k in ("transport_time_s", "max_swing_deg", "residual_swing_deg", "collisions")
+            },
+        )
+
+
+if __name__ == "__main__":
+    main()
