@@ -24,6 +24,7 @@ import math
 import shutil
 import sys
 import tempfile
+import threading
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -131,6 +132,22 @@ def _run(
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+_JOURNAL_KEYS = (
+    "status",
+    "error",
+    "reached_goal",
+    "planner_status",
+    "planner_reason_code",
+    "planner_reason",
+    "collisions",
+    "transport_time_s",
+    "max_swing_deg",
+    "residual_swing_deg",
+    "final_error_mm",
+    "min_clearance_mm",
+)
+
+
 def _ok(s: dict[str, Any]) -> bool:
     return bool(s.get("reached_goal")) and not s.get("collisions")
 
@@ -147,11 +164,15 @@ def run_combination(
     timeout: float,
     first_seed: int = 0,
     stop_time: float = 60.0,
+    journal: Path | None = None,
 ) -> dict[str, Any]:
     """Paper experiment + layouts for one combination; one result row.
 
     The paper run settles 10 s after arrival (residual swing from 2 s after it);
-    the layout runs 2.5 s, all stop at ``stop_time`` [s] at the latest.
+    the layout runs 2.5 s, all stop at ``stop_time`` [s] at the latest. With
+    ``journal``, every finished run is appended to that JSON-lines file at once
+    (label, parameters, the summary's main keys), so a long run stopped half-way
+    keeps what it has done.
     """
     base = dict(COMBINATIONS[label])
     jobs: list[tuple[dict[str, Any], float]] = [
@@ -170,8 +191,19 @@ def run_combination(
                     2.5,
                 )
             )
+    lock = threading.Lock()
+
+    def one(job: tuple[dict[str, Any], float]) -> dict[str, Any]:
+        s = _run(job[0], fmu_dir, timeout, job[1])
+        if journal is not None:
+            keep = {k: s.get(k) for k in _JOURNAL_KEYS}
+            line = json.dumps({"mode": label, "params": job[0], **keep}, default=str)
+            with lock, open(journal, "a", encoding="utf-8") as f:
+                f.write(line + "\n")
+        return s
+
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(lambda j: _run(j[0], fmu_dir, timeout, j[1]), jobs))
+        results = list(pool.map(one, jobs))
     paper, lay = results[0], results[1:]
     reasons = Counter(
         s.get("planner_reason") or s.get("error") or s.get("planner_status") or "?"
@@ -231,10 +263,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=300.0, help="wall limit per run [s]")
     ap.add_argument("--first-seed", type=int, default=0, help="first layout seed")
     ap.add_argument("--stop-time", type=float, default=60.0, help="simulated time per run [s]")
+    ap.add_argument(
+        "--journal", type=Path, default=None, help="append every finished run to this JSONL file"
+    )
     a = ap.parse_args(argv)
     labels = a.only or list(COMBINATIONS)
+    unknown = [lb for lb in labels if lb not in COMBINATIONS]
+    if unknown:
+        ap.error(f"unknown combination {unknown[0]!r}; known: {', '.join(COMBINATIONS)}")
     rows = [
-        run_combination(lb, a.layouts, a.workers, a.fmu_dir, a.timeout, a.first_seed, a.stop_time)
+        run_combination(
+            lb, a.layouts, a.workers, a.fmu_dir, a.timeout, a.first_seed, a.stop_time, a.journal
+        )
         for lb in labels
     ]
     if a.json:
