@@ -1,0 +1,90 @@
+"""Smoke tests of the hand-run benchmarks' command lines (issue 8's JSON contract).
+
+The benchmarks themselves are run by hand (docs/results.md); here one small
+invocation each checks that they run and print what their users parse.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _json(*args: str, timeout: float = 600.0) -> list[dict]:
+    r = subprocess.run(
+        [sys.executable, *args, "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout)
+
+
+def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Path) -> None:
+    journal = tmp_path / "runs.jsonl"
+    rows = _json(
+        "benchmarks/transport.py",
+        "--layouts",
+        "1",
+        "--only",
+        "2dof case2 + paper planner",
+        "--fmu-dir",
+        str(built_fmus),
+        "--stop-time",
+        "45",
+        "--journal",
+        str(journal),
+    )
+    assert len(rows) == 1
+    row = rows[0]
+    for key in (
+        "mode",
+        "layouts",
+        "success_rate",
+        "collisions",
+        "transport_time_s",
+        "max_swing_deg",
+        "residual_swing_deg",
+        "final_error_mm",
+        "min_clearance_mm",
+    ):
+        assert key in row, key
+    assert row["mode"] == "2dof case2 + paper planner" and row["layouts"] == 1
+    assert 0.0 <= row["success_rate"] <= 1.0 and row["collisions"] == 0
+    assert 25.0 < row["transport_time_s"] < 45.0  # the paper's 31.5 s, give or take the path
+    lines = [json.loads(x) for x in journal.read_text().splitlines()]
+    assert len(lines) == 3  # the paper run and one layout with and without noise
+    assert {ln["params"].get("layout_seed") for ln in lines} == {None, 0}
+
+
+def test_transport_rejects_an_unknown_combination() -> None:
+    r = subprocess.run(
+        [sys.executable, "benchmarks/transport.py", "--only", "nope"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "unknown combination 'nope'" in r.stderr
+
+
+def test_kinematic_layouts_json(tmp_path: Path) -> None:
+    rows = _json("benchmarks/kinematic_layouts.py", "--layouts", "1", "--workers", "1")
+    assert [(r["fan"], r["noise"]) for r in rows] == [
+        ("fixed", 0.0),
+        ("fixed", 0.003),
+        ("steer", 0.0),
+        ("steer", 0.003),
+    ]
+    for r in rows:
+        assert r["code"] in (1, 2, 4, 11, 12, 13) and not r["timed_out"]
+        assert r["min_clearance_mm"] is None or (
+            math.isfinite(r["min_clearance_mm"]) and r["min_clearance_mm"] > 0.0
+        )
