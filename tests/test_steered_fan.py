@@ -216,6 +216,13 @@ def test_beyond_paper_scenario_wires_the_fan() -> None:
     assert comp["planner"].parameters["fan_steering"] is True
     paper = crane_system(VARIANTS["paper_2dof_case2"])
     assert not any("heading" in c.start_variable for c in paper.connections)
+    # steering only through steer_fan: a binding alone would leave the fan unwired
+    from dataclasses import replace
+
+    for side in ("sensor", "planner"):
+        bad = replace(VARIANTS["paper_2dof_case2"], extra={f"{side}.fan_steering": True})
+        with pytest.raises(ValueError, match=f"'{side}.fan_steering': use CraneScenario"):
+            crane_system(bad)
 
 
 def test_cosim_beyond_paper_reaches_the_goal_with_a_turning_fan(
