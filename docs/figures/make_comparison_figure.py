@@ -49,6 +49,27 @@ def _run(name: str, out: Path) -> tuple[dict[str, np.ndarray], dict]:
     return cols, json.loads((out / "summary.json").read_text())
 
 
+def _boxes(ax: plt.Axes, plane: str) -> None:
+    """Draw the paper layout's boxes in the ``"xy"`` plane (with heights) or ``"xz"``."""
+    for b in PAPER_LAYOUT:
+        w = (b.x_max - b.x_min) * MM
+        if plane == "xy":
+            corner, h = (b.x_min * MM, b.y_min * MM), (b.y_max - b.y_min) * MM
+            ax.add_patch(Rectangle(corner, w, h, color="0.6", alpha=0.7))
+            ax.text(corner[0] + 5, corner[1] + 8, f"{b.height * MM:.0f} mm", fontsize=8)
+        else:
+            ax.add_patch(Rectangle((b.x_min * MM, 0), w, b.height * MM, color="0.6"))
+
+
+def _finish(fig: plt.Figure, ax: plt.Axes, title: str, name: str, **legend: object) -> None:
+    """Title, legend, layout; save as ``name`` next to this script and close."""
+    ax.set_title(title)
+    ax.legend(fontsize=8, **legend)
+    fig.tight_layout()
+    fig.savefig(HERE / name, dpi=110)
+    plt.close(fig)
+
+
 def main() -> None:
     """Write the three PNG files."""
     if not (ROOT / "fmus" / "build" / "PathPlanner.fmu").exists():
@@ -58,17 +79,7 @@ def main() -> None:
     S, G = np.array(PAPER_START) * MM, np.array(PAPER_GOAL) * MM
 
     fig, ax = plt.subplots(figsize=(7, 4.8))
-    for b in PAPER_LAYOUT:
-        ax.add_patch(
-            Rectangle(
-                (b.x_min * MM, b.y_min * MM),
-                (b.x_max - b.x_min) * MM,
-                (b.y_max - b.y_min) * MM,
-                color="0.6",
-                alpha=0.7,
-            )
-        )
-        ax.text(b.x_min * MM + 5, b.y_min * MM + 8, f"{b.height * MM:.0f} mm", fontsize=8)
+    _boxes(ax, "xy")
     for (cols, summ), label, c in runs:
         t_arr = summ.get("transport_time_s")
         lab = f"{label} ({t_arr:.1f} s)" if t_arr else label
@@ -76,26 +87,21 @@ def main() -> None:
     ax.plot(*S[:2], "ko")
     ax.plot(*G[:2], "k*", ms=12)
     ax.set(xlim=(0, 1200), ylim=(0, 750), aspect="equal", xlabel="x [mm]", ylabel="y [mm]")
-    ax.set_title("Load path, X-Y (paper layout, nonlinear plant)")
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(HERE / "beyond_path_xy.png", dpi=110)
-    plt.close(fig)
+    _finish(
+        fig,
+        ax,
+        "Load path, X-Y (paper layout, nonlinear plant)",
+        "beyond_path_xy.png",
+        loc="lower right",
+    )
 
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for (cols, _s), label, c in runs:
         ax.plot(cols["plant.x_load"] * MM, cols["plant.z_load"] * MM, color=c, label=label)
-    for b in PAPER_LAYOUT:
-        ax.add_patch(
-            Rectangle((b.x_min * MM, 0), (b.x_max - b.x_min) * MM, b.height * MM, color="0.6")
-        )
+    _boxes(ax, "xz")
     ax.plot(G[0], G[2], "k*", ms=12)
     ax.set(xlim=(0, 1200), ylim=(0, 350), xlabel="x [mm]", ylabel="z (load bottom) [mm]")
-    ax.set_title("Load path, X-Z")
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(HERE / "beyond_path_xz.png", dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, "Load path, X-Z", "beyond_path_xz.png", loc="lower right")
 
     fig, ax = plt.subplots(figsize=(7, 3.4))
     for (cols, summ), label, c in runs:
@@ -104,11 +110,7 @@ def main() -> None:
         if summ.get("transport_time_s"):
             ax.axvline(summ["transport_time_s"], color=c, ls="--", lw=0.8)
     ax.set(xlim=(0, 45), xlabel="time [s]", ylabel="swing |(alpha, beta)| [deg]")
-    ax.set_title("Swing (dashed: arrival)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(HERE / "beyond_swing.png", dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, "Swing (dashed: arrival)", "beyond_swing.png")
     for (_c, summ), label, _col in runs:
         print(
             label,
