@@ -23,6 +23,7 @@ byte-for-byte reproducible and loads next to any other build in one process:
 from __future__ import annotations
 
 import ast
+import contextlib
 import hashlib
 import html
 import importlib.util
@@ -32,6 +33,7 @@ import sys
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -141,13 +143,7 @@ def _model_description(slave: object, cls: type, guid: str) -> bytes:
         canSerializeFMUstate="true",
     )
     ET.SubElement(root, "CoSimulation", dict(sorted(cs.items())))
-    units = ET.SubElement(root, "UnitDefinitions")
-    for name in sorted({v.unit for v in cls.VARIABLES if v.unit}):
-        ET.SubElement(
-            ET.SubElement(units, "Unit", name=name),
-            "BaseUnit",
-            {k: str(e) for k, e in UNITS[name].items()},
-        )
+    unit_definitions(root, {v.unit for v in cls.VARIABLES if v.unit})
     root.append(stock.find("LogCategories"))
     ET.SubElement(
         root,
@@ -194,6 +190,17 @@ def _model_description(slave: object, cls: type, guid: str) -> bytes:
         ET.SubElement(node, "Unknown", index=str(index[v.name]))
     ET.indent(root, "  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def unit_definitions(root: ET.Element, units: set[str]) -> None:
+    """Append ``<UnitDefinitions>`` with the SI base units of ``units`` (FMI 2.0 and 3.0)."""
+    node = ET.SubElement(root, "UnitDefinitions")
+    for name in sorted(units):
+        ET.SubElement(
+            ET.SubElement(node, "Unit", name=name),
+            "BaseUnit",
+            {k: str(e) for k, e in UNITS[name].items()},
+        )
 
 
 # ---- documentation -----------------------------------------------------------------
@@ -305,22 +312,11 @@ def build_fmu(name: str, out_dir: Path) -> Path:
         raise ValueError(f"unknown FMU {name!r}; known: {', '.join(ADAPTERS)}")
     adapter = ADAPTERS[name]
     sources = _closure(adapter)
-    doc_md = HERE / "doc" / f"{name}.md"
-    digest = hashlib.sha256(f"{_FORMAT}\0{pythonfmu.__version__}\0{name}\0".encode())
-    for rel, path in [*sources.items(), (f"fmus/doc/{name}.md", doc_md)]:
-        digest.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
-    h = digest.hexdigest()
+    h = _digest(f"{_FORMAT}\0{pythonfmu.__version__}\0{name}\0", name, sources)
     tag = f"{name.lower()}_{h[:8]}"
     names = {"crane_components": f"crane_components_{tag}", "fmus": f"fmus_{tag}"}
     module = f"{tag}"  # the slave script's module name
-    files: dict[str, bytes] = {}
-    for rel, path in sources.items():
-        text = _rewrite(path.read_text(encoding="utf-8"), names)
-        if rel == f"fmus/{adapter}.py":
-            files[f"resources/{module}.py"] = text.encode()
-        else:
-            pkg, _, rest = rel.partition("/")
-            files[f"resources/{names[pkg]}/{rest}"] = text.encode()
+    files = bundle_sources(sources, names, {f"fmus/{adapter}.py": f"resources/{module}.py"})
     for p in sorted(_PYFMU.glob("*.py")):
         files[f"resources/pythonfmu/{p.name}"] = p.read_bytes()
     files["resources/slavemodule.txt"] = module.encode()
@@ -333,6 +329,57 @@ def build_fmu(name: str, out_dir: Path) -> Path:
     if dll.is_file():
         files[f"binaries/win64/{name}.dll"] = dll.read_bytes()
 
+    with staged_class(files, module, name) as (cls, res):
+        slave = cls(instance_name="build", resources=str(res))
+        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{name}/{h}")) + "}"
+        files["modelDescription.xml"] = _model_description(slave, cls, guid)
+        page = _doc_page(cls)
+    files[f"documentation/{name}.md"] = page.encode()
+    files["documentation/index.html"] = markdown_to_html(page, name).encode()
+    return write_archive(files, Path(out_dir), name)
+
+
+# ---- helpers shared with the FMI 3.0 build (fmus.build3) ---------------------------
+def _digest(prefix: str, name: str, sources: dict[str, Path]) -> str:
+    """sha256 (hex) of ``prefix``, the bundled sources and the FMU page ``fmus/doc/<name>.md``."""
+    digest = hashlib.sha256(prefix.encode())
+    doc_md = HERE / "doc" / f"{name}.md"
+    for rel, path in [*sources.items(), (f"fmus/doc/{name}.md", doc_md)]:
+        digest.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def bundle_sources(
+    sources: dict[str, Path], names: dict[str, str], renamed: dict[str, str]
+) -> dict[str, bytes]:
+    """The archive entries of the project sources, imports rewritten to the unique names.
+
+    Parameters
+    ----------
+    sources : dict
+        ``{"pkg/mod.py": path}`` (see ``_closure``).
+    names : dict
+        Package renames, e.g. ``{"fmus": "fmus_<tag>"}``; also applied to the imports.
+    renamed : dict
+        Sources stored under another archive name (the slave script).
+    """
+    files: dict[str, bytes] = {}
+    for rel, path in sources.items():
+        text = _rewrite(path.read_text(encoding="utf-8"), names)
+        if rel in renamed:
+            files[renamed[rel]] = text.encode()
+        else:
+            pkg, _, rest = rel.partition("/")
+            files[f"resources/{names[pkg]}/{rest}"] = text.encode()
+    return files
+
+
+@contextlib.contextmanager
+def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tuple[type, Path]]:
+    """Write the ``resources/`` entries to a temporary folder and import the slave class.
+
+    Yields ``(class, resources folder)``; the folder is on ``sys.path`` meanwhile.
+    """
     with tempfile.TemporaryDirectory(prefix="crane_fmu_") as tmp:
         res = Path(tmp) / "resources"
         for arc, data in files.items():
@@ -347,17 +394,13 @@ def build_fmu(name: str, out_dir: Path) -> Path:
             if module not in sys.modules:
                 sys.modules[module] = mod
                 spec.loader.exec_module(mod)
-            cls = getattr(mod, name)
-            slave = cls(instance_name="build", resources=str(res))
-            guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{name}/{h}")) + "}"
-            files["modelDescription.xml"] = _model_description(slave, cls, guid)
-            page = _doc_page(cls)
+            yield getattr(mod, name), res
         finally:
             sys.path.remove(str(res))
-    files[f"documentation/{name}.md"] = page.encode()
-    files["documentation/index.html"] = markdown_to_html(page, name).encode()
 
-    out_dir = Path(out_dir)
+
+def write_archive(files: dict[str, bytes], out_dir: Path, name: str) -> Path:
+    """Write ``out_dir/<name>.fmu`` reproducibly (sorted entries, fixed dates), atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.fmu"
     partial = out_dir / f".{name}.fmu.partial"
@@ -373,16 +416,34 @@ def build_fmu(name: str, out_dir: Path) -> Path:
     return target
 
 
-def build_all(out_dir: Path | None = None, names: list[str] | None = None) -> list[Path]:
-    """Build the FMUs ``names`` (default: all four) into ``out_dir`` (default ``fmus/build``).
+def build_all(
+    out_dir: Path | None = None, names: list[str] | None = None, fmi: int = 2
+) -> list[Path]:
+    """Build the FMUs ``names`` (default: all four) into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : Path, optional
+        Default ``fmus/build`` (FMI 2.0) or ``fmus/build/fmi3`` (FMI 3.0).
+    names : list of str, optional
+    fmi : {2, 3}
+        FMI version: 2 through pythonfmu, 3 through pythonfmu3 (:mod:`fmus.build3`).
 
     Returns
     -------
     list of Path
         The FMU files, in the order of ``names``.
     """
-    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT
-    return [build_fmu(n, out) for n in (names or list(ADAPTERS))]
+    if fmi == 3:
+        from fmus.build3 import DEFAULT_OUT3, build_fmu3
+
+        build, default = build_fmu3, DEFAULT_OUT3
+    elif fmi == 2:
+        build, default = build_fmu, DEFAULT_OUT
+    else:
+        raise ValueError(f"fmi = {fmi!r}: must be 2 or 3")
+    out = Path(out_dir) if out_dir is not None else default
+    return [build(n, out) for n in (names or list(ADAPTERS))]
 
 
 if __name__ == "__main__":  # python -m fmus.build [OUT_DIR]

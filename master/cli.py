@@ -30,7 +30,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
 
     out = Path(args.out) if args.out else None
-    for path in build_all(out):
+    for path in build_all(out, fmi=int(getattr(args, "fmi", "2"))):  # 3: pythonfmu3
         print(path)
     return 0
 
@@ -147,6 +147,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("build", help="build the four FMUs", description="Build the four FMUs.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: fmus/build)")
+    b.add_argument(
+        "--fmi",
+        choices=("2", "3"),
+        default="2",
+        help="FMI version: 2 (pythonfmu, default), 3 (pythonfmu3; default folder fmus/build/fmi3)",
+    )
     b.set_defaults(func=_cmd_build)
 
     v = sub.add_parser(

@@ -305,6 +305,7 @@ class CrosscheckReport:
     step_factors: dict[str, dict[str, int | None]] = field(default_factory=dict)
     tolerance: Tolerance = DEFAULT_TOLERANCE
     notes: list[str] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -316,6 +317,7 @@ def _outputs(spec: Any) -> tuple[list[str], dict[str, str]]:
     from fmpy import read_model_description
 
     kinds = {"Real": "real", "Integer": "integer", "Boolean": "boolean", "Enumeration": "integer"}
+    kinds.update(Float64="real", Int32="integer")  # FMI 3.0
     names: list[str] = []
     types: dict[str, str] = {}
     for c in spec.components:
@@ -433,6 +435,9 @@ def crosscheck(
                     "masters, so every tool runs Jacobi"
                 )
             report.step_factors = step_factors(spec)
+            skip = fmi2_only_skips(spec, wanted)
+            report.skipped.update(skip)
+            wanted = report.tools = [t for t in wanted if t not in skip]
             signals, kinds = _outputs(spec)
             every, kmax = _interval_ticks(spec, interval)
             ssp = write_ssp(spec, Path(tmp) / "system.ssp")
@@ -496,6 +501,25 @@ def crosscheck(
     return report
 
 
+#: Tools that load FMI 2.0 FMUs only (libcosimpy 0.0.6 segfaults on an FMI 3.0 FMU).
+FMI2_ONLY_TOOLS = ("libcosim",)
+
+
+def fmi2_only_skips(spec: Any, tools: Sequence[str]) -> dict[str, str]:
+    """``{tool: why}`` for the FMI 2.0-only tools among ``tools`` when a component is FMI 3.0.
+
+    The FMI version is read from each archive's ``modelDescription.xml``
+    without loading it: an FMI 3.0 FMU must never reach libcosim in-process.
+    """
+    from .engine.fmpy_slave3 import fmi_version
+
+    fmi3 = [c.name for c in spec.components if fmi_version(c.fmu) == "3.0"]
+    if not fmi3:
+        return {}
+    why = f"FMI 3.0 component(s) {', '.join(fmi3)}; libcosim (libcosimpy) runs FMI 2.0 FMUs only"
+    return {t: why for t in tools if t in FMI2_ONLY_TOOLS}
+
+
 def _cpus() -> int:
     import os
 
@@ -543,6 +567,8 @@ def format_table(report: CrosscheckReport, *, informational: bool = True) -> str
     lines.append("")
     for note in report.notes:
         lines.append(f"note: {note}")
+    for tool, why in report.skipped.items():
+        lines.append(f"{tool}: skipped: {why}")
     for tool, r in report.runs.items():
         state = "ok" if r["ok"] else f"FAILED ({r['error']})"
         lines.append(f"run {tool}: {state}, {r['wall_time_s']:.1f} s wall")
@@ -574,6 +600,7 @@ def _write_report(report: CrosscheckReport) -> None:
         "tolerance": asdict(report.tolerance),
         "step_factors": report.step_factors,
         "notes": report.notes,
+        "skipped": report.skipped,
         "failures": report.failures,
         "runs": report.runs,
         "comparisons": [comp(c) for c in report.comparisons],

@@ -434,9 +434,9 @@ def _child_main(fd: int) -> None:  # pragma: no cover - runs in the child proces
             break
         try:
             if op == "open":
-                from master.engine.fmpy_slave import FmpySlave
+                from master.engine.fmpy_slave3 import open_fmu_slave
 
-                slave = FmpySlave(msg[1], msg[2])
+                slave = open_fmu_slave(msg[1], msg[2])  # FMI 2.0 or 3.0
                 variables = [
                     (v.name, v.kind, v.causality, v.variability, v.reference, v.start)
                     for v in slave.variables.values()

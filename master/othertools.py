@@ -272,7 +272,7 @@ def _load(ssp: str) -> Any:
 
 def _drive_ours(job: dict[str, Any], early: bool) -> dict[str, Any]:
     from .engine import Execution
-    from .engine.fmpy_slave import FmpySlave
+    from .engine.fmpy_slave3 import open_fmu_slave
     from .observers import CsvObserver
 
     with _load(job["ssp"]) as loaded:
@@ -287,7 +287,7 @@ def _drive_ours(job: dict[str, Any], early: bool) -> dict[str, Any]:
         else:
 
             def factory(c: Any) -> Any:
-                return FmpySlave(c.fmu, c.name)
+                return open_fmu_slave(c.fmu, c.name)
 
         obs = CsvObserver(
             job["csv"], job["signals"], decimation=job["interval_ticks"], flush_every=1000
@@ -313,10 +313,10 @@ def _ticks_per_step(spec: Any) -> dict[str, int]:
 
 
 def _early_factory(ks: Mapping[str, int]) -> Any:
-    from .engine.fmpy_slave import FmpySlave
+    from .engine.fmpy_slave3 import open_fmu_slave
 
     def factory(c: Any) -> Any:
-        inner = FmpySlave(c.fmu, c.name)
+        inner = open_fmu_slave(c.fmu, c.name)
         k = ks[c.name]
         return inner if k == 1 else EarlyPublication(inner, k)
 
@@ -424,6 +424,11 @@ def _drive_libcosim(job: dict[str, Any]) -> dict[str, Any]:
 
     with _load(job["ssp"]) as loaded:
         spec = loaded.spec
+        from .engine.fmpy_slave3 import fmi_version
+
+        fmi3 = [c.name for c in spec.components if fmi_version(c.fmu) == "3.0"]
+    if fmi3:  # libcosimpy segfaults loading an FMI 3.0 FMU: refuse before it sees one
+        raise ConfigError(f"libcosim runs FMI 2.0 FMUs only; FMI 3.0: {', '.join(fmi3)}")
     log_output_level(CosimLogLevel.WARNING)
     clock, n_end = _grid(spec, job["interval_ticks"])
     base_ns = round(spec.base_step * 1e9)

@@ -153,9 +153,9 @@ def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
 
             inner: Slave = IsolatedSlave(c.fmu, c.name, step_timeout=opts.step_timeout)
         else:
-            from .engine.fmpy_slave import FmpySlave
+            from .engine.fmpy_slave3 import open_fmu_slave  # FMI 2.0 or 3.0
 
-            inner = FmpySlave(c.fmu, c.name)
+            inner = open_fmu_slave(c.fmu, c.name)
         return NonFiniteGuard(inner, opts.on_nonfinite)
 
     return make

@@ -26,6 +26,7 @@ Times are in seconds [s] throughout.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import shutil
@@ -1037,23 +1038,42 @@ def _read_md_zip(fmu: Path, name: str) -> _Md | str:
             raw = zf.read("modelDescription.xml")  # CRC check: truncated archives fail here
         parser = etree.XMLParser(resolve_entities=False, no_network=True)
         version = etree.fromstring(raw, parser).get("fmiVersion")
-        if version != "2.0":
-            return f"{where}: FMI version {version!r} is not 2.0"
+        if version not in _FMI_VERSIONS:
+            return f"{where}: FMI version {version!r} is not 2.0 or 3.0"
         md = fmpy.read_model_description(str(fmu), validate=False)
     except Exception as exc:  # any failure reading a foreign file is a problem
         msg = " ".join(str(exc).split()) or type(exc).__name__
         return f"{where}: cannot read modelDescription.xml: {msg}"
-    if md.fmiVersion != "2.0":
-        return f"{where}: FMI version {md.fmiVersion!r} is not 2.0"
+    if md.fmiVersion not in _FMI_VERSIONS:
+        return f"{where}: FMI version {md.fmiVersion!r} is not 2.0 or 3.0"
     if md.coSimulation is None:
         return f"{where}: FMU does not support co-simulation"
-    variables = {v.name: v for v in md.modelVariables}
+    variables = {v.name: _as_fmi2_type(v) for v in md.modelVariables}
     enums: dict[str, dict[str, int]] = {}
     for t in getattr(md, "typeDefinitions", []) or []:
         items = getattr(t, "items", None)
         if items:
             enums[t.name] = {i.name: int(i.value) for i in items}
     return _Md(variables, enums)
+
+
+_FMI_VERSIONS = ("2.0", "3.0")
+#: FMI 3.0 variable types -> the FMI 2.0 type the checks compare (Real, Integer, ...).
+_FMI3_AS_FMI2 = {
+    **dict.fromkeys(("Float32", "Float64"), "Real"),
+    **dict.fromkeys(
+        ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"), "Integer"
+    ),
+}
+
+
+def _as_fmi2_type(v: Any) -> Any:
+    """The variable itself (FMI 2.0), or a copy typed Real / Integer (FMI 3.0 Float64 ...)."""
+    if v.type not in _FMI3_AS_FMI2:
+        return v
+    out = copy.copy(v)
+    out.type = _FMI3_AS_FMI2[v.type]
+    return out
 
 
 def _unit(v: Any) -> str | None:
@@ -1133,7 +1153,7 @@ def validate_system(
     """Check a system against its FMUs and return every problem found.
 
     Reads each FMU's ``modelDescription.xml`` (nothing is instantiated) and
-    checks: the FMU exists, is a readable FMI 2.0 co-simulation FMU; every
+    checks: the FMU exists, is a readable FMI 2.0 or 3.0 co-simulation FMU; every
     connection names known components and variables, starts at an ``output``
     and ends at an ``input`` of the same type (no Integer->Real conversion,
     as in libcosim and Ecos), with equal units where both declare one; no

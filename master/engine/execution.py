@@ -367,10 +367,10 @@ class Execution:
             As for :class:`Execution`.
         """
         if slave_factory is None:
-            from .fmpy_slave import FmpySlave
+            from .fmpy_slave3 import open_fmu_slave  # FMI 2.0 or 3.0
 
             def slave_factory(c: Component) -> Slave:
-                return FmpySlave(c.fmu, c.name)
+                return open_fmu_slave(c.fmu, c.name)
 
         slaves: list[Slave] = []
         try:
@@ -916,7 +916,7 @@ class Execution:
     def _step_failed(self, node: _Node, exc: FmuError, t0: float, t: float) -> None:
         """A ``do_step`` raised: count a tolerated discard, else mark the node and re-raise."""
         node.wall += perf_counter() - t0
-        if exc.status == "fmi2Discard" and self._on_discard == "continue":
+        if exc.status in ("fmi2Discard", "fmi3Discard") and self._on_discard == "continue":
             node.discards += 1
             node.steps += 1
             _log.warning("%s (continuing: on_discard='continue')", exc)
