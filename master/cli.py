@@ -68,11 +68,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         strict_order=args.strict_order,
         settle_after_s=args.settle_after,
         interval=args.interval,
+        real_time=args.real_time,
+        real_time_tolerance=args.real_time_tolerance,
     )
     report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
     s = report.summary
     if report.error is not None:
         print(f"crane-cosim run: error: {report.error}", file=sys.stderr)
+    if "real_time" in s:
+        print(s["real_time"]["message"])
     print(
         f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
         f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
@@ -214,6 +218,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--interval", type=float, metavar="S", help="recording interval of results.csv [s]"
+    )
+    r.add_argument(
+        "--real-time",
+        nargs="?",
+        const=1.0,
+        type=float,
+        metavar="FACTOR",
+        help="pace the run to the wall clock, FACTOR times real time (default 1); late "
+        "steps and the worst lateness go to summary.json",
+    )
+    r.add_argument(
+        "--real-time-tolerance",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="largest lateness of a step [s] for which a paced run keeps up (default 0.1)",
     )
     r.set_defaults(func=_cmd_run)
 

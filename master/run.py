@@ -81,6 +81,12 @@ class RunOptions:
         process, so it isolates every component not already isolated.
     strict_order : bool
         Gauss-Seidel: refuse an algebraic loop instead of cutting it.
+    real_time : float, optional
+        Pace the run to the wall clock, ``real_time`` simulated seconds per
+        wall-clock second (1 = real time; :class:`~master.engine.pacing.Pacer`);
+        None: as fast as possible. The figures go to ``summary["real_time"]``.
+    real_time_tolerance : float
+        Largest lateness of a step [s] for which a paced run still keeps up.
     """
 
     out_dir: Path | None = None
@@ -97,6 +103,8 @@ class RunOptions:
     isolate: bool | tuple[str, ...] = False
     step_timeout: float | None = None
     strict_order: bool = False
+    real_time: float | None = None
+    real_time_tolerance: float = 0.1
 
 
 @dataclass
@@ -221,6 +229,15 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+def _pacer(opts: RunOptions) -> Any:
+    """The :class:`~master.engine.pacing.Pacer` of ``--real-time`` (None without it)."""
+    if opts.real_time is None:
+        return None
+    from .engine.pacing import Pacer
+
+    return Pacer(opts.real_time, tolerance=opts.real_time_tolerance)
+
+
 def _params(spec: SystemSpec, name: str) -> dict[str, Any]:
     try:
         return dict(spec.component(name).parameters)
@@ -300,11 +317,12 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
             return slaves[c.name]
 
         progress = _Progress(spec.start_time, spec.stop_time, opts.progress)
+        pacer = _pacer(opts)
         has_planner = any(c.name == "planner" for c in spec.components)
         try:
             ex = Execution.from_spec(
                 spec,
-                observers=[csv],
+                observers=[csv] if pacer is None else [csv, pacer],  # the pacer last
                 slave_factory=make,
                 on_discard=opts.on_discard,
                 strict_order=opts.strict_order,
@@ -378,6 +396,8 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
             },
         }
     )
+    if pacer is not None:
+        summary["real_time"] = pacer.report()
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     files = [out / "results.csv", out / "summary.json"]
     if ended == "interrupted":

@@ -3,8 +3,12 @@
 - :mod:`.slave`: the :class:`Slave` interface (one simulator) and :class:`MockSlave`.
 - :mod:`.fmpy_slave`: :class:`FmpySlave`, an FMI 2.0 co-simulation FMU through FMPy.
 - :mod:`.schedule`: integer time (:class:`Clock`) and the Gauss-Seidel order.
+- :mod:`.fmpy_slave3`: :class:`~.fmpy_slave3.Fmpy3Slave` (FMI 3.0) and
+  :func:`~.fmpy_slave3.open_fmu_slave`, which picks the class by ``fmiVersion``.
 - :mod:`.execution`: :class:`Execution` (owns the clock and the loop) and
   :func:`run_system`.
+- :mod:`.pacing`: :class:`~.pacing.Pacer`, an observer that paces a run to the
+  wall clock (real time).
 
 Observers live in :mod:`master.observers`. Semantics: ``docs/master.md``.
 """
