@@ -9,6 +9,8 @@ names: a rebuilt FMU must not meet its old code in one process).
 
 from __future__ import annotations
 
+import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -70,6 +72,24 @@ def test_fmi3_fmus_pass_fmpy_validation_and_the_fmi3_schema(built_fmus3, name):
         assert f"binaries/x86_64-linux/{name}.so" in zf.namelist()
         module = zf.read("resources/slavemodule.txt").decode()
     assert module.startswith(f"{name.lower()}3_")  # unique to the FMI 3.0 build
+
+
+_FMUTOOL = shutil.which("fmutool", path=str(Path(sys.executable).parent))
+
+
+@pytest.mark.skipif(_FMUTOOL is None, reason="fmu-manipulation-toolbox not installed")
+def test_fmutool_finds_the_fmi3_fmus_compliant(built_fmus3):
+    for name in NAMES:
+        p = subprocess.run(
+            [_FMUTOOL, "-input", str(built_fmus3 / f"{name}.fmu"), "-check"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        text = p.stdout + p.stderr
+        assert p.returncode == 0, text
+        assert "compliant with FMI-3.0" in text and "No semantic error" in text, text
+        assert not re.search(r"WARNING|ERROR", text), text
 
 
 @pytest.mark.parametrize("name", NAMES)
