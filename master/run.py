@@ -128,6 +128,7 @@ def _check_options(opts: RunOptions) -> None:
     t = opts.step_timeout
     if t is not None and not (isinstance(t, int | float) and math.isfinite(t) and t > 0):
         raise ConfigError(f"--step-timeout {t!r}: must be a finite number of seconds > 0")
+    _pacer(opts)  # a bad --real-time factor or tolerance: refused before anything runs
 
 
 def _isolated(spec: SystemSpec, opts: RunOptions) -> set[str]:
@@ -184,16 +185,17 @@ def _writable_dir(path: Path) -> Path:
 
 def _ensure_our_fmus(spec: SystemSpec) -> None:
     """Build our FMUs if the scenario points at a missing one in ``fmus/build``."""
-    missing = [
-        c.fmu
-        for c in spec.components
-        if not c.fmu.exists() and c.fmu.parent == BUILD_DIR and c.fmu.name in OUR_FMUS
-    ]
-    if missing:
-        from fmus.build import build_all
+    for folder, fmi in ((BUILD_DIR, 2), (BUILD_DIR / "fmi3", 3)):  # FMI 3.0: build --fmi 3
+        missing = [
+            c.fmu
+            for c in spec.components
+            if not c.fmu.exists() and c.fmu.parent == folder and c.fmu.name in OUR_FMUS
+        ]
+        if missing:
+            from fmus.build import build_all
 
-        print(f"crane-cosim: building the FMUs into {BUILD_DIR} ...", file=sys.stderr)
-        build_all(BUILD_DIR)
+            print(f"crane-cosim: building the FMUs into {folder} ...", file=sys.stderr)
+            build_all(folder, fmi=fmi)
 
 
 def _peek_spec(path: Path) -> SystemSpec | None:

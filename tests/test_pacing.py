@@ -125,3 +125,20 @@ def test_paper_run_in_real_time_reports_late_steps(built_fmus, tmp_path):
     assert rt["wall_time_s"] >= 0.2 - 1e-3  # paced: not faster than the wall clock
     assert 0 <= rt["late_steps"] <= 200 and rt["worst_lateness_s"] >= 0.0
     assert rt["message"] in r.stdout.splitlines()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--real-time", "0"], "--real-time 0.0: the factor must be a finite number > 0"),
+        (["--real-time", "--real-time-tolerance", "-1"], "real-time tolerance -1.0: must be"),
+    ],
+)
+def test_cli_refuses_a_bad_factor_before_anything_runs(tmp_path, capsys, args, message):
+    from master.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not out.exists()
