@@ -150,7 +150,8 @@ def _isolated(spec: SystemSpec, opts: RunOptions) -> set[str]:
 def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
     """The ``factory(component) -> Slave`` that :func:`run_scenario` uses.
 
-    Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (in process)
+    Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (FMI 2.0) or an
+    :class:`~master.engine.fmpy_slave3.Fmpy3Slave` (FMI 3.0) in process
     or an :class:`~master.isolation.IsolatedSlave` (``opts.isolate`` /
     ``opts.step_timeout``), wrapped in a :class:`~master.guards.NonFiniteGuard`.
     """

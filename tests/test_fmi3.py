@@ -189,6 +189,41 @@ def test_fmi3_slave_discards_a_nan_input_and_keeps_going(built_fmus3):
         slave.free()
 
 
+def test_engine_tolerates_fmi3_discard_with_continue_and_stops_without(built_fmus3):
+    """A NaN voltage from a mock controller: each plant step is discarded (fmi3Discard)."""
+    from master.engine import Execution
+    from master.engine.slave import MockSlave
+    from master.system import Connection
+
+    def system(on_discard: str) -> Execution:
+        nan = MockSlave("ctrl", outputs={"u": float("nan")})
+        plant = open_fmu_slave(built_fmus3 / "CranePlant.fmu", "plant")
+        link = Connection("ctrl", "u", "plant", "u_x")
+        return Execution(
+            [nan, plant], [link], stop_time=0.005, base_step=1e-3, on_discard=on_discard
+        )
+
+    with system("continue") as ex:
+        result = ex.run()
+    assert result.components["plant"].discards == 5 and result.ticks == 5
+    with system("stop") as ex, pytest.raises(FmuError) as err:
+        ex.run()
+    assert err.value.status == "fmi3Discard" and err.value.component == "plant"
+    assert ex.tick == 0
+
+
+def test_fmi3_status_names_and_fatal(built_fmus3):
+    slave = Fmpy3Slave(built_fmus3 / "CranePlant.fmu", "plant")
+    try:
+        names = [slave._failed(code, "fmi3DoStep").status for code in (2, 3)]
+        assert names == ["fmi3Discard", "fmi3Error"] and not slave._fatal
+        assert slave._failed(4, "fmi3DoStep").status == "fmi3Fatal" and slave._fatal
+    finally:
+        slave._fatal = False  # (a real fatal leaks the instance; this one is healthy)
+        slave.free()
+    assert slave.unzip_directory is None
+
+
 # ------------------------------------------------------------------ the cross-check
 
 

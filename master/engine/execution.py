@@ -361,8 +361,9 @@ class Execution:
             Overrides ``spec.algorithm``.
         observers : sequence of Observer, optional
         slave_factory : callable, optional
-            ``factory(component) -> Slave``; default: an
-            :class:`~master.engine.fmpy_slave.FmpySlave` of ``component.fmu``.
+            ``factory(component) -> Slave``; default:
+            :func:`~master.engine.fmpy_slave3.open_fmu_slave` of ``component.fmu``
+            (an ``FmpySlave`` for FMI 2.0, an ``Fmpy3Slave`` for FMI 3.0).
         on_discard, strict_order, max_init_rounds, init_tolerance
             As for :class:`Execution`.
         """
