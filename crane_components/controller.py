@@ -57,6 +57,7 @@ __all__ = [
     "LqrWeights",
     "NotchFilter",
     "TrapezoidalReference",
+    "keep_in_box",
     "lqr_gains",
     "notch_coefficients",
 ]
@@ -590,6 +591,17 @@ class ControllerConfig:
         None: ``(params.L_min, 1.5 params.L0)``.
     schedule_points : int
         Number of ``control.lqr`` solutions in the gain table (default 16).
+    keep_in : tuple of 6 float or None
+        None (paper): the target NP is followed as given. Else
+        ``(x_lo, x_hi, y_lo, y_hi, z_lo, z_hi)`` [m]: the box the target is
+        clamped into before it is followed (the workspace shrunk by the load's
+        extent and a wall margin, :func:`keep_in_box`), so that a target on a
+        workspace wall is not overrun by the swing or the servo.
+    hoist_lag_ff : bool
+        False (paper): the hoist servo's feed-forward is the reference speed
+        alone. True: plus ``T_z`` times the reference acceleration, which
+        inverts the hoist's first-order lag, so that the hoist follows its
+        trapezoid without the overshoot (about 3 mm) of the lagging servo.
     """
 
     mode: str = "2dof"
@@ -614,6 +626,8 @@ class ControllerConfig:
     L_scale: float = 1.0
     schedule_range: tuple[float, float] | None = None
     schedule_points: int = 16
+    keep_in: tuple[float, float, float, float, float, float] | None = None
+    hoist_lag_ff: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -650,6 +664,15 @@ class ControllerConfig:
                 raise ParameterError("schedule_range", self.schedule_range, "needs L_min < L_max")
         if int(self.schedule_points) != self.schedule_points or self.schedule_points < 4:
             raise ParameterError("schedule_points", self.schedule_points, "must be an integer >= 4")
+        if self.keep_in is not None:
+            try:
+                box = tuple(finite("keep_in", float(v)) for v in self.keep_in)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError("keep_in", self.keep_in, "must be 6 numbers [m]") from exc
+            if len(box) != 6 or not (box[0] <= box[1] and box[2] <= box[3] and box[4] <= box[5]):
+                raise ParameterError(
+                    "keep_in", self.keep_in, "must be (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi), lo<=hi"
+                )
 
 
 def _zoh_swing_rows(params: CraneParameters, axis: str, L: float, h: float) -> np.ndarray:
@@ -882,6 +905,59 @@ _MEAS = ("x_t", "y_t", "vx_t", "vy_t", "alpha", "beta", "dalpha", "dbeta", "z_lo
 _AXIS_STATE = 10
 
 
+def keep_in_box(
+    x_size: float,
+    y_size: float,
+    z_size: float,
+    load_radius: float,
+    load_height: float,
+    wall_margin: float,
+    top_margin: float,
+) -> tuple[float, float, float, float, float, float]:
+    """Box of load positions whose column keeps a margin to the workspace walls.
+
+    Parameters
+    ----------
+    x_size, y_size, z_size : float
+        Workspace ``[0, x_size] x [0, y_size] x [0, z_size]`` [m].
+    load_radius, load_height : float
+        The load column [m]; positions are its bottom-face centre.
+    wall_margin : float
+        Gap kept to the four side walls [m] (for the swing, which carries the
+        load past a trolley standing at the target).
+    top_margin : float
+        Gap kept to the top [m] (keep it below the goal tolerance when the goal
+        is on the top: the rest position then misses it by this much).
+
+    Returns
+    -------
+    tuple of float
+        ``(x_lo, x_hi, y_lo, y_hi, z_lo, z_hi)`` [m] for ``ControllerConfig.keep_in``;
+        a side narrower than twice its margin collapses to its middle.
+    """
+    r, m = float(load_radius), nonnegative("wall_margin", wall_margin)
+    mz = nonnegative("top_margin", top_margin)
+
+    def side(size: float, lo: float, hi: float) -> tuple[float, float]:
+        return (lo, hi) if lo <= hi else (0.5 * size, 0.5 * size)
+
+    xs = side(x_size, r + m, x_size - r - m)
+    ys = side(y_size, r + m, y_size - r - m)
+    z_hi = max(0.0, z_size - load_height - mz)
+    return (*xs, *ys, 0.0, z_hi)
+
+
+def _clamp_target(
+    tx: float, ty: float, tz: float, box: tuple[float, ...]
+) -> tuple[float, float, float]:
+    """The target clamped into ``box`` = ``(x_lo, x_hi, y_lo, y_hi, z_lo, z_hi)`` [m]."""
+    return (
+        min(max(tx, box[0]), box[1]),
+        min(max(ty, box[2]), box[3]),
+        min(max(tz, box[4]), box[5]),
+    )
+
+
 class AntiSwayController:
     """The 2-DOF anti-sway controller of paper §4 (X, Y with swing control; Z servo).
 
@@ -949,6 +1025,8 @@ class AntiSwayController:
         )
         self._kz_inv = 1.0 / params.K_z
         self._umax = float(config.u_max)
+        self._keep_in = None if config.keep_in is None else tuple(map(float, config.keep_in))
+        self._lag_ff = bool(config.hoist_lag_ff)
         self.reset()
 
     def reset(self) -> None:
@@ -1014,6 +1092,8 @@ class AntiSwayController:
                 finite_input(name, getattr(meas, name))
         if not self._initialised:
             self._initialise(x, y, z)
+        if self._keep_in is not None:
+            tx, ty, tz = _clamp_target(tx, ty, tz, self._keep_in)
         umax = self._umax
         if self._scheduled:
             try:
@@ -1028,6 +1108,10 @@ class AntiSwayController:
         else:
             u_x = self._x.step(tx, x, vx, al, dal, umax)
             u_y = self._y.step(ty, y, vy, be, dbe, umax)
+        if self._lag_ff:
+            u_z = self._step_hoist(tz, z)
+            self._ticks += 1
+            return u_x, u_y, u_z
         zt = self._z
         if tz != zt._target:
             zt.set_target(tz)
@@ -1039,6 +1123,19 @@ class AntiSwayController:
             u_z = -umax
         self._ticks += 1
         return u_x, u_y, u_z
+
+    def _step_hoist(self, tz: float, z: float) -> float:
+        """Hoist voltage of one period; with ``hoist_lag_ff`` the lag is inverted."""
+        zt = self._z
+        if tz != zt._target:
+            zt.set_target(tz)
+        zr = zt._pos
+        v0 = zt.velocity
+        u_z = zt.step() * self._kz_inv + self.z_gain * (zr - z)
+        # P'' over the period times T_z: the speed the lag T_z v' + v = K_z u would lose
+        u_z += self.params.T_z * (zt.velocity - v0) / self.h * self._kz_inv
+        umax = self._umax
+        return umax if u_z > umax else (-umax if u_z < -umax else u_z)
 
     @property
     def time(self) -> float:

@@ -6,7 +6,13 @@ import re
 from types import SimpleNamespace
 from typing import Any
 
-from crane_components.controller import MODES, SHAPERS, ControllerConfig, LqrWeights
+from crane_components.controller import (
+    MODES,
+    SHAPERS,
+    ControllerConfig,
+    LqrWeights,
+    keep_in_box,
+)
 from crane_components.controller import AntiSwayController as ControllerCore
 from crane_components.errors import ParameterError
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
@@ -15,8 +21,30 @@ from fmus._slave import CraneSlave, Var
 
 __all__ = ["EXTENSION_PARAMETERS", "AntiSwayController"]
 
+_KEEP_IN_DOC = (
+    "keep the load inside the workspace: clamp NP to the workspace less the load and the "
+    "margins, and invert the hoist lag (issue 13; off: the paper)"
+)
+_KEEP_IN = (  # name, vr, type, start, unit, description (the keep-in option, issue 13)
+    ("keep_in", 419, "Boolean", False, "", _KEEP_IN_DOC),
+    ("wall_margin", 420, "Real", 0.004, "m", "keep_in: gap to the side walls (< arrive_tol)"),
+    ("top_margin", 421, "Real", 0.001, "m", "keep_in: gap of the load's top to the top"),
+    ("x_size", 422, "Real", 1.2, "m", "keep_in: workspace extent in x"),
+    ("y_size", 423, "Real", 0.75, "m", "keep_in: workspace extent in y"),
+    ("z_size", 424, "Real", 0.35, "m", "keep_in: workspace extent in z"),
+    ("load_radius", 425, "Real", 0.05, "m", "keep_in: load column radius"),
+    ("load_height", 426, "Real", 0.03, "m", "keep_in: load column height"),
+)
+
 #: Parameters beyond the paper (issue 8); the paper's contract is everything else.
-EXTENSION_PARAMETERS = ("shaper", "schedule_L", "design_L", "ei_vtol", "L_scale")
+EXTENSION_PARAMETERS = (
+    "shaper",
+    "schedule_L",
+    "design_L",
+    "ei_vtol",
+    "L_scale",
+    *(n for n, *_ in _KEEP_IN),
+)
 
 _C = ControllerConfig()
 _P = DEFAULT_PARAMETERS
@@ -53,6 +81,25 @@ _DESIGN_L_DOC = "rope length of the fixed design (notch/shaper/gains); 0 = L0 (p
 _L_SCALE_DOC = "factor on the input L used for scheduling (1 = exact)"
 
 
+def _keep_in_options(p: dict[str, Any]) -> dict[str, Any]:
+    """``ControllerConfig`` options of the keep-in parameters (none when off)."""
+    if not p["keep_in"]:
+        return {}
+    for name in ("x_size", "y_size", "z_size", "load_radius", "load_height"):
+        if not p[name] > 0.0:
+            raise ParameterError(name, p[name], "must be > 0")
+    box = keep_in_box(
+        p["x_size"],
+        p["y_size"],
+        p["z_size"],
+        p["load_radius"],
+        p["load_height"],
+        p["wall_margin"],
+        p["top_margin"],
+    )
+    return {"keep_in": box, "hoist_lag_ff": True}
+
+
 class AntiSwayController(CraneSlave):
     """FMI adapter of :class:`crane_components.controller.AntiSwayController`."""
 
@@ -84,6 +131,7 @@ class AntiSwayController(CraneSlave):
         Var("design_L", 416, "Real", "parameter", 0.0, "m", _DESIGN_L_DOC),
         Var("ei_vtol", 417, "Real", "parameter", _C.ei_vtol, "", "EI shaper's tolerable vibration"),
         Var("L_scale", 418, "Real", "parameter", _C.L_scale, "", _L_SCALE_DOC),
+        *(Var(n, vr, t, "parameter", s, u, d) for n, vr, t, s, u, d in _KEEP_IN),
         *(
             Var(f"F_{a}[{i + 1}]", b + i, "Real", "calculatedParameter", None, u, f"LQR gain {a}")
             for a, b in (("x", 500), ("y", 510))
@@ -114,6 +162,7 @@ class AntiSwayController(CraneSlave):
             design_L=p["design_L"] or None,
             ei_vtol=p["ei_vtol"],
             L_scale=p["L_scale"],
+            **_keep_in_options(p),
         )
         params = CraneParameters(**{n: p[n] for n in _MODEL})
         self.memo["u"] = (0.0, 0.0, 0.0)

@@ -14,7 +14,15 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import EXIT_FAULT, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, FmuError, MasterError
+from .errors import (
+    EXIT_FAULT,
+    EXIT_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_NO_SUCCESS,
+    EXIT_OK,
+    FmuError,
+    MasterError,
+)
 
 __all__ = ["main"]
 
@@ -79,9 +87,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
         f"collisions: {s.get('collisions')}"
     )
+    print(outcome_line(s))
     if s.get("ended") in ("completed", "planner_done"):
-        return EXIT_OK
+        return EXIT_NO_SUCCESS if s.get("success") is False else EXIT_OK
     return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
+
+
+def outcome_line(summary: dict[str, object]) -> str:
+    """The last line ``crane-cosim run`` prints: ``outcome: <outcome>[: <reason>]``.
+
+    The outcome is one of ``master.outcome.OUTCOMES`` (reached, stuck, time
+    limit, collision, out of bounds) for a crane run; ``completed`` for a run
+    without transport figures; ``fault`` or ``interrupted`` otherwise.
+    """
+    ended = summary.get("ended")
+    if ended not in ("completed", "planner_done"):
+        kind = summary.get("error_kind")
+        return f"outcome: fault: {kind}" if ended == "error" and kind else f"outcome: {ended}"
+    outcome, reason = summary.get("outcome"), summary.get("outcome_reason")
+    if outcome is None:
+        return "outcome: completed (no transport figures)"
+    return f"outcome: {outcome}: {reason}" if reason else f"outcome: {outcome}"
 
 
 def _fmt(v: object, digits: int = 2) -> str:

@@ -14,8 +14,10 @@ may catch ``ValueError`` / ``RuntimeError`` as well as :class:`MasterError`.
 
 Exit codes of the command line (:data:`EXIT_CODES`): 0 success, 1 a run that
 started and was stopped by a fault (its results are kept), 2 bad input or
-configuration (nothing ran), 130 interrupted; ``validate`` exits with the
-number of problems. Every message is catalogued in ``docs/errors.md``.
+configuration (nothing ran), 3 a crane run that completed without success
+(stuck, time limit, collision or out of bounds: ``summary.json`` says which),
+130 interrupted; ``validate`` exits with the number of problems. Every message
+is catalogued in ``docs/errors.md``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ __all__ = [
     "EXIT_FAULT",
     "EXIT_INPUT",
     "EXIT_INTERRUPTED",
+    "EXIT_NO_SUCCESS",
     "EXIT_OK",
     "ConfigError",
     "FmuError",
@@ -45,6 +48,9 @@ EXIT_OK = 0
 EXIT_FAULT = 1
 #: Bad input or configuration: nothing was run.
 EXIT_INPUT = 2
+#: A crane run completed, but its transport did not succeed (issue 13): stuck,
+#: time limit, collision or out of bounds (``summary.json``: ``outcome``).
+EXIT_NO_SUCCESS = 3
 #: Interrupted by the user (Ctrl-C).
 EXIT_INTERRUPTED = 130
 #: Exit codes by name (see ``docs/errors.md``).
@@ -52,6 +58,7 @@ EXIT_CODES: dict[str, int] = {
     "ok": EXIT_OK,
     "fault": EXIT_FAULT,
     "input": EXIT_INPUT,
+    "no_success": EXIT_NO_SUCCESS,
     "interrupted": EXIT_INTERRUPTED,
 }
 

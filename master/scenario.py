@@ -252,8 +252,8 @@ PAPER_VARIANTS: dict[str, CraneScenario] = {
 #: The best combination of the beyond-the-paper modes (docs/results.md, "Beyond
 #: the paper"): planning while moving with escape and guarded unknown cells, the
 #: steered sensor fan, a faster reference (0.2 m/s and 0.4 m/s2 in X-Y, the
-#: hoist at 0.1 m/s and 0.2 m/s2) and the ZVD shaper scheduled on the rope
-#: length, on the paper's layout, start and goal.
+#: hoist at 0.1 m/s and 0.2 m/s2), the ZVD shaper scheduled on the rope
+#: length and the controller's keep-in option, on the paper's layout, start and goal.
 BEYOND_EXTRA: dict[str, ParameterValue] = {
     "planner.mode": 1,
     "planner.escape": True,
@@ -267,6 +267,9 @@ BEYOND_EXTRA: dict[str, ParameterValue] = {
     "controller.a_max_z": 0.2,
     "controller.shaper": 3,
     "controller.schedule_L": True,
+    # keep the load inside the workspace (the goal's top is on the workspace top,
+    # the route passes along the y = 0.75 m wall): docs/beyond_paper_control.md
+    "controller.keep_in": True,
 }
 BEYOND_VARIANTS: dict[str, CraneScenario] = {
     "beyond_paper": CraneScenario(

@@ -20,6 +20,8 @@ import numpy as np
 from crane_components.geometry import Box, cylinder_box_clearance
 from crane_components.planner import REASON_TEXT
 
+from .outcome import outcome_figures
+
 __all__ = [
     "PLANNER_REASONS",
     "Collision",
@@ -57,6 +59,9 @@ class TransportLayout:
         Load column geometry [m].
     goal_tol : float
         Distance to the goal under which the load has arrived [m].
+    workspace : tuple of float
+        Extent ``(x_size, y_size, z_size)`` of the workspace ``[0, x_size] x
+        [0, y_size] x [0, z_size]`` the load column must stay in [m].
     """
 
     goal: tuple[float, float, float]
@@ -64,6 +69,7 @@ class TransportLayout:
     load_radius: float = 0.05
     load_height: float = 0.03
     goal_tol: float = 0.005
+    workspace: tuple[float, float, float] = (1.2, 0.75, 0.35)
 
 
 @dataclass(frozen=True)
@@ -118,6 +124,18 @@ def layout_from_parameters(
         load_radius=float(plant.get("load_radius", 0.05)),
         load_height=float(plant.get("load_height", 0.03)),
         goal_tol=float(planner.get("goal_tol", 0.005)),
+        workspace=_workspace_of(sensor, planner),
+    )
+
+
+def _workspace_of(
+    sensor: Mapping[str, object], planner: Mapping[str, object]
+) -> tuple[float, float, float]:
+    """Workspace extent [m] bound on the planner (else the sensor; else the paper's)."""
+    default = (1.2, 0.75, 0.35)
+    return tuple(  # type: ignore[return-value]
+        float(planner.get(n, sensor.get(n, d)))
+        for n, d in zip(("x_size", "y_size", "z_size"), default, strict=True)
     )
 
 
@@ -246,9 +264,26 @@ def transport_summary(
         extra["planner_reason"] = planner_reason(code)
     if planner and f"{planner}.sensor_faults" in cols and len(cols[f"{planner}.sensor_faults"]):
         extra["sensor_faults"] = int(np.max(np.asarray(cols[f"{planner}.sensor_faults"])))
+    honest = outcome_figures(
+        cols,  # type: ignore[arg-type]
+        plant=plant,
+        planner=planner,
+        goal=layout.goal,
+        goal_tol=layout.goal_tol,
+        load_radius=layout.load_radius,
+        load_height=layout.load_height,
+        workspace=layout.workspace,
+        latched_s=t_arr,
+        residual_from_s=t_from if reached else math.nan,
+        collisions=[e.__dict__ for e in events],
+    )
     return {
         "reached_goal": bool(reached),
+        # issue 13: success (strict arrival, no collision, no bound violation) beside it
+        **{k: honest.pop(k) for k in ("success", "outcome", "outcome_reason")},
+        "reached_goal_strict": honest.pop("reached_goal_strict"),
         "transport_time_s": t_arr,
+        "transport_time_strict_s": honest.pop("transport_time_strict_s"),
         "max_swing_deg": float(np.max(swing)) if swing.size else math.nan,
         "max_swing_x_deg": float(np.degrees(np.max(np.abs(alpha)))) if alpha.size else math.nan,
         "max_swing_y_deg": float(np.degrees(np.max(np.abs(beta)))) if beta.size else math.nan,
@@ -260,5 +295,6 @@ def transport_summary(
         "min_clearance_mm": min_gap * 1e3 if math.isfinite(min_gap) else None,
         "collisions": len(events),
         "collision_events": [e.__dict__ for e in events],
+        **honest,  # load_settled_time_s, rope angle, workspace-bound violations
         **extra,
     }

@@ -82,6 +82,7 @@ FIGURES = (
     "planner_status",
     "reached_goal",
     "success",
+    "outcome",
     "transport_time_s",
     "max_swing_deg",
     "residual_swing_deg",
@@ -794,7 +795,12 @@ def execute_run(task: RunTask) -> dict[str, Any]:
                 summary = {}
         figures = {k: summary.get(k) for k in FIGURES}
         if summary:
-            figures["success"] = bool(summary.get("reached_goal")) and not summary.get("collisions")
+            # the run's own verdict (issue 13: strict arrival, no collision, no bound
+            # violation); summaries from before it: arrived and no collision
+            success = summary.get("success")
+            if success is None:
+                success = bool(summary.get("reached_goal")) and not summary.get("collisions")
+            figures["success"] = bool(success)
         try:
             figures["n_obstacles"] = json.loads((run_dir / "run.json").read_text())["n_obstacles"]
         except (OSError, KeyError, json.JSONDecodeError):

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from master.errors import EXIT_NO_SUCCESS
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 
@@ -81,8 +83,18 @@ def test_validate_counts_problems(tmp_path: Path, built_fmus: Path) -> None:
 def short_run(tmp_path_factory: pytest.TempPathFactory, built_fmus: Path) -> Path:
     out = tmp_path_factory.mktemp("run") / "out"
     r = cli("run", str(SCENARIO), "--out", str(out), "--stop-time", "2", "--quiet")
-    assert r.returncode == 0, r.stdout + r.stderr
+    # completed without success (2 s is far too short to arrive): its own exit code
+    assert r.returncode == EXIT_NO_SUCCESS == 3, r.stdout + r.stderr
+    (out / "stdout.txt").write_text(r.stdout)
     return out
+
+
+def test_short_run_names_its_outcome_on_the_last_line(short_run: Path) -> None:
+    last = (short_run / "stdout.txt").read_text().strip().splitlines()[-1]
+    why = "the goal was not reached by the end of the run (t = 2.00 s)"
+    assert last == f"outcome: time limit: {why}"
+    s = json.loads((short_run / "summary.json").read_text())
+    assert s["success"] is False and s["outcome"] == "time limit"
 
 
 def test_run_writes_results_summary_and_figures(short_run: Path) -> None:
@@ -140,7 +152,7 @@ def test_swap_accepted_and_refused(built_fmus: Path, tmp_path: Path) -> None:
         "--swap",
         f"controller={copy}",
     )
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == EXIT_NO_SUCCESS, r.stderr  # ran; 0.2 s does not arrive
     # the sensor FMU cannot stand in for the plant: refused before the run, one line
     r = cli(
         "run",
@@ -189,7 +201,9 @@ def test_settle_after_stops_once_the_planner_is_done(tmp_path: Path, built_fmus:
         "--interval",
         "0.01",
     )
-    assert r.returncode == 0, r.stderr
+    # the paper run arrives, but its load leaves the workspace (docs/results.md)
+    assert r.returncode == EXIT_NO_SUCCESS, r.stderr
+    assert r.stdout.strip().splitlines()[-1].startswith("outcome: out of bounds: ")
     s = json.loads((out / "summary.json").read_text())
     assert s["ended"] == "planner_done" and s["planner_status"] == "reached"
     assert s["reached_goal"] and s["collisions"] == 0

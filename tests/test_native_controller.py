@@ -506,7 +506,7 @@ def test_swapped_into_paper_scenario(native, built_fmus, tmp_path):
     ]
     for proc in procs:
         stdout, stderr = proc.communicate(timeout=120)
-        assert proc.returncode == 0, stdout + stderr
+        assert proc.returncode == 3, stdout + stderr  # completed, not arrived in 5 s
         assert "ended: completed" in stdout, stdout
     head, py = _read_csv(tmp_path / "py" / "results.csv")
     head2, nat = _read_csv(tmp_path / "native" / "results.csv")

@@ -121,7 +121,7 @@ def test_native_plant_run_equals_python_plant_run(native_fmus, built_fmus, tmp_p
     ]
     for proc in procs:
         stdout, stderr = proc.communicate(timeout=300)
-        assert proc.returncode == 0, stdout + stderr
+        assert proc.returncode == 3, stdout + stderr  # completed, not arrived in 10 s
         assert "ended: completed" in stdout, stdout
     head, py = _read_csv(tmp_path / "py" / "results.csv")
     head2, nat = _read_csv(tmp_path / "native" / "results.csv")

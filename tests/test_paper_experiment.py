@@ -14,6 +14,7 @@ test on the free polytope.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -24,6 +25,7 @@ import pytest
 
 from crane_components.geometry import Box
 from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
+from master.errors import EXIT_NO_SUCCESS
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = Path(sys.executable).with_name("crane-cosim")
@@ -110,9 +112,45 @@ def summaries(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     result = {}
     for v, p in procs.items():
         stdout, stderr = p.communicate(timeout=600)
-        assert p.returncode == 0, f"{v}: {stdout}\n{stderr}"
+        # every paper run arrives, and its load leaves the workspace a little (the
+        # goal's top is on the workspace top, the route runs along the y = 0.75 m
+        # wall): completed without success, exit code 3 (docs/results.md)
+        assert p.returncode == EXIT_NO_SUCCESS, f"{v}: {stdout}\n{stderr}"
+        assert stdout.strip().splitlines()[-1].startswith("outcome: out of bounds: "), stdout
         result[v] = json.loads((out / v / "summary.json").read_text())
+        result[v]["results_sha256"] = hashlib.sha256((out / v / "results.csv").read_bytes())
+        result[v]["results_sha256"] = result[v]["results_sha256"].hexdigest()
     return result
+
+
+#: sha256 of each paper scenario's results.csv as run by main on 2026-12-17
+#: (commit 9f20f90, before issue 13): the paper modes must keep their trajectories
+#: byte for byte (issues 13 and 14). Change only with a deliberate change of the
+#: paper behaviour, and say so in docs/results.md.
+PAPER_RESULTS_SHA256_MAIN_9F20F90 = {
+    "paper_2dof_case2": "42be4c5d960006ba2365c65c08f5d16090613bb8f730b16e42f99beb75c197f8",
+    "paper_feedforward": "dc441a57a6c2ea3910550a7b8288f5d9b217274ba7cece34fab46b34cc4bfdae",
+    "paper_2dof_case1": "c282d22515f1051e155b2697aa78c62759ff5f2d4f8d61c75d9b3f02ed898938",
+}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_paper_results_csv_is_byte_identical_to_main(
+    summaries: dict[str, dict], variant: str
+) -> None:
+    assert summaries[variant]["results_sha256"] == PAPER_RESULTS_SHA256_MAIN_9F20F90[variant]
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_paper_runs_report_their_outcome_honestly(summaries: dict[str, dict], variant: str) -> None:
+    s = summaries[variant]
+    assert s["reached_goal"] and s["reached_goal_strict"] and s["collisions"] == 0
+    # strict arrival (at rest) comes after the latched one; the rope angle is at
+    # least the larger per-axis angle
+    assert s["transport_time_strict_s"] > s["transport_time_s"]
+    assert s["max_rope_angle_deg"] >= s["max_swing_deg"]
+    assert s["bound_violations"] >= 1 and s["bound_violation_max_depth_m"] > 0.0
+    assert s["success"] is False and s["outcome"] == "out of bounds"
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

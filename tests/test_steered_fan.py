@@ -242,6 +242,8 @@ def test_cosim_beyond_paper_reaches_the_goal_with_a_turning_fan(
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["reached_goal"] and s["collisions"] == 0
     assert s["min_clearance_mm"] > 50.0
+    # the controller's keep-in option: the load stays inside the workspace (issue 13)
+    assert s["bound_violations"] == 0, s["bound_violation_events"]
     with open(tmp_path / "run" / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     fan = np.array([float(r["sensor.fan_heading"]) for r in rows])
