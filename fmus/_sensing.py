@@ -18,6 +18,7 @@ __all__ = [
     "obstacles",
     "sensor_config",
     "sensor_vars",
+    "slot_vr",
     "workspace",
 ]
 
@@ -87,7 +88,10 @@ WORKSPACE_PARAMETERS = (
     ("y_size", 221, "workspace extent in y"),
     ("z_size", 222, "workspace extent in z"),
 )
-N_SLOTS = 8
+#: Obstacle slots of the sensor and the planner. Slots 1-8 keep their value
+#: references 300 + 10 (k - 1) + j; slots 9-32 use 1000 + 10 (k - 9) + j (the
+#: planner's own parameters occupy 400-599).
+N_SLOTS = 32
 _BOX_FIELDS = ("x_min", "x_max", "y_min", "y_max", "height")
 
 
@@ -105,7 +109,7 @@ def sensor_vars() -> tuple[Var, ...]:
             out.append(
                 Var(
                     f"obstacle[{k}].{f}",
-                    300 + 10 * (k - 1) + j,
+                    slot_vr(k, j),
                     "Real",
                     "parameter",
                     0.0,
@@ -114,6 +118,11 @@ def sensor_vars() -> tuple[Var, ...]:
                 )
             )
     return tuple(out)
+
+
+def slot_vr(k: int, j: int) -> int:
+    """Value reference of field ``j`` (x_min, x_max, y_min, y_max, height) of slot ``k``."""
+    return 300 + 10 * (k - 1) + j if k <= 8 else 1000 + 10 * (k - 9) + j
 
 
 def _deg(rad: float) -> float:

@@ -68,6 +68,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         strict_order=args.strict_order,
         settle_after_s=args.settle_after,
         interval=args.interval,
+        layout=Path(args.layout) if args.layout else None,
     )
     report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
     s = report.summary
@@ -90,6 +91,12 @@ def _fmt(v: object, digits: int = 2) -> str:
     if isinstance(v, float):
         return "-" if math.isnan(v) else f"{v:.{digits}f}"
     return str(v)
+
+
+def _cmd_layout(args: argparse.Namespace) -> int:
+    from .layout_file import layout_command
+
+    return int(layout_command(args))
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -209,7 +216,40 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--interval", type=float, metavar="S", help="recording interval of results.csv [s]"
     )
+    r.add_argument(
+        "--layout",
+        metavar="FILE",
+        help="layout file (TOML, docs/layouts.md): the true obstacles of sensor and planner, "
+        "the planner's goal and the plant's start",
+    )
     r.set_defaults(func=_cmd_run)
+
+    la = sub.add_parser(
+        "layout",
+        help="check a layout file, or write one of a layout family",
+        description="Layout files (docs/layouts.md): feasibility check and family layouts.",
+    )
+    lsub = la.add_subparsers(dest="layout_command", required=True, metavar="ACTION")
+    lc = lsub.add_parser(
+        "check",
+        help="narrowest passage on the true map against load radius + planner margin",
+        description="Exit 0: feasible; 2: mistakes in the file; 4: no route keeps the margin.",
+    )
+    lc.add_argument("file", metavar="FILE", help="a layout file (TOML)")
+    lc.add_argument(
+        "--margin",
+        type=float,
+        metavar="M",
+        help="clearance needed beyond the load radius [m] (default: the planner's margin)",
+    )
+    lf = lsub.add_parser(
+        "family",
+        help="print the layout of a family and seed as a layout file",
+        description="Print a layout of master.families as TOML (redirect it into a file).",
+    )
+    lf.add_argument("family", metavar="FAMILY", help="random, wall, block, low, pocket, ...")
+    lf.add_argument("seed", type=int, metavar="SEED")
+    la.set_defaults(func=_cmd_layout)
 
     c = sub.add_parser(
         "compare",

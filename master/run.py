@@ -81,6 +81,10 @@ class RunOptions:
         process, so it isolates every component not already isolated.
     strict_order : bool
         Gauss-Seidel: refuse an algebraic loop instead of cutting it.
+    layout : Path, optional
+        A layout file (:mod:`master.layout_file`): its boxes replace the
+        obstacle slots of ``sensor`` and ``planner``, its goal the planner's,
+        its start the plant's.
     """
 
     out_dir: Path | None = None
@@ -97,6 +101,7 @@ class RunOptions:
     isolate: bool | tuple[str, ...] = False
     step_timeout: float | None = None
     strict_order: bool = False
+    layout: Path | None = None
 
 
 @dataclass
@@ -275,6 +280,11 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     peek = _peek_spec(path)
     if peek is not None:  # swapped-out FMUs get built too: harmless, and simpler
         _ensure_our_fmus(peek)
+    world = None
+    if opts.layout is not None:
+        from .layout_file import load_layout
+
+        world = load_layout(opts.layout)
     wall0 = time.perf_counter()
     loaded = open_system(
         path,
@@ -283,6 +293,14 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
         algorithm=opts.algorithm,
         swaps=opts.swaps or None,
     )
+    if world is not None:
+        from .layout_file import apply_layout
+
+        try:
+            loaded.spec = loaded.check(apply_layout(loaded.spec, world))
+        except BaseException:
+            loaded.close()
+            raise
     error: MasterError | None = None
     result: RunResult | None = None
     ended = "completed"
@@ -340,6 +358,8 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     wall = time.perf_counter() - wall0
 
     summary: dict[str, Any] = {"scenario": name, "source": str(path), "ended": ended}
+    if opts.layout is not None:
+        summary["layout"] = str(opts.layout)
     if error is not None:
         summary["error"] = str(error)
         summary["error_kind"] = type(error).__name__

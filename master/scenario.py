@@ -54,7 +54,8 @@ PAPER_LAYOUT = (
     Box(0.55, 0.67, 0.05, 0.50, 0.18),
     Box(0.70, 0.78, 0.20, 0.42, 0.30),
 )
-N_SLOTS = 8
+#: Obstacle slots of the sensor and planner FMUs (fmus/_sensing.py).
+N_SLOTS = 32
 BUILD_DIR = Path(__file__).resolve().parents[1] / "fmus" / "build"
 FMU_FILES = {
     "plant": "CranePlant.fmu",
@@ -74,7 +75,7 @@ class CraneScenario:
     name : str
         System name.
     obstacles : sequence of Box
-        True obstacles (at most 8).
+        True obstacles (at most :data:`N_SLOTS` = 32).
     start, goal : tuple of float
         Start and goal of the load's bottom-face centre [m].
     mode : {"feedforward", "2dof"}

@@ -30,7 +30,7 @@ __all__ = [
     "transport_summary",
 ]
 
-MAX_OBSTACLES = 8
+MAX_OBSTACLES = 32  # the FMUs' obstacle slots (fmus/_sensing.py N_SLOTS)
 #: The planner FMU's Integer ``reason_code`` -> text (crane_components.planner.REASON_TEXT).
 PLANNER_REASONS: dict[int, str] = dict(REASON_TEXT)
 

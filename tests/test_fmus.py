@@ -156,6 +156,10 @@ def test_value_references_are_pinned(built: Path, name: str) -> None:
     md = read_model_description(str(built / f"{name}.fmu"))
     got = {v.name: v.valueReference for v in md.modelVariables}
     want = dict(item.split("=") for item in "".join(PINNED[name]).split())
+    if name in ("UltrasonicSensor", "PathPlanner"):  # slots 9-32 at 1000 + 10 (k - 9) + j
+        for k in range(9, 33):
+            for j, f in enumerate(("x_min", "x_max", "y_min", "y_max", "height")):
+                want[f"obstacle[{k}].{f}"] = str(1000 + 10 * (k - 9) + j)
     assert got == {k: int(v) for k, v in want.items()}
 
 

@@ -1,0 +1,459 @@
+"""Layout files: a transport world in TOML (workspace, start, goal, boxes).
+
+Format (``docs/layouts.md``; examples in ``scenarios/layouts/``)::
+
+    version = 1                    # optional; only 1 exists
+    name = "paper"                 # optional label
+    units = "m"                    # optional: "m" (default) or "mm", for every length
+    start = [0.05, 0.10, 0.0]      # optional: load bottom-face centre (x, y, z)
+    goal = [1.05, 0.65, 0.32]      # optional (defaults: the paper's start and goal)
+
+    [workspace]                    # optional (default: the paper's 1.2 x 0.75 x 0.35 m)
+    size = [1.2, 0.75, 0.35]
+
+    [[box]]                        # one table per box, standing on the floor
+    name = "A"                     # optional label
+    x = [0.55, 0.67]               # footprint x_min, x_max
+    y = [0.05, 0.50]               # footprint y_min, y_max
+    height = 0.18                  # flat top above the floor
+
+Boxes are given by their min/max extents per axis (not centre and size): a
+box stands on the floor, so x and y ranges and the top height are all there
+is. Lengths are metres unless ``units = "mm"``, which converts every length of
+the file once, on reading.
+
+Every mistake is one line ``FILE: FIELD: what is wrong``, for instance
+``wall.toml: box[3].x: [1.1, 1.3] m reaches outside the workspace (x in
+[0, 1.2] m)``. :func:`load_layout` collects all of them and raises one
+:class:`~master.errors.ConfigError` whose ``problems`` lists each (the CLI's
+exit code 2).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from crane_components.errors import ParameterError
+from crane_components.geometry import Box, Workspace, boxes_array
+from crane_components.layout import Layout
+from crane_components.params import DEFAULT_PARAMETERS
+from crane_components.search import load_gap
+
+from .errors import ConfigError
+from .scenario import N_SLOTS, PAPER_GOAL, PAPER_START
+from .system import SystemSpec
+
+__all__ = [
+    "EXIT_INFEASIBLE",
+    "apply_layout",
+    "layout_parameters",
+    "layout_toml",
+    "load_layout",
+    "parse_layout",
+]
+
+#: Exit code of ``crane-cosim layout check`` when no route keeps the planner's margin.
+EXIT_INFEASIBLE = 4
+_TOP_KEYS = ("version", "name", "units", "start", "goal", "workspace", "box")
+_BOX_KEYS = ("name", "x", "y", "height")
+_UNITS = {"m": 1.0, "mm": 1e-3}
+
+
+def _is_num(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+class _Reader:
+    """One pass over the parsed TOML; collects one line per problem."""
+
+    def __init__(self, src: str) -> None:
+        self.src = src
+        self.problems: list[str] = []
+        self.unit = "m"
+        self.scale = 1.0
+
+    def bad(self, field: str, reason: str) -> None:
+        self.problems.append(f"{self.src}: {field}: {reason}")
+
+    def keys(self, field: str, table: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
+        for k in table:
+            if k not in allowed:
+                where = f"{field}.{k}" if field else k
+                self.bad(where, f"unknown key (known: {', '.join(allowed)})")
+
+    def length(self, field: str, v: object, *, nonneg: bool = False) -> float | None:
+        if not _is_num(v):
+            self.bad(field, f"expected a number [{self.unit}], got {_show(v)}")
+            return None
+        x = float(v) * self.scale  # type: ignore[arg-type]
+        if not math.isfinite(x):
+            self.bad(field, f"{v!r} is not finite")
+            return None
+        if nonneg and x < 0.0:
+            self.bad(field, f"{v!r} {self.unit} is negative")
+            return None
+        return x
+
+    def vector(self, field: str, v: object, n: int, **kw: bool) -> list[float] | None:
+        if not isinstance(v, list) or len(v) != n:
+            self.bad(field, f"expected an array of {n} numbers [{self.unit}], got {_show(v)}")
+            return None
+        out = [self.length(f"{field}[{k}]", c, **kw) for k, c in enumerate(v)]
+        return None if any(c is None for c in out) else out  # type: ignore[return-value]
+
+
+def _show(v: object) -> str:
+    kind = {bool: "boolean", str: "string", list: "array", dict: "table"}.get(type(v))
+    return f"{kind} {v!r}" if kind else repr(v)
+
+
+def _m(v: float) -> str:
+    return f"{v:g}"
+
+
+def parse_layout(data: Mapping[str, Any], source: str | os.PathLike[str] = "<layout>") -> Layout:
+    """Check a parsed layout table and build the :class:`~crane_components.layout.Layout`.
+
+    Parameters
+    ----------
+    data : mapping
+        The TOML document (see the module docstring).
+    source : str or PathLike
+        File name used in the messages.
+
+    Raises
+    ------
+    ConfigError
+        One line per mistake in ``problems`` (the message is the first one and
+        the count).
+    """
+    src = str(source)
+    r = _Reader(src)
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{src}: expected a table at the top level")
+    r.keys("", data, _TOP_KEYS)
+    version = data.get("version", 1)
+    if version != 1 or isinstance(version, bool):
+        r.bad("version", f"{_show(version)} is not supported (only 1)")
+    name = data.get("name", Path(src).stem)
+    if not isinstance(name, str):
+        r.bad("name", f"expected a string, got {_show(name)}")
+        name = Path(src).stem
+    units = data.get("units", "m")
+    if units not in _UNITS:
+        r.bad("units", f'{_show(units)}: expected "m" or "mm"')
+    else:
+        r.unit, r.scale = units, _UNITS[units]
+    # workspace
+    ws = Workspace()
+    wst = data.get("workspace", {})
+    if not isinstance(wst, Mapping):
+        r.bad("workspace", f"expected a table, got {_show(wst)}")
+    else:
+        r.keys("workspace", wst, ("size",))
+        if "size" in wst:
+            size = r.vector("workspace.size", wst["size"], 3)
+            if size is not None:
+                if min(size) <= 0.0:
+                    r.bad("workspace.size", f"{wst['size']!r} {r.unit}: every side must be > 0")
+                else:
+                    ws = Workspace(*size)
+    # start and goal
+    ends: dict[str, tuple[float, float, float] | None] = {}
+    for which, default in (("start", PAPER_START), ("goal", PAPER_GOAL)):
+        if which not in data:
+            ends[which] = tuple(default)  # type: ignore[assignment]
+            continue
+        v = r.vector(which, data[which], 3)
+        ends[which] = None if v is None else (v[0], v[1], v[2])
+    R, h = DEFAULT_PARAMETERS.load_radius, DEFAULT_PARAMETERS.load_height
+    reach = ((R, ws.x_size - R), (R, ws.y_size - R), (0.0, ws.z_size - h))
+    for which, p in ends.items():
+        if p is None:
+            continue
+        for k, (axis, (lo, hi)) in enumerate(zip("xyz", reach, strict=True)):
+            if not lo - 1e-9 <= p[k] <= hi + 1e-9:
+                r.bad(
+                    which,
+                    f"{axis} = {_m(p[k] / r.scale)} {r.unit} is outside the load's reachable "
+                    f"range [{_m(lo / r.scale)}, {_m(hi / r.scale)}] {r.unit} (the load column, "
+                    f"radius {R:g} m and height {h:g} m, stays inside the workspace)",
+                )
+    # boxes
+    raw = data.get("box", [])
+    if not isinstance(raw, list) or not all(isinstance(b, Mapping) for b in raw):
+        r.bad("box", "expected an array of tables ([[box]] sections)")
+        raw = []
+    if len(raw) > N_SLOTS:
+        r.bad("box", f"{len(raw)} boxes: at most {N_SLOTS} (the FMUs' obstacle slots)")
+    boxes: list[Box | None] = []
+    for k, b in enumerate(raw, start=1):
+        boxes.append(_box(r, f"box[{k}]", b, ws))
+    # start and goal inside a box (the load column overlapping it)
+    good = [b for b in boxes if b is not None]
+    if good:
+        lo, hi = boxes_array(good)
+        labels = [f"box[{k}]" for k, b in enumerate(boxes, start=1) if b is not None]
+        for which, p in ends.items():
+            if p is None:
+                continue
+            for j in range(len(good)):
+                g = float(load_gap([list(p)], lo[j : j + 1], hi[j : j + 1], R, h)[0])
+                if g < 0.0:
+                    r.bad(
+                        which,
+                        f"({', '.join(_m(c / r.scale) for c in p)}) {r.unit}: the load column "
+                        f"there (radius {R:g} m, height {h:g} m) is inside {labels[j]}",
+                    )
+    if r.problems:
+        n = len(r.problems)
+        more = f" (+{n - 1} more)" if n > 1 else ""
+        raise ConfigError(r.problems[0] + more, r.problems)
+    try:
+        return Layout(tuple(good), ends["start"], ends["goal"], ws, name)  # type: ignore[arg-type]
+    except ParameterError as e:  # pragma: no cover - every case is checked above
+        raise ConfigError(f"{src}: {e.name}: {e.reason}") from None
+
+
+def _box(r: _Reader, field: str, b: Mapping[str, Any], ws: Workspace) -> Box | None:
+    r.keys(field, b, _BOX_KEYS)  # reported, but the box is still well defined
+    if "name" in b and not isinstance(b["name"], str):
+        r.bad(f"{field}.name", f"expected a string, got {_show(b['name'])}")
+    n0 = len(r.problems)
+    for key in ("x", "y", "height"):
+        if key not in b:
+            r.bad(f"{field}.{key}", "missing")
+    ext: dict[str, tuple[float, float]] = {}
+    for axis, size in (("x", ws.x_size), ("y", ws.y_size)):
+        if axis not in b:
+            continue
+        v = r.vector(f"{field}.{axis}", b[axis], 2)
+        if v is None:
+            continue
+        lo, hi = v
+        if hi <= lo:
+            r.bad(
+                f"{field}.{axis}",
+                f"{b[axis]!r} {r.unit}: max must be > min (negative or zero size)",
+            )
+            continue
+        if lo < -1e-12 or hi > size + 1e-12:
+            r.bad(
+                f"{field}.{axis}",
+                f"{b[axis]!r} {r.unit} reaches outside the workspace "
+                f"({axis} in [0, {_m(size / r.scale)}] {r.unit})",
+            )
+            continue
+        ext[axis] = (lo, hi)
+    if "height" not in b:
+        return None
+    height = r.length(f"{field}.height", b["height"], nonneg=True)
+    if height is not None and height > ws.z_size + 1e-12:
+        r.bad(
+            f"{field}.height",
+            f"{b['height']!r} {r.unit} is above the workspace (z in "
+            f"[0, {_m(ws.z_size / r.scale)}] {r.unit})",
+        )
+        height = None
+    if len(r.problems) > n0 or height is None:
+        return None
+    return Box(ext["x"][0], ext["x"][1], ext["y"][0], ext["y"][1], height)
+
+
+def load_layout(path: str | os.PathLike[str]) -> Layout:
+    """Read and check a layout file (TOML).
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, not TOML, or has mistakes (one line each in
+        ``problems``).
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot be read ({exc.strerror or exc})") from exc
+    try:
+        data = tomllib.loads(raw.decode())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        msg = " ".join(str(exc).split())
+        raise ConfigError(f"{p}: not a valid TOML layout file ({msg})") from exc
+    return parse_layout(data, p)
+
+
+def layout_toml(layout: Layout, comment: str = "") -> str:
+    """The layout as a layout file (metres, whole-micrometre numbers)."""
+
+    def num(v: float) -> str:
+        return repr(round(float(v), 6))
+
+    def vec(v: tuple[float, ...]) -> str:
+        return "[" + ", ".join(num(c) for c in v) + "]"
+
+    ws = layout.workspace
+    lines = [f"# {line}".rstrip() for line in comment.splitlines()] if comment else []
+    lines += [
+        "version = 1",
+        f"name = {json.dumps(layout.name)}",
+        'units = "m"',
+        f"start = {vec(layout.start)}",
+        f"goal = {vec(layout.goal)}",
+        "",
+        "[workspace]",
+        f"size = {vec((ws.x_size, ws.y_size, ws.z_size))}",
+    ]
+    for b in layout.boxes:
+        lines += [
+            "",
+            "[[box]]",
+            f"x = {vec((b.x_min, b.x_max))}",
+            f"y = {vec((b.y_min, b.y_max))}",
+            f"height = {num(b.height)}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def layout_parameters(layout: Layout) -> dict[str, dict[str, float | int]]:
+    """Parameter bindings that put ``layout`` into the crane system, per instance.
+
+    The sensor's and the planner's obstacle slots and workspace, the planner's
+    goal ``x_g, y_g, z_g`` and the plant's start ``x0, y0, z0``.
+    """
+    ws = layout.workspace
+    world: dict[str, float | int] = {
+        "x_size": ws.x_size,
+        "y_size": ws.y_size,
+        "z_size": ws.z_size,
+        "obstacle_count": len(layout.boxes),
+    }
+    for i, b in enumerate(layout.boxes, start=1):
+        for f in ("x_min", "x_max", "y_min", "y_max", "height"):
+            world[f"obstacle[{i}].{f}"] = float(getattr(b, f))
+    gx, gy, gz = layout.goal
+    sx, sy, sz = layout.start
+    return {
+        "sensor": dict(world),
+        "planner": {**world, "x_g": gx, "y_g": gy, "z_g": gz},
+        "plant": {"x0": sx, "y0": sy, "z0": sz},
+    }
+
+
+def apply_layout(spec: SystemSpec, layout: Layout) -> SystemSpec:
+    """``spec`` with the true world of the sensor, the planner's goal and the plant's start.
+
+    Every obstacle slot binding of the sensor and the planner is replaced (slots
+    the layout does not use are dropped), so the sensor sees, the planner aims
+    for and the rating (:func:`master.summary.layout_from_parameters`) uses one
+    and the same world.
+
+    Raises
+    ------
+    ConfigError
+        The system has no instance named ``sensor``, ``planner`` or ``plant``.
+    """
+    names = {c.name for c in spec.components}
+    missing = [n for n in ("sensor", "planner", "plant") if n not in names]
+    if missing:
+        raise ConfigError(
+            f"--layout: the system has no instance {missing[0]!r} "
+            "(a layout sets the world of 'sensor', 'planner' and 'plant')"
+        )
+    bind = layout_parameters(layout)
+    comps = []
+    for c in spec.components:
+        if c.name not in bind:
+            comps.append(c)
+            continue
+        kept = {
+            k: v
+            for k, v in c.parameters.items()
+            if not (k.startswith("obstacle[") or k == "obstacle_count")
+        }
+        comps.append(replace(c, parameters={**kept, **bind[c.name]}))
+    return replace(spec, components=tuple(comps))
+
+
+def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, list[str]]:
+    """Feasibility of ``layout`` as the lines ``crane-cosim layout check`` prints.
+
+    Parameters
+    ----------
+    layout : Layout
+    needed : float, optional
+        Clearance needed beyond the load radius [m]; default the planner's margin.
+
+    Returns
+    -------
+    (bool, list of str)
+        Feasible, and the report lines (lengths in mm).
+    """
+    from crane_components.layout import feasibility
+
+    f = feasibility(layout, needed)
+    R = DEFAULT_PARAMETERS.load_radius
+    name = layout.name or "layout"
+    lines = [
+        f"{name}: {len(layout.boxes)} boxes, start {_mm3(layout.start)} mm, "
+        f"goal {_mm3(layout.goal)} mm"
+    ]
+    if not layout.boxes:
+        lines.append("narrowest passage: none (no boxes)")
+    else:
+        where = {"start": "at the start", "goal": "at the goal", "passage": "in a passage"}
+        lines.append(
+            f"narrowest passage: {1e3 * f.clearance:.1f} mm beyond the load radius "
+            f"({1e3 * R:.0f} mm) {where[f.limited_by]}, at {_mm3(f.where)} mm "
+            f"(lattice resolution {1e3 * f.resolution:.1f} mm)"
+        )
+    verdict = "feasible" if f.feasible else "NOT feasible"
+    lines.append(
+        f"{verdict}: needed {1e3 * f.needed:.1f} mm (load radius {1e3 * R:.0f} mm + "
+        f"{1e3 * f.needed:.1f} mm margin = {1e3 * (R + f.needed):.1f} mm from the load's axis), "
+        f"spare {1e3 * f.spare:+.1f} mm"
+    )
+    return f.feasible, lines
+
+
+def _mm3(p: tuple[float, ...] | None) -> str:
+    return "-" if p is None else "(" + ", ".join(f"{1e3 * c:.0f}" for c in p) + ")"
+
+
+def layout_command(args: Any) -> int:
+    """``crane-cosim layout check FILE`` and ``crane-cosim layout family NAME SEED``.
+
+    ``check`` prints the report of :func:`check_report` and exits 0 (feasible)
+    or :data:`EXIT_INFEASIBLE` (4); a file with mistakes prints one line per
+    mistake on stderr and exits 2. ``family`` prints a layout file.
+    """
+    import sys
+
+    if args.layout_command == "family":
+        from .families import family_layout
+
+        try:
+            lay = family_layout(args.family, args.seed)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        print(layout_toml(lay, f"layout family {args.family!r}, seed {args.seed}"), end="")
+        return 0
+    try:
+        lay = load_layout(args.file)
+    except ConfigError as exc:
+        for p in exc.problems or [str(exc)]:
+            print(f"crane-cosim layout check: error: {p}", file=sys.stderr)
+        return 2
+    margin = args.margin
+    if margin is not None and not (math.isfinite(margin) and margin >= 0.0):
+        raise ConfigError(f"--margin {margin!r}: must be a finite length >= 0 [m]")
+    ok, lines = check_report(lay, margin)
+    for line in lines:
+        print(line)
+    return 0 if ok else EXIT_INFEASIBLE
