@@ -9,6 +9,14 @@ from __future__ import annotations
 __all__ = ["CraneError", "InputError", "ParameterError"]
 
 
+def _plain(value: object) -> object:
+    """A numpy scalar as the Python number it holds (messages print ``0.5``, not ``np.float64``)."""
+    item = getattr(value, "item", None)
+    if callable(item) and getattr(value, "ndim", None) == 0:
+        return item()
+    return value
+
+
 class CraneError(Exception):
     """Base class of every error raised by :mod:`crane_components`."""
 
@@ -30,7 +38,7 @@ class ParameterError(CraneError, ValueError):
         self.name = name
         self.value = value
         self.reason = reason
-        super().__init__(f"parameter {name!r} = {value!r}: {reason}")
+        super().__init__(f"parameter {name!r} = {_plain(value)!r}: {reason}")
 
 
 class InputError(CraneError, ValueError):
@@ -50,4 +58,4 @@ class InputError(CraneError, ValueError):
         self.name = name
         self.value = value
         self.reason = reason
-        super().__init__(f"input {name!r} = {value!r}: {reason}")
+        super().__init__(f"input {name!r} = {_plain(value)!r}: {reason}")

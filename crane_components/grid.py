@@ -17,13 +17,60 @@ import math
 import numpy as np
 
 from ._checks import positive
+from .errors import ParameterError
 from .geometry import Workspace
 
-__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "HeightGrid"]
+__all__ = ["FREE", "MAX_GRID_CELLS", "OCCUPIED", "UNKNOWN", "HeightGrid", "check_grid_size"]
 
 UNKNOWN: int = 0
 FREE: int = 1
 OCCUPIED: int = 2
+
+
+#: Default bound of the number of grid cells (the PathPlanner FMU's ``max_grid_cells``).
+MAX_GRID_CELLS = 1_000_000
+#: Memory of one cell of a grid and its per-cell geometry [bytes] (state, height, bound, corners).
+GRID_BYTES_PER_CELL = 80
+
+
+def check_grid_size(workspace: Workspace, cell: float, max_cells: float = MAX_GRID_CELLS) -> int:
+    """Number of cells of the grid over ``workspace`` with edge ``cell``, if within ``max_cells``.
+
+    Checked before anything is allocated: a cell of 0.1 mm over the paper's
+    workspace is 9e7 cells, gigabytes of arrays.
+
+    Parameters
+    ----------
+    workspace : Workspace
+        The transfer space [m].
+    cell : float
+        Cell edge [m], > 0.
+    max_cells : float
+        The bound (``inf``: none).
+
+    Returns
+    -------
+    int
+        ``nx * ny``.
+
+    Raises
+    ------
+    ParameterError
+        ``cell`` not finite and > 0, or the grid larger than ``max_cells`` (the
+        message names the cells, the memory and the bound).
+    """
+    c = positive("cell", cell)
+    nx, ny = workspace.x_size / c, workspace.y_size / c  # floats: inf rather than overflow
+    n = max(1.0, nx) * max(1.0, ny)
+    if not n <= max_cells:
+        mb = n * GRID_BYTES_PER_CELL / 1e6
+        raise ParameterError(
+            "cell",
+            c,
+            f"the grid over the {workspace.x_size:g} x {workspace.y_size:g} m workspace would "
+            f"have {n:.3g} cells (about {mb:.3g} MB), more than max_grid_cells = {max_cells:.0f}",
+        )
+    return max(1, math.ceil(nx - 1e-9)) * max(1, math.ceil(ny - 1e-9))
 
 
 class HeightGrid:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from crane_components.errors import ParameterError
+from crane_components.grid import MAX_GRID_CELLS, check_grid_size
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
 from crane_components.uss import ObstacleRecognizer
@@ -125,6 +126,15 @@ class PathPlanner(CraneSlave):
         Var("cell", 417, "Real", "parameter", 0.05, "m", "grid cell edge"),
         Var("known_map", 418, "Boolean", "parameter", False, "", "plan on the obstacle slots"),
         Var(
+            "max_grid_cells",
+            490,
+            "Integer",
+            "parameter",
+            MAX_GRID_CELLS,
+            "",
+            "bound of the grid's cells, checked before it is built (raise it for a finer grid)",
+        ),
+        Var(
             "fan_steering",
             427,
             "Boolean",
@@ -147,6 +157,7 @@ class PathPlanner(CraneSlave):
                 "unknown_policy", p["unknown_policy"], "must be 0 (free) or 1 (guarded)"
             )
         config = PlannerConfig(**{n: p[n] for n, *_ in _CONFIG})
+        check_grid_size(ws, p["cell"], p["max_grid_cells"])  # before any array is allocated
         if p["known_map"]:
             self.memo["grid"] = grid_from_boxes(obstacles(p), ws, p["cell"])
             self.memo["recognizer"] = None

@@ -8,13 +8,24 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import EXIT_FAULT, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, FmuError, MasterError
+from .errors import (
+    EXIT_FAULT,
+    EXIT_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    FmuError,
+    MasterError,
+    OutputError,
+)
+from .numbers import plain_text
 
 __all__ = ["main"]
 
@@ -47,6 +58,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .limits import Limits
     from .run import RunOptions, run_scenario
 
     isolate: bool | tuple[str, ...] = False
@@ -68,6 +80,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         strict_order=args.strict_order,
         settle_after_s=args.settle_after,
         interval=args.interval,
+        limits=Limits.parse(args.limit or (), none=args.no_limits),
     )
     report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
     s = report.summary
@@ -81,7 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     if s.get("ended") in ("completed", "planner_done"):
         return EXIT_OK
-    return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
+    return EXIT_FAULT if isinstance(report.error, FmuError | OutputError) else EXIT_INPUT
 
 
 def _fmt(v: object, digits: int = 2) -> str:
@@ -209,6 +222,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--interval", type=float, metavar="S", help="recording interval of results.csv [s]"
     )
+    r.add_argument(
+        "--limit",
+        action="append",
+        metavar="NAME=N",
+        help="raise a resource bound: ticks (default 1e8), steps (4e8), result_bytes (4e9)",
+    )
+    r.add_argument("--no-limits", action="store_true", help="lift every resource bound")
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser(
@@ -249,22 +269,67 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: errno values of an environment fault (exit code 1), not of bad input.
+IO_FAULTS = frozenset(
+    getattr(errno, n)
+    for n in ("ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EIO")
+    if hasattr(errno, n)
+)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``crane-cosim``; returns the exit code."""
+    """Entry point of ``crane-cosim``; returns the exit code.
+
+    Library warnings (numpy's, for example) are held back while the command
+    runs: after an error they are dropped, so the error is the one line on
+    stderr; after success each is shown once, as ``warning: ...``.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    held: list[str] = []
+
+    def hold(message, category, filename, lineno, file=None, line=None) -> None:
+        text = f"{category.__name__}: {plain_text(' '.join(str(message).split()))}"
+        if text not in held and len(held) < 20:
+            held.append(text)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = hold
+        code = _main(args)
+    if code == EXIT_OK:
+        for text in held:
+            print(f"crane-cosim {args.command}: warning: {text}", file=sys.stderr)
+    return code
+
+
+def _main(args: argparse.Namespace) -> int:
+    def error(text: object) -> None:
+        line = plain_text(" ".join(str(text).split()))
+        print(f"crane-cosim {args.command}: error: {line}", file=sys.stderr)
+
     try:
         return int(args.func(args))
+    except OutputError as exc:
+        error(exc)
+        return EXIT_FAULT
     except MasterError as exc:
-        print(f"crane-cosim {args.command}: error: {exc}", file=sys.stderr)
+        error(exc)
         return EXIT_INPUT
-    except (ValueError, OSError) as exc:
-        text = " ".join(str(exc).split())
-        print(f"crane-cosim {args.command}: error: {text}", file=sys.stderr)
+    except OSError as exc:
+        if exc.errno in IO_FAULTS and exc.filename is not None:
+            error(f"{exc.filename}: I/O error: {exc.strerror}")
+            return EXIT_FAULT
+        error(exc)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print(f"crane-cosim {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except ValueError as exc:
+        error(exc)
+        return EXIT_INPUT
+    except KeyboardInterrupt as exc:  # Ctrl-C, or RunInterrupted by SIGTERM / SIGHUP
+        signum = getattr(exc, "signum", None)
+        how = f" by {exc.signal}" if signum is not None else ""
+        print(f"crane-cosim {args.command}: interrupted{how}", file=sys.stderr)
+        return EXIT_INTERRUPTED if signum is None else 128 + signum
 
 
 if __name__ == "__main__":

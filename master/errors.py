@@ -20,8 +20,12 @@ number of problems. Every message is catalogued in ``docs/errors.md``.
 
 from __future__ import annotations
 
+import errno
+import signal
 from collections.abc import Iterable
 from pathlib import Path
+
+from .numbers import plain_text
 
 __all__ = [
     "EXIT_CODES",
@@ -33,6 +37,8 @@ __all__ = [
     "FmuError",
     "MasterError",
     "NonFiniteError",
+    "OutputError",
+    "RunInterrupted",
     "SlaveCrashError",
     "StepTimeoutError",
     "SystemFileError",
@@ -57,8 +63,11 @@ EXIT_CODES: dict[str, int] = {
 
 
 def _one_line(text: str) -> str:
-    """Collapse ``text`` onto one line (newlines and runs of blanks -> one space)."""
-    return " ".join(str(text).split())
+    """Collapse ``text`` onto one line (newlines and runs of blanks -> one space).
+
+    Numpy scalar reprs (``np.float64(0.5)``) are printed as plain numbers.
+    """
+    return plain_text(" ".join(str(text).split()))
 
 
 class MasterError(Exception):
@@ -261,3 +270,47 @@ class SlaveCrashError(FmuError):
             f"component {component!r} at t={self.time:.9g} s: the FMU's process crashed "
             f"in {call} ({self.how}){tail}",
         )
+
+
+class OutputError(MasterError):
+    """Writing a result file failed: disk full, no permission, read-only file system.
+
+    A fault of the environment, not bad input: the command line exits with
+    :data:`EXIT_FAULT`. What was written before stays on disk.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (or folder) being written.
+    exc : OSError
+        The operating system's error.
+    """
+
+    def __init__(self, path: str | Path, exc: OSError) -> None:
+        self.path = str(path)
+        self.errno = exc.errno
+        self.strerror = exc.strerror or str(exc)
+        code = errno.errorcode.get(exc.errno or -1)
+        tail = f" ({code})" if code else ""
+        super().__init__(f"{self.path}: I/O error while writing results: {self.strerror}{tail}")
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run was stopped by a signal (SIGINT, SIGTERM or SIGHUP).
+
+    A :class:`KeyboardInterrupt`, so that code handling Ctrl-C handles all of
+    them. The command line exits with ``128 + signum`` (130 for SIGINT).
+
+    Parameters
+    ----------
+    signum : int
+        The signal number.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = int(signum)
+        try:
+            self.signal = signal.Signals(self.signum).name
+        except ValueError:
+            self.signal = f"signal {self.signum}"
+        super().__init__(self.signal)

@@ -403,6 +403,11 @@ def _pack(exc: BaseException) -> tuple:
 def _child_main(fd: int) -> None:  # pragma: no cover - runs in the child process
     """Host one FmpySlave and serve requests on the connection ``fd`` until "free"."""
     faulthandler.enable()
+    # Ctrl-C, SIGTERM and SIGHUP reach the whole process group: the parent handles them
+    # (it ends the run cleanly and frees this child); the child must not die first.
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
     conn = Connection(fd)
     slave = None
     readers: list[tuple[np.ndarray, Callable[[], None]]] = []
@@ -421,7 +426,13 @@ def _child_main(fd: int) -> None:  # pragma: no cover - runs in the child proces
     while True:
         try:
             msg = conn.recv()
-        except (EOFError, OSError):
+        except (EOFError, OSError):  # the parent is gone: free the FMU, remove our folder
+            if slave is not None:
+                slave.free()
+            tmp = os.environ.get("TMPDIR", "")
+            if Path(tmp).name.startswith("crane-iso-"):
+                os.chdir("/")
+                shutil.rmtree(tmp, ignore_errors=True)
             break
         op = msg[0]
         if op == "free":

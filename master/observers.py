@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from master.errors import ConfigError
+from master.errors import ConfigError, OutputError
 
 if TYPE_CHECKING:
     from master.engine import Execution, Probe
@@ -99,6 +100,13 @@ class CsvObserver(Observer):
         Record every ``decimation``-th tick (alternative to ``interval``).
     flush_every : int, optional
         Rows between flushes (default 100).
+    partial : bool, optional
+        Write to ``<path>.part`` and rename it to ``path`` when the run
+        finishes (also after a failure), so that ``path`` is always a complete
+        file; a process killed outright leaves only the ``.part`` file.
+
+    An ``OSError`` while writing (disk full, read-only) is raised as
+    :class:`~master.errors.OutputError` naming the file.
     """
 
     def __init__(
@@ -109,8 +117,11 @@ class CsvObserver(Observer):
         interval: float | None = None,
         decimation: int = 1,
         flush_every: int = 100,
+        partial: bool = False,
     ) -> None:
         self.path = Path(path)
+        #: The file being written (``<path>.part`` with ``partial``, else ``path``).
+        self.writing = self.path.with_name(self.path.name + ".part") if partial else self.path
         self.variables = None if variables is None else list(variables)
         self._interval = interval
         self._decimation = _check_decimation(decimation, "CsvObserver")
@@ -128,9 +139,12 @@ class CsvObserver(Observer):
         self._probe = execution.probe(names)
         self._row = np.zeros(len(names))
         self._ints = [i for i, k in enumerate(self._probe.kinds) if k != "real"]
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", newline="", encoding="utf-8")
-        csv.writer(self._file).writerow(["time", *names])
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.writing, "w", newline="", encoding="utf-8")
+            csv.writer(self._file).writerow(["time", *names])
+        except OSError as exc:
+            raise OutputError(self.writing, exc) from None
         self._pending = 0
 
     def observe(self, execution: Execution, tick: int, time: float) -> None:
@@ -141,21 +155,35 @@ class CsvObserver(Observer):
         values = self._row.tolist()
         for i in self._ints:
             values[i] = int(values[i])
-        self._file.write(repr(time) + "," + ",".join(map(repr, values)) + "\n")
-        self.rows += 1
-        self._pending += 1
-        if self._pending >= self._flush_every:
-            self._file.flush()
-            self._pending = 0
+        try:
+            self._file.write(repr(time) + "," + ",".join(map(repr, values)) + "\n")
+            self.rows += 1
+            self._pending += 1
+            if self._pending >= self._flush_every:
+                self._file.flush()
+                self._pending = 0
+        except OSError as exc:
+            raise OutputError(self.writing, exc) from None
 
     def finish(self, execution: Execution, error: BaseException | None) -> None:
-        """Flush and close the file."""
-        if self._file is not None:
+        """Flush and close the file (and move ``<path>.part`` to ``path``).
+
+        After a failed run (``error``) a second failure here is not raised: the
+        first one is the run's error.
+        """
+        if self._file is None:
+            return
+        fh, self._file = self._file, None
+        try:
             try:
-                self._file.flush()
+                fh.flush()
             finally:
-                self._file.close()
-                self._file = None
+                fh.close()
+            if self.writing != self.path:
+                os.replace(self.writing, self.path)
+        except OSError as exc:
+            if error is None:
+                raise OutputError(self.writing, exc) from None
 
 
 class LastValueObserver(Observer):

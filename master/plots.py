@@ -12,9 +12,26 @@ from pathlib import Path
 
 import numpy as np
 
+from .outdir import atomic_target
 from .summary import TransportLayout
 
-__all__ = ["plot_run"]
+__all__ = ["PLOT_FILES", "plot_run", "save_figure"]
+
+#: The files :func:`plot_run` writes.
+PLOT_FILES = ("path_xy.png", "path_xz.png", "swing.png")
+
+
+def save_figure(fig: object, path: Path, dpi: int = 120) -> Path:
+    """Save a matplotlib figure as PNG atomically (temporary file, then rename).
+
+    Raises
+    ------
+    OutputError
+        The file could not be written (disk full, permission, read-only).
+    """
+    with atomic_target(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")  # type: ignore[attr-defined]
+    return Path(path)
 
 
 def _series(cols: Mapping[str, np.ndarray], name: str) -> np.ndarray | None:
@@ -110,7 +127,7 @@ def plot_run(
         ax.set_title(f"{title} path ({plane.upper()} surface)".strip())
         path = out_dir / f"path_{plane}.png"
         fig.tight_layout()
-        fig.savefig(path, dpi=120)
+        save_figure(fig, path)
         plt.close(fig)
         written.append(path)
 
@@ -125,7 +142,7 @@ def plot_run(
     axes[0].set_title(f"{title} object swing".strip())
     fig.tight_layout()
     path = out_dir / "swing.png"
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
     written.append(path)
     return written

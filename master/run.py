@@ -12,15 +12,16 @@ import json
 import math
 import sys
 import time
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .engine import Execution, RunResult, Slave
-from .errors import ConfigError, MasterError
+from .errors import ConfigError, MasterError, OutputError, ValidationError
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
+from .limits import Limits
 from .observers import CsvObserver
+from .outdir import OutputFolder, atomic_write, signals_interrupt
 from .ssp import open_system
 from .summary import layout_from_parameters, read_results_csv, transport_summary
 from .system import Component, SystemSpec
@@ -41,6 +42,15 @@ DEFAULT_SCENARIO = SCENARIO_DIR / "paper_2dof_case2"
 BUILD_DIR = ROOT / "fmus" / "build"
 OUR_FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
 PLANNER_STATUS = {0: "moving", 1: "reached", 2: "stuck", 3: "too_close"}
+#: Files a run writes into its folder (a rerun removes them first; see master.outdir).
+RUN_FILES = (
+    "results.csv",
+    "results.csv.part",
+    "summary.json",
+    "path_xy.png",
+    "path_xz.png",
+    "swing.png",
+)
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,9 @@ class RunOptions:
         process, so it isolates every component not already isolated.
     strict_order : bool
         Gauss-Seidel: refuse an algebraic loop instead of cutting it.
+    limits : Limits
+        Resource bounds checked before the run (:class:`~master.limits.Limits`;
+        ``master.limits.NO_LIMITS`` lifts them all).
     """
 
     out_dir: Path | None = None
@@ -97,6 +110,7 @@ class RunOptions:
     isolate: bool | tuple[str, ...] = False
     step_timeout: float | None = None
     strict_order: bool = False
+    limits: Limits = field(default_factory=Limits)
 
 
 @dataclass
@@ -271,7 +285,15 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
         name = path.parent.name
     _check_options(opts)
     out = _writable_dir(Path(opts.out_dir) if opts.out_dir else Path("results") / name)
+    # one run at a time per folder, never two runs' files mixed; SIGTERM/SIGHUP as Ctrl-C
+    with OutputFolder(out, "run", RUN_FILES) as folder, signals_interrupt():
+        return _run_in_folder(path, name, opts, out, folder)
 
+
+def _run_in_folder(
+    path: Path, name: str, opts: RunOptions, out: Path, folder: OutputFolder
+) -> RunReport:
+    """The body of :func:`run_scenario`, once ``out`` is locked and cleaned."""
     peek = _peek_spec(path)
     if peek is not None:  # swapped-out FMUs get built too: harmless, and simpler
         _ensure_our_fmus(peek)
@@ -283,17 +305,23 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
         algorithm=opts.algorithm,
         swaps=opts.swaps or None,
     )
+    try:
+        _check_swapped_files(opts)
+    except BaseException:
+        loaded.close()
+        raise
     error: MasterError | None = None
     result: RunResult | None = None
     ended = "completed"
     planner_status = None
+    interrupted: KeyboardInterrupt | None = None
     slaves: dict[str, Slave] = {}
     with loaded:
         spec = loaded.spec
         factory = slave_factory(spec, opts)
-        for stale in ("results.csv", "summary.json"):  # never leave an older run's files
-            (out / stale).unlink(missing_ok=True)
-        csv = CsvObserver(out / "results.csv", None, interval=opts.interval)
+        ticks = opts.limits.check_spec(spec)  # resource bounds, before any FMU is loaded
+        folder.add("results.csv.part", "results.csv", "summary.json")
+        csv = CsvObserver(out / "results.csv", None, interval=opts.interval, partial=True)
 
         def make(c: Component) -> Slave:
             slaves[c.name] = factory(c)
@@ -313,6 +341,10 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
             ex, error, ended = None, exc, "error"
         if ex is not None:
             with ex:
+                every = ex.ticks(opts.interval, "--interval") if opts.interval else 1
+                opts.limits.check_results(
+                    ticks // max(1, every) + 1, len(ex.output_names()), "results.csv"
+                )
                 try:
                     ex.initialize()
                     chunk = max(1, round(0.05 / spec.base_step))  # progress every ~50 ms
@@ -332,14 +364,16 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
                 except MasterError as exc:
                     error = exc
                     ended = "error"
-                except KeyboardInterrupt:
-                    ended = "interrupted"
+                except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (RunInterrupted)
+                    ended, interrupted = "interrupted", exc
                 finally:
                     progress.close()
                 result = ex.result(results=csv.path)
     wall = time.perf_counter() - wall0
 
     summary: dict[str, Any] = {"scenario": name, "source": str(path), "ended": ended}
+    if interrupted is not None:
+        summary["signal"] = getattr(interrupted, "signal", "SIGINT")
     if error is not None:
         summary["error"] = str(error)
         summary["error_kind"] = type(error).__name__
@@ -378,15 +412,37 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
             },
         }
     )
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    try:
+        atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+    except OutputError as exc:
+        error = error or exc
     files = [out / "results.csv", out / "summary.json"]
-    if ended == "interrupted":
-        raise KeyboardInterrupt
+    if interrupted is not None:
+        raise interrupted
     if opts.plots and cols is not None and layout is not None and cols["time"].size > 1:
-        from .plots import plot_run
+        from .plots import PLOT_FILES, plot_run
 
-        files += plot_run(cols, layout, out, title=name)
+        folder.add(*PLOT_FILES)
+        try:
+            files += plot_run(cols, layout, out, title=name)
+        except OutputError as exc:
+            error = error or exc
     return RunReport(out_dir=out, summary=summary, result=result, files=files, error=error)
+
+
+def _check_swapped_files(opts: RunOptions) -> None:
+    """``--swap`` files pass what ``validate X.fmu`` checks (ValidationError otherwise)."""
+    from .fmucheck import fmu_problems
+    from .ssp import parse_swaps
+
+    for inst, fmu in parse_swaps(opts.swaps or None).items():
+        problems = fmu_problems(fmu)
+        if problems:
+            err = ValidationError(problems, fmu)
+            more = f" (+{len(problems) - 1} more)" if len(problems) > 1 else ""
+            err.message = f"--swap {inst}={fmu} refused: {problems[0]}{more}"
+            err.args = (err.message,)
+            raise err
 
 
 def validate_file(path: Path) -> list[str]:
@@ -401,20 +457,9 @@ def validate_file(path: Path) -> list[str]:
     if not path.exists():
         return [f"{path}: no such file or directory"]
     if path.suffix.lower() == ".fmu":
-        from fmpy.validation import validate_fmu
+        from .fmucheck import fmu_problems
 
-        if not zipfile.is_zipfile(path):
-            return [f"{path}: not an FMU (not a zip archive, or truncated)"]
-        try:
-            from .ssp import _unsafe_entry
-
-            with zipfile.ZipFile(path) as zf:
-                unsafe = _unsafe_entry(zf)
-            if unsafe:
-                return [f"{path}: FMU {unsafe}"]
-            return [f"{path}: {p.strip()}" for p in validate_fmu(str(path))]
-        except Exception as exc:  # fmpy raises many kinds on a broken archive
-            return [f"{path}: cannot be read: {' '.join(str(exc).split())}"]
+        return fmu_problems(path)
     from .ssp import load_system
 
     try:

@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import stat
 import tempfile
 import urllib.parse
 import urllib.request
@@ -43,6 +42,8 @@ from typing import Any
 from lxml import etree
 
 from .errors import ConfigError, SystemFileError, ValidationError
+from .numbers import xs_double, xs_int
+from .safezip import MAX_TOTAL_BYTES, archive_problem
 from .system import Component, Connection, ParameterValue, SystemSpec
 
 __all__ = [
@@ -87,8 +88,10 @@ SSD_NAME = "SystemStructure.ssd"
 
 #: Relative tolerance of the step-multiple test (integer tick arithmetic).
 STEP_RTOL = 1e-9
-#: Largest total uncompressed size of an .ssp archive that is extracted [bytes].
-MAX_ARCHIVE_BYTES = 4 * 1024**3
+#: Largest total uncompressed size of an archive that is extracted [bytes] (master.safezip).
+MAX_ARCHIVE_BYTES = MAX_TOTAL_BYTES
+#: Largest number of base ticks in a run or a component step (a signed 64-bit count).
+MAX_TICK_COUNT = 2**63 - 1
 
 _INT32 = (-(2**31), 2**31 - 1)
 _NSMAP = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV, "osp": NS_OSP, "cc": NS_CC}
@@ -157,8 +160,19 @@ def schema_problems(root: Any, label: str) -> list[str]:
     tag = root.tag if isinstance(root.tag, str) else ""
     ns = tag[1:].split("}", 1)[0] if tag.startswith("{") else ""
     schema = _schema(ns)
-    if schema is None or schema.validate(root.getroottree()):
+    if schema is None:
         return []
+    try:
+        if schema.validate(root.getroottree()):
+            return []
+    except etree.Error as exc:  # libxml2 gives up, e.g. on an entity in element-only content
+        ent = next(root.iter(etree.Entity), None)
+        if ent is not None:  # never expanded (resolve_entities=False), so never valid content
+            return [
+                f"{label}:{ent.sourceline}: SSP 1.0 schema: entity reference {ent.text} cannot "
+                "be validated (entities are never expanded: write out what it stands for)"
+            ]
+        return [f"{label}: SSP 1.0 schema: cannot validate ({' '.join(str(exc).split())})"]
     errors = list(schema.error_log)
     out = [
         f"{label}:{e.line}: SSP 1.0 schema: {' '.join(e.message.split())}"
@@ -212,23 +226,17 @@ def _parse_xml(path: Path) -> Any:
 
 
 def _unsafe_entry(zf: zipfile.ZipFile) -> str | None:
-    """Why the first unsafe entry of ``zf`` is unsafe (None if all are safe)."""
-    for info in zf.infolist():
-        name = info.filename
-        parts = PurePosixPath(name.replace("\\", "/")).parts
-        if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in parts:
-            return f"entry {name!r} escapes the extraction folder"
-        if stat.S_ISLNK(info.external_attr >> 16):
-            return f"entry {name!r} is a symbolic link"
-    return None
+    """Why ``zf`` is refused by the zip policy of :mod:`master.safezip` (None: safe)."""
+    return archive_problem(zf)
 
 
 def safe_extract(archive: str | os.PathLike[str], dest: str | os.PathLike[str]) -> Path:
     """Extract a zip archive (an ``.ssp`` or an ``.fmu``) into ``dest``, refusing unsafe entries.
 
-    Refused: absolute paths, drive letters, ``..`` components, symbolic links,
-    more than :data:`MAX_ARCHIVE_BYTES` uncompressed; also a file that is not
-    a zip archive or is truncated.
+    Refused by the policy of :mod:`master.safezip`: absolute paths, drive
+    letters, ``..`` components, symbolic links, too many entries, more than
+    :data:`MAX_ARCHIVE_BYTES` uncompressed, zip bombs; also a file that is
+    not a zip archive or is truncated.
 
     Returns
     -------
@@ -257,20 +265,16 @@ def _safe_extract(archive: Path, dest: Path, max_bytes: int = MAX_ARCHIVE_BYTES)
     root = dest.resolve()
     with zf:
         infos = zf.infolist()
-        total = 0
-        for info in infos:
-            name = info.filename
-            parts = PurePosixPath(name.replace("\\", "/")).parts
-            if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in parts:
-                raise SystemFileError(archive, f"unsafe entry {name!r} escapes the archive folder")
-            if stat.S_ISLNK(info.external_attr >> 16):
-                raise SystemFileError(archive, f"unsafe entry {name!r} is a symbolic link")
+        problem = archive_problem(zf, max_bytes)  # the one zip policy (master.safezip)
+        if problem:
+            raise SystemFileError(archive, problem)
+        for info in infos:  # defence in depth: resolve every target inside dest
+            parts = PurePosixPath(info.filename.replace("\\", "/")).parts
             target = (root / Path(*parts)).resolve() if parts else root
             if target != root and root not in target.parents:
-                raise SystemFileError(archive, f"unsafe entry {name!r} escapes the archive folder")
-            total += info.file_size
-            if total > max_bytes:
-                raise SystemFileError(archive, f"uncompressed size exceeds {max_bytes} bytes")
+                raise SystemFileError(
+                    archive, f"unsafe entry {info.filename!r} escapes the extraction folder"
+                )
         for info in infos:
             parts = PurePosixPath(info.filename.replace("\\", "/")).parts
             if not parts:
@@ -481,7 +485,7 @@ class _SsdReader:
         if raw is None:
             return None
         try:
-            val = float(raw)
+            val = xs_double(raw)  # XML Schema grammar, not Python's float()
         except ValueError:
             self.bad(f"{what}: {attr}={raw!r} is not a number")
             return None
@@ -836,14 +840,14 @@ class _SsdReader:
 
 def _ssv_real(raw: str) -> float:
     try:
-        return float(raw)
+        return xs_double(raw)
     except ValueError:
         raise ValueError(f"ssv:Real value {raw!r} is not a number") from None
 
 
 def _ssv_int(raw: str) -> int:
     try:
-        v = int(raw.strip())
+        v = xs_int(raw)
     except ValueError:
         raise ValueError(f"ssv:Integer value {raw!r} is not an integer") from None
     if not _INT32[0] <= v <= _INT32[1]:
@@ -928,7 +932,12 @@ def timing_problems(spec: SystemSpec) -> list[str]:
         out.append(f"{src}: algorithm {spec.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     if base_ok and math.isfinite(spec.start_time) and math.isfinite(spec.stop_time):
         span = spec.stop_time - spec.start_time
-        if span > 0 and _ticks(span, base) is None:
+        if span > 0 and _tick_range(span, base):
+            out.append(
+                f"{src}: stop time {spec.stop_time!r} s is {_tick_range(span, base)} after the "
+                f"start time {spec.start_time!r} s, more than the limit of {MAX_TICK_COUNT} ticks"
+            )
+        elif span > 0 and _ticks(span, base) is None:
             out.append(f"{src}: interval {span!r} s is not a whole number of base steps {base!r} s")
     for c in spec.components:
         h = c.step_size
@@ -937,11 +946,30 @@ def timing_problems(spec: SystemSpec) -> list[str]:
         where = f"{src}: component {c.name!r}"
         if not (math.isfinite(h) and h > 0):
             out.append(f"{where}: step size {h!r} s must be finite and > 0")
+        elif base_ok and _tick_range(h, base):
+            out.append(
+                f"{where}: step size {h!r} s is {_tick_range(h, base)}, more than the limit "
+                f"of {MAX_TICK_COUNT} ticks"
+            )
         elif base_ok and _ticks(h, base) is None:
             out.append(
                 f"{where}: step size {h!r} s is not an integer multiple of the base step {base!r} s"
             )
     return out
+
+
+def _tick_range(duration: float, base: float) -> str:
+    """``"<n> base steps of <base> s"`` if ``duration / base`` exceeds
+    :data:`MAX_TICK_COUNT` (a signed 64-bit count), else ``""`` (``duration``, ``base`` > 0)."""
+    ratio = duration / base  # a float: inf if the quotient overflows
+    if ratio <= MAX_TICK_COUNT:
+        return ""
+    n = (
+        f"{ratio:.3g}"
+        if math.isfinite(ratio)
+        else f"1e+{math.log10(duration) - math.log10(base):.0f}"
+    )
+    return f"{n} base steps of {base!r} s"
 
 
 def _ticks(duration: float, base: float) -> int | None:
@@ -953,7 +981,7 @@ def _ticks(duration: float, base: float) -> int | None:
     """
     q = Fraction(repr(float(duration))) / Fraction(repr(float(base)))
     n = round(q)
-    if n < 1 or abs(q - n) > STEP_RTOL * max(1, n):
+    if n < 1 or n > MAX_TICK_COUNT or abs(q - n) > STEP_RTOL * max(1, n):
         return None
     return int(n)
 

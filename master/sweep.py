@@ -56,6 +56,7 @@ from crane_components.geometry import Box
 from crane_components.params import DEFAULT_PARAMETERS
 
 from .errors import ConfigError
+from .numbers import json_loads, number
 from .scenario import FMU_FILES, VARIANTS, CraneScenario
 
 __all__ = [
@@ -235,9 +236,10 @@ def _values(name: str, raw: Any, src: Path | None) -> list[Any]:
     if isinstance(raw, dict) and len(raw) == 1:
         ((kind, args),) = raw.items()
         if kind == "range" and isinstance(args, list) and 1 <= len(args) <= 3:
-            vals: list[Any] = list(range(*(int(a) for a in args)))
+            vals: list[Any] = list(range(*(_num(f"{name}.range", a, True) for a in args)))
         elif kind in ("linspace", "geomspace") and isinstance(args, list) and len(args) == 3:
-            a, b, n = float(args[0]), float(args[1]), int(args[2])
+            a, b = (float(_num(f"{name}.{kind}", v)) for v in args[:2])
+            n = int(_num(f"{name}.{kind}", args[2], True))
             if n < 1 or (kind == "geomspace" and (a <= 0 or b <= 0)):
                 raise ConfigError(f"{_where(src)}{name}: bad {kind} {args!r}")
             if n == 1:
@@ -267,7 +269,7 @@ def _check_distribution(name: str, raw: Any, src: Path | None) -> dict[str, Any]
     ((kind, args),) = raw.items()
     ok = isinstance(args, list) and (len(args) >= 1 if kind == "choice" else len(args) == 2)
     if ok and kind != "choice":
-        a, b = (float(v) for v in args)
+        a, b = (float(_num(f"random.{name}.{kind}", v, kind == "integers")) for v in args)
         ok = (
             (kind == "uniform" and a <= b)
             or (kind == "loguniform" and 0 < a <= b)
@@ -279,6 +281,11 @@ def _check_distribution(name: str, raw: Any, src: Path | None) -> dict[str, Any]
     return {kind: args}
 
 
+def _num(what: str, v: Any, integer: bool = False) -> int | float:
+    """A number of the sweep file (JSON / TOML grammar: a string such as "1_0" is refused)."""
+    return number(v, what, integer=integer)
+
+
 def _as_bool(src: Path | None, key: str, v: Any) -> bool:
     if not isinstance(v, bool):
         raise ConfigError(f"{_where(src)}{key}: expected true or false, got {v!r}")
@@ -288,10 +295,7 @@ def _as_bool(src: Path | None, key: str, v: Any) -> bool:
 def _opt_float(src: Path | None, key: str, v: Any) -> float | None:
     if v is None or v is False:
         return None
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        x = math.nan
+    x = float(_num(f"{_where(src)}{key}", v))
     if not math.isfinite(x) or x <= 0:
         raise ConfigError(f"{_where(src)}{key}: expected a number > 0, got {v!r}")
     return x
@@ -413,10 +417,10 @@ def load_sweep(path: str | os.PathLike[str]) -> SweepSpec:
         raise ConfigError(f"{p}: cannot be read ({exc.strerror or exc})") from exc
     try:
         if p.suffix.lower() == ".json":
-            data = json.loads(raw)
+            data = json_loads(raw)  # JSON numbers only: no NaN / Infinity
         else:
             data = tomllib.loads(raw.decode())
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, ValueError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{p}: not a valid sweep file ({exc})") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: expected a table at the top level")
@@ -529,9 +533,9 @@ def _box(name: str, raw: Any) -> Box:
     if isinstance(raw, Box):
         return raw
     if isinstance(raw, Mapping):
-        return Box(**{k: float(v) for k, v in raw.items()})
+        return Box(**{k: float(_num(f"{name}.{k}", v)) for k, v in raw.items()})
     if isinstance(raw, Sequence) and len(raw) == 5:
-        return Box(*(float(v) for v in raw))
+        return Box(*(float(_num(name, v)) for v in raw))
     raise ConfigError(
         f"{name}: a box is [x_min, x_max, y_min, y_max, height] or a table, got {raw!r}"
     )
@@ -539,7 +543,7 @@ def _box(name: str, raw: Any) -> Box:
 
 def _triple(name: str, raw: Any) -> tuple[float, float, float]:
     if isinstance(raw, Sequence) and not isinstance(raw, str) and len(raw) == 3:
-        return (float(raw[0]), float(raw[1]), float(raw[2]))
+        return (float(_num(name, raw[0])), float(_num(name, raw[1])), float(_num(name, raw[2])))
     raise ConfigError(f"{name}: expected [x, y, z] in metres, got {raw!r}")
 
 
@@ -591,20 +595,23 @@ def scenario_for(
             kind = _FIELDS[key]
             if kind is bool and not isinstance(value, bool):
                 raise ConfigError(f"{key}: expected true or false, got {value!r}")
-            changes[key] = kind(value)
+            changes[key] = kind(_num(key, value, kind is int) if kind in (int, float) else value)
         elif key == "weights":
             if isinstance(value, str) and value.lower() in ("case1", "case2"):
                 w = CASE1 if value.lower() == "case1" else CASE2
             elif isinstance(value, Mapping) and set(value) == {"Q", "R"}:
-                w = LqrWeights(Q=tuple(float(v) for v in value["Q"]), R=float(value["R"]))
+                w = LqrWeights(
+                    Q=tuple(float(_num("weights.Q", v)) for v in value["Q"]),
+                    R=float(_num("weights.R", value["R"])),
+                )
             else:
                 raise ConfigError(f"weights: expected 'case1', 'case2' or {{Q, R}}, got {value!r}")
             q, r = list(w.Q), float(w.R)
         elif m := _WEIGHT_RE.match(key):
             if m.group(2):
-                q[int(m.group(2)) - 1] = float(value)
+                q[int(m.group(2)) - 1] = float(_num(key, value))
             else:
-                r = float(value)
+                r = float(_num(key, value))
         elif key == "obstacles":
             if not isinstance(value, Sequence) or isinstance(value, str):
                 raise ConfigError(f"obstacles: expected a list of boxes, got {value!r}")
@@ -624,7 +631,7 @@ def scenario_for(
             extra[key] = value
     if "rope_length_error" in params:
         design = float(extra.get("controller.L0", DEFAULT_PARAMETERS.L0))
-        extra["plant.L0"] = design + float(params["rope_length_error"])
+        extra["plant.L0"] = design + float(_num("rope_length_error", params["rope_length_error"]))
     changes["weights"] = LqrWeights(Q=tuple(q), R=r)  # type: ignore[arg-type]
     changes["extra"] = extra or None
     return replace(sc, **changes)

@@ -1076,8 +1076,10 @@ class Execution:
                 try:
                     obs.finish(self, error)
                 except Exception as exc:
-                    _log.error("observer %r failed to finish: %s", obs, exc)
-                    first = first or exc
+                    if error is None and first is None:
+                        first = exc  # raised below: not logged as well
+                    else:
+                        _log.error("observer %r failed to finish: %s", obs, exc)
             if self._initialized:
                 for n in self._nodes:
                     if n.failed:

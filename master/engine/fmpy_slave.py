@@ -182,7 +182,15 @@ class FmpySlave(Slave):
         self._fatal = False  # an FMI call returned fmi2Fatal
         self._time = 0.0
         try:
-            md = read_model_description(str(self.fmu_path))
+            try:
+                md = read_model_description(str(self.fmu_path))
+            except Exception as exc:  # FMPy's ValidationError, zip and XML errors: one line
+                problems = getattr(exc, "problems", None) or [str(exc) or type(exc).__name__]
+                raise ConfigError(
+                    f"{self.fmu_path}: component {name!r}: cannot load modelDescription.xml: "
+                    f"{problems[0]}"
+                    + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
+                ) from None
             if md.fmiVersion != "2.0" or md.coSimulation is None:
                 raise ConfigError(
                     f"{self.fmu_path}: component {name!r} is not an FMI 2.0 co-simulation FMU"

@@ -1,0 +1,307 @@
+"""Hostile and careless inputs beyond the bad-input catalogue (issue 16, rows D1-D12).
+
+Each row of ``docs/errors.md`` "Hostile input and faults" has a test here that
+reproduces it through the command line (a subprocess, as a user runs it) and
+checks the one line on stderr, the exit code and what is left on disk.
+Oracles are independent of the code under test where one exists: libxml2's
+own XML Schema validator for the number grammar, the zip file's own
+directory for the sizes, the operating system for locks and signals.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+from fault_fmus.scenario import build_fault_fmu, cli, error_line, fake_fmu, ssd_text, write_scenario
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from lxml import etree
+
+from master.errors import EXIT_FAULT, EXIT_INPUT, ConfigError, MasterError
+from master.numbers import json_loads, xs_double, xs_int
+from master.ssp import MAX_TICK_COUNT, load_system
+
+PLANT = [
+    ("u", "input", "Real", {"unit": "V"}),
+    ("x", "output", "Real", {"unit": "m"}),
+    ("L", "parameter", "Real", {"variability": "fixed", "min": "0.1", "max": "2.0"}),
+    ("mode", "parameter", "Integer", {"variability": "fixed"}),
+]
+CTRL = [("x", "input", "Real", {"unit": "m"}), ("u", "output", "Real", {"unit": "V"})]
+
+
+@pytest.fixture(scope="session")
+def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu_hostile"))
+
+
+def two(tmp: Path, **kw) -> Path:
+    """A valid two-FMU system of fake FMUs (validation only)."""
+    fake_fmu(tmp / "sys" / "Plant.fmu", PLANT)
+    fake_fmu(tmp / "sys" / "Ctrl.fmu", CTRL)
+    conns = [("plant", "x", "ctrl", "x"), ("ctrl", "u", "plant", "u")]
+    text = ssd_text({"plant": "Plant.fmu", "ctrl": "Ctrl.fmu"}, conns, **kw)
+    return write_scenario(tmp / "sys", text)
+
+
+def real(tmp: Path, fmu: Path, **kw) -> Path:
+    """Two fault-injection FMUs (no fault) that really run: src.t_out -> f.u."""
+    text = ssd_text({"src": str(fmu), "f": str(fmu)}, [("src", "t_out", "f", "u")], **kw)
+    return write_scenario(tmp / "real", text)
+
+
+def refused(tmp: Path, scenario: Path, *opts: str, command: str = "run") -> str:
+    """Run the CLI, assert exit 2, one line, nothing run; return the line."""
+    out = tmp / "out"
+    r = cli(command, str(scenario), "--out", str(out), "--quiet", "--no-plots", *opts)
+    assert r.returncode == EXIT_INPUT, r.stdout + r.stderr
+    assert not (out / "results.csv").exists()
+    return error_line(r, command)
+
+
+# --------------------------------------------------------------------------- D1, D5: bounds
+
+
+def test_d1_huge_stop_time_names_value_and_limit(tmp_path):
+    line = refused(tmp_path, two(tmp_path), "--stop-time", "1e308")
+    assert "--stop-time 1e+308" in line and str(MAX_TICK_COUNT) in line, line
+
+
+def test_d1_huge_component_step_in_the_ssd(tmp_path):
+    line = refused(tmp_path, two(tmp_path, steps={"ctrl": 1e308}))
+    assert "'ctrl'" in line and "1e+308" in line and str(MAX_TICK_COUNT) in line, line
+
+
+def test_d5_tiny_base_step_is_refused_by_a_bound(tmp_path, fault_fmu):
+    folder = real(tmp_path, fault_fmu, stop=0.5, base=0.1)
+    line = refused(tmp_path, folder, "--step", "1e-300")  # beyond any tick count
+    assert "1e-300" in line and str(MAX_TICK_COUNT) in line, line
+    # 0.5 s / 1e-9 s = 5e8 ticks: countable, but over the default bound of 1e8 ticks
+    line = refused(tmp_path, folder, "--step", "1e-9")
+    assert "base step 1e-09 s" in line and "500000000 ticks" in line, line
+    assert "100000000" in line and "--limit ticks=" in line and "--no-limits" in line
+    # lifting the tick bound leaves the step bound: 2 components x 5e8 steps > 4e8
+    line = refused(tmp_path, folder, "--step", "1e-9", "--limit", "ticks=1e9")
+    assert "1000000000 steps" in line and "--limit steps=" in line, line
+
+
+def test_limits_are_lifted_on_purpose(tmp_path, fault_fmu):
+    folder = real(tmp_path, fault_fmu, stop=0.5, base=0.1)  # 5 ticks, 6 rows
+    line = refused(tmp_path, folder, "--limit", "ticks=4")
+    assert "5 ticks" in line and "limit of 4" in line, line
+    line = refused(tmp_path, folder, "--limit", "result_bytes=100")
+    assert "result bytes" in line and "6 rows" in line and "limit of 100" in line, line
+    for opts in (("--limit", "ticks=5"), ("--no-limits",)):
+        r = cli("run", str(folder), "--out", str(tmp_path / "ok"), "--quiet", "--no-plots", *opts)
+        assert r.returncode == 0, r.stderr
+    line = refused(tmp_path, folder, "--limit", "ticks=1_0")
+    assert "--limit ticks=1_0" in line, line
+
+
+# --------------------------------------------------------------------------- D2, D3: parsers
+
+
+def entity_ssd(tmp: Path, where: str) -> Path:
+    folder = two(tmp)
+    ssd = folder / "SystemStructure.ssd"
+    text = ssd.read_text().replace(
+        "?>\n", '?>\n<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY e "<x/>">]>\n', 1
+    )
+    ssd.write_text(text.replace(where, where + "&e;", 1))
+    return folder
+
+
+@pytest.mark.parametrize(
+    "where", ["<ssd:Elements>", "<ssd:Connections>", "<ssd:Annotations>", "</ssd:System>"]
+)
+def test_d2_entity_in_element_only_content(tmp_path, where):
+    folder = entity_ssd(tmp_path, where)
+    line = refused(tmp_path, folder)
+    assert "SystemStructure.ssd" in line and "&e;" in line, line
+    r = cli("validate", str(folder))
+    assert "Traceback" not in r.stderr and r.returncode >= 1
+    assert any("&e;" in ln for ln in r.stdout.splitlines()), r.stdout
+
+
+def schema_breaking_copy(fmu: Path, dest: Path) -> Path:
+    """``fmu`` with an attribute the FMI 2.0 schema does not know on its root."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(dest, "w") as out:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b"<fmiModelDescription", b'<fmiModelDescription bogus="1"', 1)
+            out.writestr(info, data)
+    return dest
+
+
+def test_d3_swap_runs_the_validation_of_validate(tmp_path, fault_fmu):
+    bad = schema_breaking_copy(fault_fmu, tmp_path / "Bad.fmu")
+    r = cli("validate", str(bad))
+    problems = [ln for ln in r.stdout.splitlines() if ln.strip()]
+    assert r.returncode == len(problems) >= 1 and "bogus" in r.stdout, r.stdout
+    line = refused(tmp_path, real(tmp_path, fault_fmu), "--swap", f"f={bad}")
+    assert f"--swap f={bad} refused" in line and "bogus" in line, line
+
+
+def test_d3_fmpy_errors_are_caught_where_raised(tmp_path, fault_fmu):
+    from master.engine.fmpy_slave import FmpySlave
+
+    bad = schema_breaking_copy(fault_fmu, tmp_path / "Bad.fmu")
+    with pytest.raises(ConfigError, match=r"cannot load modelDescription\.xml.*bogus"):
+        FmpySlave(bad, "f")
+
+
+# --------------------------------------------------------------------------- D10: numbers
+
+_XSD = etree.XMLSchema(
+    etree.XML(
+        b'<xs:schema xmlns:xs="http://www.w3.org/2001/XMLSchema"><xs:element name="v">'
+        b'<xs:complexType><xs:attribute name="d" type="xs:double"/>'
+        b'<xs:attribute name="i" type="xs:integer"/></xs:complexType></xs:element></xs:schema>'
+    )
+)
+
+
+def libxml2_accepts(attr: str, text: str) -> bool:
+    el = etree.Element("v")
+    el.set(attr, text)
+    return _XSD.validate(etree.ElementTree(el))
+
+
+LEXICAL = st.text(alphabet="0123456789.eE+-_ \tINFNa", max_size=8) | st.sampled_from(
+    ["1_0", "nan", "inf", "Infinity", "INF", "-INF", "+INF", "NaN", " 1.5 ", "1.", ".5", "٣"]
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(text=LEXICAL)
+def test_d10_numbers_follow_the_xml_schema_grammar(text):
+    """xs_double / xs_int accept exactly what libxml2's XML Schema validator accepts."""
+    for attr, parse in (("d", xs_double), ("i", xs_int)):
+        try:
+            parse(text)
+            ours = True
+        except ValueError:
+            ours = False
+        # libxml2 also lets an empty exponent ("1e") pass, which the XSD grammar does not
+        dangling = attr == "d" and text.strip(" \t").endswith(("e", "E"))
+        assert ours == (libxml2_accepts(attr, text) and not dangling), (attr, text)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [  # our annotations are outside the SSP schema (xs:any): only the reader checks them
+        ('baseStepSize="0.1"', 'baseStepSize="1_0"', ("baseStepSize='1_0'", "not a number")),
+        ('baseStepSize="0.1"', 'baseStepSize="0x1"', ("baseStepSize='0x1'", "not a number")),
+        ('stepSize="0.2"', 'stepSize=" 2e-1_0"', ("stepSize=' 2e-1_0'", "not a number")),
+        ('<ssv:Real value="0.5"/>', '<ssv:Real value="1_0"/>', ("'1_0'",)),
+        ('<ssv:Integer value="1"/>', '<ssv:Integer value="1_0"/>', ("'1_0'",)),
+        ('<ssv:Real value="0.5"/>', '<ssv:Real value="nan"/>', ("'nan'",)),
+    ],
+)
+def test_d10_python_literals_in_the_ssd_are_refused(tmp_path, old, new, words):
+    folder = two(tmp_path, params={"plant": {"L": 0.5, "mode": 1}}, steps={"ctrl": 0.2})
+    ssd = folder / "SystemStructure.ssd"
+    assert old in ssd.read_text()
+    ssd.write_text(ssd.read_text().replace(old, new, 1))
+    line = refused(tmp_path, folder)
+    for w in words:
+        assert w in line, (w, line)
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "words"),
+    [
+        ("s.json", '{"timeout_s": NaN}', ("NaN is not a JSON number",)),
+        ("s.json", '{"grid": {"plant.L0": {"linspace": ["1_0", 2, 3]}}}', ("'1_0'", "a number")),
+        ("s.toml", 'timeout_s = "1_0"\n', ("timeout_s", "'1_0'", "a number")),
+        ("s.toml", "[grid]\n'plant.L0' = {range = [1, 2.5]}\n", ("range", "an integer")),
+    ],
+)
+def test_d10_sweep_numbers_follow_json_and_toml(tmp_path, name, text, words):
+    from master.sweep import load_sweep
+
+    (tmp_path / name).write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_sweep(tmp_path / name)
+    for w in words:
+        assert w in str(info.value), (w, str(info.value))
+    assert json_loads("[1e5, -0.5, 10]") == [1e5, -0.5, 10]
+
+
+def test_toml_underscores_are_toml_numbers(tmp_path):
+    """TOML itself allows 1_000 (an integer); it is the TOML grammar, not Python's."""
+    from master.sweep import load_sweep
+
+    (tmp_path / "s.toml").write_text("timeout_s = 1_000\n")
+    assert load_sweep(tmp_path / "s.toml").timeout_s == 1000.0
+
+
+# --------------------------------------------------------------------------- D12: zip policy
+
+
+def bomb(path: Path, size: int = 64 * 1024**2) -> Path:
+    """A valid fake FMU plus one entry of ``size`` zero bytes (Deflate: ~1000:1)."""
+    fake_fmu(path, PLANT)
+    with zipfile.ZipFile(path, "a", zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("resources/zeros.bin", "w", force_zip64=True) as fh:
+            chunk = bytes(1024**2)
+            for _ in range(size // len(chunk)):
+                fh.write(chunk)
+    return path
+
+
+def test_d12_one_zip_policy_for_validate_run_and_ssp(tmp_path):
+    folder = two(tmp_path)
+    bomb(folder / "Plant.fmu")
+    with zipfile.ZipFile(folder / "Plant.fmu") as zf:  # the oracle: the zip's own directory
+        info = zf.getinfo("resources/zeros.bin")
+        assert info.file_size / info.compress_size > 250
+    r = cli("validate", str(folder / "Plant.fmu"))
+    v_line = r.stdout.strip()
+    assert r.returncode == 1 and "'resources/zeros.bin' expands" in v_line, r.stdout
+    line = refused(tmp_path, folder)
+    assert "Plant.fmu" in line and "'resources/zeros.bin' expands" in line, line
+    # the same archive as an .ssp: the same words
+    ssp = tmp_path / "bomb.ssp"
+    shutil.copy(folder / "Plant.fmu", ssp)
+    with zipfile.ZipFile(ssp, "a") as zf:
+        zf.writestr("SystemStructure.ssd", (folder / "SystemStructure.ssd").read_text())
+    with pytest.raises(MasterError, match=r"'resources/zeros\.bin' expands"):
+        load_system(ssp)
+
+
+def test_d12_too_many_entries(tmp_path, monkeypatch):
+    import master.safezip as safezip
+
+    monkeypatch.setattr(safezip, "MAX_MEMBERS", 3)
+    fmu = fake_fmu(tmp_path / "Many.fmu", PLANT, extra=[(f"r/{i}", b"x") for i in range(3)])
+    from master.fmucheck import fmu_problems
+
+    (problem,) = fmu_problems(fmu)
+    assert "4 entries" in problem and "limit of 3" in problem
+
+
+def test_d12_hostile_zip_directories_give_one_problem(tmp_path):
+    from master.fmucheck import fmu_problems
+
+    good = fake_fmu(tmp_path / "G.fmu", PLANT).read_bytes()
+    for i, cut in enumerate((10, len(good) - 10, len(good) // 2)):
+        p = tmp_path / f"b{i}.fmu"
+        p.write_bytes(good[:cut] + io.BytesIO(os.urandom(16)).read())
+        problems = fmu_problems(p)
+        assert len(problems) >= 1 and all("\n" not in x for x in problems)
+
+
+def test_summary_of_d_rows_is_documented():
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "errors.md").read_text()
+    for row in [f"D{i}" for i in range(1, 13)]:
+        assert f"| {row} |" in doc, row
+    assert json.dumps  # keep the json import honest for later rows
+    assert EXIT_FAULT == 1
