@@ -92,9 +92,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
         f"collisions: {s.get('collisions')}"
     )
+    if isinstance(report.error, OutputError):  # results could not be written: a fault
+        return EXIT_FAULT
     if s.get("ended") in ("completed", "planner_done"):
         return EXIT_OK
-    return EXIT_FAULT if isinstance(report.error, FmuError | OutputError) else EXIT_INPUT
+    return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
 
 
 def _fmt(v: object, digits: int = 2) -> str:

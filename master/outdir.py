@@ -24,7 +24,7 @@ import fcntl
 import json
 import os
 import signal
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +36,7 @@ __all__ = [
     "OutputFolder",
     "atomic_target",
     "atomic_write",
+    "check_stop",
     "signals_interrupt",
 ]
 
@@ -194,33 +195,62 @@ STOP_SIGNALS = tuple(
 )
 
 
-@contextlib.contextmanager
-def signals_interrupt(on_signal: Callable[[int], None] | None = None) -> Iterator[None]:
-    """While inside, SIGINT, SIGTERM and SIGHUP raise :class:`~master.errors.RunInterrupted`.
+class _StopRequest:
+    """The stop signal received while :func:`signals_interrupt` is active."""
 
-    Only the first signal raises; later ones are ignored, so that the clean-up
-    after the first (finishing observers, freeing FMUs, removing temporary
-    folders, writing the summary) is not cut short. Outside the main thread
-    this does nothing (Python delivers signals to the main thread only).
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.raised = False
+
+
+_STOP = _StopRequest()
+
+
+def check_stop() -> None:
+    """Raise :class:`~master.errors.RunInterrupted` if a stop signal has arrived.
+
+    A run loop calls this between steps: the signal handler itself only
+    records the signal, because raising inside an FMU's own code (a
+    pythonfmu FMU runs Python in this process) would make it fail with
+    ``fmi2Fatal`` instead of stopping the run cleanly.
+    """
+    if _STOP.signum is not None and not _STOP.raised:
+        _STOP.raised = True
+        raise RunInterrupted(_STOP.signum)
+
+
+@contextlib.contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """While inside, SIGINT, SIGTERM and SIGHUP stop a run the way Ctrl-C does.
+
+    The first signal is recorded and raised as
+    :class:`~master.errors.RunInterrupted` by the next :func:`check_stop`
+    (or when the block ends); a second one raises at once (a run stuck in a
+    long FMU call); later ones are ignored, so that the clean-up (finishing
+    observers, freeing FMUs, removing temporary folders, writing the summary)
+    is not cut short. Outside the main thread this does nothing (Python
+    delivers signals to the main thread only).
     """
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    got: list[int] = []
+    saved = (_STOP.signum, _STOP.raised)
+    _STOP.signum, _STOP.raised = None, False
 
     def handler(signum: int, frame: object) -> None:
-        if got:
-            return
-        got.append(signum)
-        if on_signal is not None:
-            on_signal(signum)
-        raise RunInterrupted(signum)
+        if _STOP.signum is None:
+            _STOP.signum = signum
+        elif not _STOP.raised:
+            _STOP.raised = True
+            raise RunInterrupted(_STOP.signum)
 
     old = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     try:
         yield
+        check_stop()  # a signal that came while no loop was checking
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        _STOP.signum, _STOP.raised = saved

@@ -21,7 +21,7 @@ from .errors import ConfigError, MasterError, OutputError, ValidationError
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
 from .limits import Limits
 from .observers import CsvObserver
-from .outdir import OutputFolder, atomic_write, signals_interrupt
+from .outdir import OutputFolder, atomic_write, check_stop, signals_interrupt
 from .ssp import open_system
 from .summary import layout_from_parameters, read_results_csv, transport_summary
 from .system import Component, SystemSpec
@@ -350,6 +350,7 @@ def _run_in_folder(
                     chunk = max(1, round(0.05 / spec.base_step))  # progress every ~50 ms
                     done_at = None
                     while ex.tick < ex.stop_tick:
+                        check_stop()  # SIGINT / SIGTERM / SIGHUP, between steps
                         ex.step(min(chunk, ex.stop_tick - ex.tick))
                         progress.update(ex.time)
                         if has_planner and opts.settle_after_s is not None:

@@ -10,10 +10,15 @@ directory for the sizes, the operating system for locks and signals.
 
 from __future__ import annotations
 
+import errno
 import io
 import json
 import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -27,6 +32,7 @@ from master.errors import EXIT_FAULT, EXIT_INPUT, ConfigError, MasterError
 from master.numbers import json_loads, xs_double, xs_int
 from master.ssp import MAX_TICK_COUNT, load_system
 
+ROOT = Path(__file__).resolve().parents[1]
 PLANT = [
     ("u", "input", "Real", {"unit": "V"}),
     ("x", "output", "Real", {"unit": "m"}),
@@ -305,3 +311,231 @@ def test_summary_of_d_rows_is_documented():
         assert f"| {row} |" in doc, row
     assert json.dumps  # keep the json import honest for later rows
     assert EXIT_FAULT == 1
+
+
+# --------------------------------------------------------------------------- D6, D8: signals, lock
+
+
+def start_run(tmp: Path, scenario: Path, out: Path, *opts: str) -> subprocess.Popen:
+    """A long run in its own process group (as ``timeout`` or a scheduler starts it)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp / "tmpdir")}
+    (tmp / "tmpdir").mkdir(exist_ok=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "master.cli",
+            "run",
+            str(scenario),
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-plots",
+            *opts,
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def wait_for_rows(path: Path, proc: subprocess.Popen, rows: int = 50, timeout: float = 120) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        assert proc.poll() is None, proc.communicate()
+        if path.exists() and path.read_bytes().count(b"\n") > rows:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"{path}: no rows after {timeout} s")
+
+
+@pytest.mark.parametrize(
+    ("sig", "isolate"),
+    [(signal.SIGTERM, ()), (signal.SIGHUP, ("--isolate",)), (signal.SIGINT, ("--isolate=f",))],
+    ids=["SIGTERM", "SIGHUP-isolated", "SIGINT-isolated"],
+)
+def test_d6_d8_signals_end_a_run_like_ctrl_c_and_the_folder_is_locked(
+    tmp_path, fault_fmu, sig, isolate
+):
+    folder = real(tmp_path, fault_fmu, stop=2000.0, base=0.001)  # minutes of stepping
+    out = tmp_path / "out"
+    proc = start_run(tmp_path, folder, out, *isolate)
+    try:
+        wait_for_rows(out / "results.csv.part", proc)
+        # D8: a second run into the same folder is refused, naming the holder
+        r = cli("run", str(folder), "--out", str(out), "--quiet", "--no-plots")
+        assert r.returncode == EXIT_INPUT
+        line = error_line(r)
+        assert f"output directory {out}" in line and f"PID {proc.pid}" in line, line
+        os.killpg(proc.pid, sig)  # the whole group, as timeout(1) and terminals do
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + sig, err
+    assert "Traceback" not in err
+    assert [ln for ln in err.splitlines() if ln.strip()] == [
+        f"crane-cosim run: interrupted by {sig.name}"
+    ]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ended"] == "interrupted" and s["signal"] == sig.name
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) > 50 and rows[0].startswith("time,")
+    assert not (out / "results.csv.part").exists()
+    assert s["steps"] == len(rows) - 2  # every completed tick is on disk (rows: header + tick 0)
+    assert list((tmp_path / "tmpdir").iterdir()) == []  # no crane-fmu-* / crane-iso-* left
+
+
+# --------------------------------------------------------------------------- D7: I/O faults
+
+
+class FullDisk(io.StringIO):
+    """A text file that takes ``room`` characters, then fails as a full disk does."""
+
+    def __init__(self, room: int) -> None:
+        super().__init__()
+        self.room = room
+
+    def write(self, text: str) -> int:
+        if self.tell() + len(text) > self.room:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return super().write(text)
+
+
+def run_in_process(capsys, *args: str) -> tuple[int, str]:
+    from master.cli import main
+
+    code = main(["run", *args, "--quiet"])
+    return code, capsys.readouterr().err
+
+
+def test_d7_disk_full_while_streaming_results(tmp_path, fault_fmu, monkeypatch, capsys):
+    import master.observers as observers
+
+    real_open = open
+    monkeypatch.setattr(
+        observers,
+        "open",
+        lambda p, *a, **k: FullDisk(500) if str(p).endswith(".part") else real_open(p, *a, **k),
+        raising=False,
+    )
+    out = tmp_path / "out"
+    code, err = run_in_process(
+        capsys, str(real(tmp_path, fault_fmu, stop=5.0)), "--out", str(out), "--no-plots"
+    )
+    assert code == EXIT_FAULT, err
+    (line,) = [ln for ln in err.splitlines() if "error:" in ln]
+    assert str(out / "results.csv.part") in line and "No space left on device" in line, line
+    assert "(ENOSPC)" in line
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ended"] == "error" and s["error_kind"] == "OutputError"
+    assert not (out / "results.csv").exists()  # never a truncated results.csv
+
+
+def test_d7_summary_and_figures_are_written_atomically(tmp_path, fault_fmu, monkeypatch, capsys):
+    import master.outdir as outdir
+
+    real_open = open
+
+    def failing(path, mode="r", *a, **k):
+        if "summary.json" in str(path) and "w" in mode:
+            fh = real_open(path, mode, *a, **k)
+            fh.write(b'{"half": ')  # a partial write, then the disk is full
+            fh.close()
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
+        return real_open(path, mode, *a, **k)
+
+    out = tmp_path / "out"
+    scenario = real(tmp_path, fault_fmu, stop=0.5)
+    code, _ = run_in_process(capsys, str(scenario), "--out", str(out), "--no-plots")
+    assert code == 0
+    before = (out / "summary.json").read_bytes()
+    monkeypatch.setattr(outdir, "open", failing, raising=False)
+    code, err = run_in_process(capsys, str(scenario), "--out", str(out), "--no-plots")
+    assert code == EXIT_FAULT, err
+    assert "summary.json" in err and "Read-only file system" in err and "Traceback" not in err
+    # the earlier run's summary was removed before the rerun (D9), and no partial one exists
+    assert not (out / "summary.json").exists() or (out / "summary.json").read_bytes() == before
+    assert [p.name for p in out.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_d7_a_figure_cut_short_leaves_no_png(tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from master.errors import OutputError
+    from master.plots import save_figure
+
+    fig = plt.figure()
+
+    def half(self, fname, **kw):
+        Path(fname).write_bytes(b"\x89PNG\r\n\x1a\n trunc")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(type(fig), "savefig", half)
+    with pytest.raises(OutputError, match=r"swing\.png.*No space left"):
+        save_figure(fig, tmp_path / "swing.png")
+    plt.close(fig)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_d7_a_real_full_disk(tmp_path, fault_fmu):
+    """A 256 kB tmpfs as --out (needs the right to mount; skipped otherwise)."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if (
+        os.geteuid() != 0
+        or subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True
+        ).returncode
+    ):
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        r = cli(
+            "run",
+            str(real(tmp_path, fault_fmu, stop=20.0, base=0.001)),
+            "--out",
+            str(mnt / "out"),
+            "--quiet",
+            "--no-plots",
+        )
+        assert r.returncode == EXIT_FAULT, r.stderr
+        line = error_line(r)
+        assert str(mnt / "out") in line and "(ENOSPC)" in line, line
+        assert not (mnt / "out" / "results.csv").exists()
+        summary = mnt / "out" / "summary.json"
+        assert not summary.exists() or json.loads(summary.read_text())["ended"] == "error"
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+# --------------------------------------------------------------------------- D9: reruns
+
+
+def test_d9_a_rerun_removes_what_the_earlier_run_wrote(tmp_path, fault_fmu):
+    scenario = real(tmp_path, fault_fmu, stop=0.5)
+    out = tmp_path / "out"
+    r = cli("run", str(scenario), "--out", str(out), "--quiet", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    manifest = json.loads((out / ".crane-cosim-files.json").read_text())
+    assert {"results.csv", "summary.json"} <= set(manifest["files"])
+    # an earlier run's figures (one listed in its manifest, one by the name a run uses)
+    manifest["files"].append("extra_figure.png")
+    (out / ".crane-cosim-files.json").write_text(json.dumps(manifest))
+    for name in ("extra_figure.png", "swing.png"):
+        (out / name).write_bytes(b"old")
+    (out / "notes.txt").write_text("mine")  # not a run's file: kept
+    r = cli("run", str(scenario), "--out", str(out), "--quiet", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert not (out / "extra_figure.png").exists() and not (out / "swing.png").exists()
+    assert (out / "notes.txt").read_text() == "mine"
+    assert {p.name for p in out.iterdir() if not p.name.startswith(".")} == {
+        "results.csv",
+        "summary.json",
+        "notes.txt",
+    }
