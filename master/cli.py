@@ -38,12 +38,28 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .run import validate_file
 
+    if args.against:
+        return _validate_against(args)
     problems = validate_file(Path(args.file))
     for p in problems:
         print(p)
     if not problems:
         print(f"{args.file}: no problems")
     return min(len(problems), 255)
+
+
+def _validate_against(args: argparse.Namespace) -> int:
+    """``validate FMU --against BLOCK``: FMPy's problems, then every contract deviation."""
+    from .contracts import validate_against
+    from .run import validate_file
+
+    problems = validate_file(Path(args.file))
+    lines, refused = validate_against(Path(args.file), args.against)
+    for line in [*problems, *lines]:
+        print(line)
+    n = len(problems) + refused
+    print(f"{args.file}: {n} problem(s), {len(lines) - refused} reported deviation(s)")
+    return min(n, 255)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -155,6 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="List every problem of an FMU or SSP; the exit code is their number.",
     )
     v.add_argument("file", metavar="FILE", help="an .fmu, .ssp, .ssd or a folder with an SSD")
+    v.add_argument(
+        "--against",
+        metavar="BLOCK",
+        help="also check the FMU against a block contract (CranePlant, UltrasonicSensor, "
+        "PathPlanner, AntiSwayController, or a contract .json); refusals count as problems",
+    )
     v.set_defaults(func=_cmd_validate)
 
     r = sub.add_parser(

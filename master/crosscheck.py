@@ -397,7 +397,7 @@ def crosscheck(
     from concurrent.futures import ThreadPoolExecutor
 
     from .othertools import run_tool, tool_missing
-    from .run import DEFAULT_SCENARIO, _ensure_our_fmus, _peek_spec
+    from .run import DEFAULT_SCENARIO, _ensure_our_fmus, _peek_spec, _swap_contracts
     from .ssp import open_system, step_factors, write_ssp
 
     path = Path(scenario) if scenario is not None else DEFAULT_SCENARIO
@@ -422,6 +422,7 @@ def crosscheck(
     if peek is not None:
         _ensure_our_fmus(peek)
     report = CrosscheckReport(scenario=name, out_dir=out, tools=wanted, tolerance=tolerance)
+    report.notes.extend(_swap_contracts(peek, tuple(swaps)))
     with tempfile.TemporaryDirectory(prefix="crane-xcheck-") as tmp:
         with open_system(
             path, stop_time=stop_time, algorithm="jacobi", swaps=list(swaps) or None

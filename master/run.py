@@ -188,6 +188,22 @@ def _ensure_our_fmus(spec: SystemSpec) -> None:
         build_all(BUILD_DIR)
 
 
+def _swap_contracts(peek: SystemSpec | None, swaps: tuple[str, ...]) -> list[str]:
+    """Check ``--swap`` FMUs against their block contracts (raises on a refusal).
+
+    The reported deviations (e.g. a missing optional output) go to stderr, one
+    line each, and are returned for ``summary.json``.
+    """
+    if peek is None or not swaps:
+        return []
+    from .contracts import check_swaps
+
+    notes = check_swaps(peek, swaps)
+    for line in notes:
+        print(f"crane-cosim: note: {line}", file=sys.stderr)
+    return notes
+
+
 def _peek_spec(path: Path) -> SystemSpec | None:
     from .ssp import load_system
 
@@ -275,6 +291,7 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     peek = _peek_spec(path)
     if peek is not None:  # swapped-out FMUs get built too: harmless, and simpler
         _ensure_our_fmus(peek)
+    deviations = _swap_contracts(peek, opts.swaps)
     wall0 = time.perf_counter()
     loaded = open_system(
         path,
@@ -354,6 +371,8 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     if nonfinite:
         summary["nonfinite_outputs"] = nonfinite
     summary["planner_status"] = planner_status
+    if deviations:
+        summary["contract_deviations"] = deviations
     try:
         cols = read_results_csv(out / "results.csv")
         layout = layout_from_parameters(

@@ -44,6 +44,7 @@ from lxml import etree
 
 from .errors import ConfigError, SystemFileError, ValidationError
 from .system import Component, Connection, ParameterValue, SystemSpec
+from .units import unit_difference, unit_table
 
 __all__ = [
     "ALGORITHMS",
@@ -1003,6 +1004,7 @@ _CAUSALITY_SETTABLE = {"parameter", "input"}
 class _Md:
     variables: dict[str, Any]
     enum_items: dict[str, dict[str, int]]
+    units: dict[str, Any] = field(default_factory=dict)  # name -> master.units.UnitMeaning
 
 
 def _read_md(fmu: Path, name: str, cache: dict[Path, _Md | str]) -> _Md | str:
@@ -1053,7 +1055,7 @@ def _read_md_zip(fmu: Path, name: str) -> _Md | str:
         items = getattr(t, "items", None)
         if items:
             enums[t.name] = {i.name: int(i.value) for i in items}
-    return _Md(variables, enums)
+    return _Md(variables, enums, unit_table(md))
 
 
 def _unit(v: Any) -> str | None:
@@ -1195,7 +1197,7 @@ def validate_system(
         if focus is not None and not touched & focus:
             continue
         where = f"{src}: connection {conn}"
-        ends = []
+        ends, end_mds = [], []
         for comp, var, want in (
             (conn.start_component, conn.start_variable, "output"),
             (conn.end_component, conn.end_variable, "input"),
@@ -1222,6 +1224,7 @@ def validate_system(
                     f"{v.causality!r}, needs {want!r}"
                 )
             ends.append(v)
+            end_mds.append(md)
         a, b = ends
         if a is not None and b is not None:
             if a.type != b.type:
@@ -1230,9 +1233,10 @@ def validate_system(
                     f"{conn.end_component!r} variable {conn.end_variable!r})"
                 )
             ua, ub = _unit(a), _unit(b)
-            if ua and ub and ua != ub:
+            why = ua and ub and unit_difference(ua, end_mds[0].units, ub, end_mds[1].units)
+            if why:  # compared by base units, factor and offset, not by spelling
                 problems.append(
-                    f"{where}: unit mismatch {ua!r} -> {ub!r} (component "
+                    f"{where}: unit mismatch {ua!r} -> {ub!r}: {why} (component "
                     f"{conn.end_component!r} variable {conn.end_variable!r})"
                 )
     for (comp, var), conns in sources.items():

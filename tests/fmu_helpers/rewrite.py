@@ -1,0 +1,122 @@
+"""Modified copies of built FMUs: rewrite ``modelDescription.xml`` inside a zip copy.
+
+Used by tests/test_contracts.py to make each contract deviation from one of our
+FMUs in milliseconds (the binaries and resources are copied unchanged).
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+from lxml import etree
+
+Edit = Callable[[etree._Element], None]
+
+
+def rewrite_fmu(src: Path, dst: Path, *edits: Edit) -> Path:
+    """Copy ``src`` to ``dst`` with ``edits`` applied to its ``modelDescription.xml`` root."""
+    with zipfile.ZipFile(src) as zin:
+        root = etree.fromstring(zin.read("modelDescription.xml"))
+        for edit in edits:
+            edit(root)
+        md = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+        with zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+            for info in zin.infolist():
+                data = md if info.filename == "modelDescription.xml" else zin.read(info)
+                zout.writestr(info, data)
+    return dst
+
+
+def _variables(root: etree._Element) -> list[etree._Element]:
+    return list(root.find("ModelVariables"))
+
+
+def _renumber(root: etree._Element, old_index: dict[int, int | None]) -> None:
+    for unknown in list(root.iter("Unknown")):
+        new = old_index.get(int(unknown.get("index")))
+        if new is None:
+            unknown.getparent().remove(unknown)
+        else:
+            unknown.set("index", str(new))
+
+
+def remove_variables(*names: str) -> Edit:
+    """Drop variables (and their ``ModelStructure`` entries; indices renumbered)."""
+
+    def edit(root: etree._Element) -> None:
+        mapping: dict[int, int | None] = {}
+        k = 0
+        for i, sv in enumerate(_variables(root), start=1):
+            if sv.get("name") in names:
+                sv.getparent().remove(sv)
+                mapping[i] = None
+            else:
+                k += 1
+                mapping[i] = k
+        _renumber(root, mapping)
+
+    return edit
+
+
+def make_local(*names: str) -> Edit:
+    """Declare outputs ``local`` (and drop them from ``ModelStructure/Outputs``)."""
+
+    def edit(root: etree._Element) -> None:
+        drop = set()
+        for i, sv in enumerate(_variables(root), start=1):
+            if sv.get("name") in names:
+                sv.set("causality", "local")
+                drop.add(i)
+        outputs = root.find("ModelStructure/Outputs")
+        for unknown in list(outputs):
+            if int(unknown.get("index")) in drop:
+                outputs.remove(unknown)
+
+    return edit
+
+
+def set_type(name: str, new_type: str, start: str | None = None) -> Edit:
+    """Change a variable's type element (e.g. Real -> Integer); attributes kept but ``unit``."""
+
+    def edit(root: etree._Element) -> None:
+        for sv in _variables(root):
+            if sv.get("name") == name:
+                (el,) = list(sv)
+                el.tag = new_type
+                el.attrib.pop("unit", None)
+                if start is not None:
+                    el.set("start", start)
+                if new_type != "Real" and sv.get("variability") == "continuous":
+                    sv.set("variability", "discrete")
+
+    return edit
+
+
+def rename_unit(old: str, new: str) -> Edit:
+    """Spell a unit differently (its definition and every use), same base units."""
+
+    def edit(root: etree._Element) -> None:
+        for u in root.iter("Unit"):
+            if u.get("name") == old:
+                u.set("name", new)
+        for el in root.iter("Real"):
+            if el.get("unit") == old:
+                el.set("unit", new)
+
+    return edit
+
+
+def set_unit(name: str, unit: str, base: dict[str, str]) -> Edit:
+    """Give one variable a unit ``unit`` defined by ``base`` (BaseUnit attributes)."""
+
+    def edit(root: etree._Element) -> None:
+        defs = root.find("UnitDefinitions")
+        if all(u.get("name") != unit for u in defs):
+            etree.SubElement(etree.SubElement(defs, "Unit", name=unit), "BaseUnit", base)
+        for sv in _variables(root):
+            if sv.get("name") == name:
+                sv[0].set("unit", unit)
+
+    return edit
