@@ -62,6 +62,15 @@ def _validate_against(args: argparse.Namespace) -> int:
     return min(n, 255)
 
 
+def _cmd_conformance(args: argparse.Namespace) -> int:
+    from .conformance import run_conformance
+
+    report = run_conformance(args.block, Path(args.fmu))
+    for line in report.lines():
+        print(line)
+    return EXIT_OK if report.passed else 1
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .run import RunOptions, run_scenario
 
@@ -256,6 +265,21 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
     x.add_argument("--out", metavar="DIR", help="folder for each tool's results")
     x.set_defaults(func=_cmd_crosscheck)
+
+    k = sub.add_parser(
+        "conformance",
+        help="run a replacement FMU alone against a block's reference trajectory",
+        description="Check an FMU against a block contract, run it alone against the block's "
+        "reference (docs/interfaces.md) and print pass or fail with the worst deviation; "
+        "exit 0 pass, 1 fail, 2 bad input.",
+    )
+    k.add_argument(
+        "block",
+        metavar="BLOCK",
+        help="CranePlant, UltrasonicSensor, PathPlanner or AntiSwayController",
+    )
+    k.add_argument("fmu", metavar="FMU", help="the candidate .fmu")
+    k.set_defaults(func=_cmd_conformance)
 
     w = sub.add_parser(
         "sweep",

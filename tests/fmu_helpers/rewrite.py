@@ -120,3 +120,57 @@ def set_unit(name: str, unit: str, base: dict[str, str]) -> Edit:
                 sv[0].set("unit", unit)
 
     return edit
+
+
+def patch_python_fmu(src: Path, dst: Path, suffix: str, code: str) -> Path:
+    """Copy a pythonfmu FMU of ours with ``code`` appended to its slave module.
+
+    The module is renamed ``<module>_<suffix>`` (file and ``slavemodule.txt``) so
+    that the copy loads next to the original in one process.
+    """
+    with zipfile.ZipFile(src) as zin:
+        module = zin.read("resources/slavemodule.txt").decode().strip()
+        renamed = f"{module}_{suffix}"
+        with zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+            for info in zin.infolist():
+                data = zin.read(info)
+                if info.filename == "resources/slavemodule.txt":
+                    data = renamed.encode()
+                elif info.filename == f"resources/{module}.py":
+                    info.filename = f"resources/{renamed}.py"
+                    data = data + b"\n\n" + code.encode() + b"\n"
+                zout.writestr(info, data)
+    return dst
+
+
+#: Appended to CranePlant's adapter: report the swing angles and rates with the
+#: opposite sign (a plant written to another convention).
+FLIP_PLANT_SWING = """
+_crane_read_outputs = CranePlant.read_outputs
+
+
+def _flipped_read_outputs(self):
+    out = dict(_crane_read_outputs(self))
+    for name in ("alpha", "beta", "dalpha", "dbeta"):
+        out[name] = -out[name]
+    return out
+
+
+CranePlant.read_outputs = _flipped_read_outputs
+"""
+
+#: Appended to AntiSwayController's adapter: read the swing angles and rates
+#: with the opposite sign (a controller written to another convention).
+FLIP_CONTROLLER_SWING = """
+_crane_step_core = AntiSwayController.step_core
+
+
+def _flipped_step_core(self, t, h, u):
+    u = dict(u)
+    for name in ("alpha", "beta", "dalpha", "dbeta"):
+        u[name] = -u[name]
+    return _crane_step_core(self, t, h, u)
+
+
+AntiSwayController.step_core = _flipped_step_core
+"""
