@@ -64,7 +64,7 @@ OPTIONAL_EFFECT: dict[tuple[str, str], str] = {
     **{
         ("AntiSwayController", n): "the trajectory figures draw no reference curve; "
         "results.csv has no such column"
-        for n in ("x_r", "y_r", "z_r", "vx_r", "vy_r")
+        for n in ("x_r", "y_r", "z_r")
     },
     ("PathPlanner", "reason_code"): "summary.json has no planner_reason_code / planner_reason",
     ("PathPlanner", "sensor_faults"): "summary.json has no sensor_faults",

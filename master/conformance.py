@@ -298,18 +298,7 @@ def _kit_plant(fmu: Path, contract: Mapping[str, Any]) -> list[Check]:
     return checks
 
 
-_PLANT_TO_CONTROLLER = (
-    "x_t",
-    "y_t",
-    "vx_t",
-    "vy_t",
-    "alpha",
-    "beta",
-    "dalpha",
-    "dbeta",
-    "L",
-    "z_load",
-)
+_PLANT_TO_CONTROLLER = tuple("x_t y_t vx_t vy_t alpha beta dalpha dbeta L z_load".split())
 
 
 def _closed_loop(ctrl: Any, target: Sequence[float], h: float, n: int) -> dict[str, np.ndarray]:
