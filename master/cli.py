@@ -42,7 +42,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
 
     out = Path(args.out) if args.out else None
-    for path in build_all(out):
+    for path in build_all(out, fmi=int(getattr(args, "fmi", "2"))):  # 3: pythonfmu3
         print(path)
     return 0
 
@@ -108,11 +108,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         interval=args.interval,
         layout=Path(args.layout) if args.layout else None,
         limits=Limits.parse(args.limit or (), none=args.no_limits),
+        real_time=args.real_time,
+        real_time_tolerance=args.real_time_tolerance,
     )
     report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
     s = report.summary
     if report.error is not None:
         print(f"crane-cosim run: error: {report.error}", file=sys.stderr)
+    if "real_time" in s:
+        print(s["real_time"]["message"])
     print(
         f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
         f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
@@ -213,6 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("build", help="build the four FMUs", description="Build the four FMUs.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: fmus/build)")
+    b.add_argument(
+        "--fmi",
+        choices=("2", "3"),
+        default="2",
+        help="FMI version: 2 (pythonfmu, default), 3 (pythonfmu3; default folder fmus/build/fmi3)",
+    )
     b.set_defaults(func=_cmd_build)
 
     v = sub.add_parser(
@@ -294,6 +304,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="raise a resource bound: ticks (default 1e8), steps (4e8), result_bytes (4e9)",
     )
     r.add_argument("--no-limits", action="store_true", help="lift every resource bound")
+    r.add_argument(
+        "--real-time",
+        nargs="?",
+        const=1.0,
+        type=float,
+        metavar="FACTOR",
+        help="pace the run to the wall clock, FACTOR times real time (default 1); late "
+        "steps and the worst lateness go to summary.json",
+    )
+    r.add_argument(
+        "--real-time-tolerance",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="largest lateness of a step [s] for which a paced run keeps up (default 0.1)",
+    )
     r.set_defaults(func=_cmd_run)
 
     la = sub.add_parser(

@@ -98,6 +98,12 @@ class RunOptions:
     limits : Limits
         Resource bounds checked before the run (:class:`~master.limits.Limits`;
         ``master.limits.NO_LIMITS`` lifts them all).
+    real_time : float, optional
+        Pace the run to the wall clock, ``real_time`` simulated seconds per
+        wall-clock second (1 = real time; :class:`~master.engine.pacing.Pacer`);
+        None: as fast as possible. The figures go to ``summary["real_time"]``.
+    real_time_tolerance : float
+        Largest lateness of a step [s] for which a paced run still keeps up.
     """
 
     out_dir: Path | None = None
@@ -116,6 +122,8 @@ class RunOptions:
     strict_order: bool = False
     layout: Path | None = None
     limits: Limits = field(default_factory=Limits)
+    real_time: float | None = None
+    real_time_tolerance: float = 0.1
 
 
 @dataclass
@@ -172,9 +180,9 @@ def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
 
             inner: Slave = IsolatedSlave(c.fmu, c.name, step_timeout=opts.step_timeout)
         else:
-            from .engine.fmpy_slave import FmpySlave
+            from .engine.fmpy_slave3 import open_fmu_slave  # FMI 2.0 or 3.0
 
-            inner = FmpySlave(c.fmu, c.name)
+            inner = open_fmu_slave(c.fmu, c.name)
         return NonFiniteGuard(inner, opts.on_nonfinite)
 
     return make
@@ -254,6 +262,15 @@ class _Progress:
     def close(self) -> None:
         if self.shown:
             sys.stderr.write("\n")
+
+
+def _pacer(opts: RunOptions) -> Any:
+    """The :class:`~master.engine.pacing.Pacer` of ``--real-time`` (None without it)."""
+    if opts.real_time is None:
+        return None
+    from .engine.pacing import Pacer
+
+    return Pacer(opts.real_time, tolerance=opts.real_time_tolerance)
 
 
 def _params(spec: SystemSpec, name: str) -> dict[str, Any]:
@@ -363,11 +380,12 @@ def _run_in_folder(
             return slaves[c.name]
 
         progress = _Progress(spec.start_time, spec.stop_time, opts.progress)
+        pacer = _pacer(opts)
         has_planner = any(c.name == "planner" for c in spec.components)
         try:
             ex = Execution.from_spec(
                 spec,
-                observers=[csv],
+                observers=[csv] if pacer is None else [csv, pacer],  # the pacer last
                 slave_factory=make,
                 on_discard=opts.on_discard,
                 strict_order=opts.strict_order,
@@ -456,6 +474,9 @@ def _run_in_folder(
         atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     except OutputError as exc:
         error = error or exc
+    if pacer is not None:
+        summary["real_time"] = pacer.report()
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     files = [out / "results.csv", out / "summary.json"]
     if interrupted is not None:
         raise interrupted
