@@ -8,13 +8,25 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import EXIT_FAULT, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, FmuError, MasterError
+from .errors import (
+    EXIT_FAULT,
+    EXIT_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_NO_SUCCESS,
+    EXIT_OK,
+    FmuError,
+    MasterError,
+    OutputError,
+)
+from .numbers import plain_text
 
 __all__ = ["main"]
 
@@ -38,6 +50,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .run import validate_file
 
+    if args.against:
+        return _validate_against(args)
     problems = validate_file(Path(args.file))
     for p in problems:
         print(p)
@@ -46,7 +60,31 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return min(len(problems), 255)
 
 
+def _validate_against(args: argparse.Namespace) -> int:
+    """``validate FMU --against BLOCK``: FMPy's problems, then every contract deviation."""
+    from .contracts import validate_against
+    from .run import validate_file
+
+    problems = validate_file(Path(args.file))
+    lines, refused = validate_against(Path(args.file), args.against)
+    for line in [*problems, *lines]:
+        print(line)
+    n = len(problems) + refused
+    print(f"{args.file}: {n} problem(s), {len(lines) - refused} reported deviation(s)")
+    return min(n, 255)
+
+
+def _cmd_conformance(args: argparse.Namespace) -> int:
+    from .conformance import run_conformance
+
+    report = run_conformance(args.block, Path(args.fmu))
+    for line in report.lines():
+        print(line)
+    return EXIT_OK if report.passed else 1
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .limits import Limits
     from .run import RunOptions, run_scenario
 
     isolate: bool | tuple[str, ...] = False
@@ -68,6 +106,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         strict_order=args.strict_order,
         settle_after_s=args.settle_after,
         interval=args.interval,
+        layout=Path(args.layout) if args.layout else None,
+        limits=Limits.parse(args.limit or (), none=args.no_limits),
         real_time=args.real_time,
         real_time_tolerance=args.real_time_tolerance,
     )
@@ -83,9 +123,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
         f"collisions: {s.get('collisions')}"
     )
+    print(outcome_line(s))
+    if isinstance(report.error, OutputError):  # results could not be written: a fault
+        return EXIT_FAULT
     if s.get("ended") in ("completed", "planner_done"):
-        return EXIT_OK
+        return EXIT_NO_SUCCESS if s.get("success") is False else EXIT_OK
     return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
+
+
+def outcome_line(summary: dict[str, object]) -> str:
+    """The last line ``crane-cosim run`` prints: ``outcome: <outcome>[: <reason>]``.
+
+    The outcome is one of ``master.outcome.OUTCOMES`` (reached, stuck, time
+    limit, collision, out of bounds) for a crane run; ``completed`` for a run
+    without transport figures; ``fault`` or ``interrupted`` otherwise.
+    """
+    ended = summary.get("ended")
+    if ended not in ("completed", "planner_done"):
+        kind = summary.get("error_kind")
+        return f"outcome: fault: {kind}" if ended == "error" and kind else f"outcome: {ended}"
+    outcome, reason = summary.get("outcome"), summary.get("outcome_reason")
+    if outcome is None:
+        return "outcome: completed (no transport figures)"
+    return f"outcome: {outcome}: {reason}" if reason else f"outcome: {outcome}"
 
 
 def _fmt(v: object, digits: int = 2) -> str:
@@ -94,6 +154,12 @@ def _fmt(v: object, digits: int = 2) -> str:
     if isinstance(v, float):
         return "-" if math.isnan(v) else f"{v:.{digits}f}"
     return str(v)
+
+
+def _cmd_layout(args: argparse.Namespace) -> int:
+    from .layout_file import layout_command
+
+    return int(layout_command(args))
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -165,6 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="List every problem of an FMU or SSP; the exit code is their number.",
     )
     v.add_argument("file", metavar="FILE", help="an .fmu, .ssp, .ssd or a folder with an SSD")
+    v.add_argument(
+        "--against",
+        metavar="BLOCK",
+        help="also check the FMU against a block contract (CranePlant, UltrasonicSensor, "
+        "PathPlanner, AntiSwayController, or a contract .json); refusals count as problems",
+    )
     v.set_defaults(func=_cmd_validate)
 
     r = sub.add_parser(
@@ -220,6 +292,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--interval", type=float, metavar="S", help="recording interval of results.csv [s]"
     )
     r.add_argument(
+        "--layout",
+        metavar="FILE",
+        help="layout file (TOML, docs/layouts.md): the true obstacles of sensor and planner, "
+        "the planner's goal and the plant's start",
+    )
+    r.add_argument(
+        "--limit",
+        action="append",
+        metavar="NAME=N",
+        help="raise a resource bound: ticks (default 1e8), steps (4e8), result_bytes (4e9)",
+    )
+    r.add_argument("--no-limits", action="store_true", help="lift every resource bound")
+    r.add_argument(
         "--real-time",
         nargs="?",
         const=1.0,
@@ -236,6 +321,33 @@ def build_parser() -> argparse.ArgumentParser:
         help="largest lateness of a step [s] for which a paced run keeps up (default 0.1)",
     )
     r.set_defaults(func=_cmd_run)
+
+    la = sub.add_parser(
+        "layout",
+        help="check a layout file, or write one of a layout family",
+        description="Layout files (docs/layouts.md): feasibility check and family layouts.",
+    )
+    lsub = la.add_subparsers(dest="layout_command", required=True, metavar="ACTION")
+    lc = lsub.add_parser(
+        "check",
+        help="narrowest passage on the true map against load radius + planner margin",
+        description="Exit 0: feasible; 2: mistakes in the file; 4: no route keeps the margin.",
+    )
+    lc.add_argument("file", metavar="FILE", help="a layout file (TOML)")
+    lc.add_argument(
+        "--margin",
+        type=float,
+        metavar="M",
+        help="clearance needed beyond the load radius [m] (default: the planner's margin)",
+    )
+    lf = lsub.add_parser(
+        "family",
+        help="print the layout of a family and seed as a layout file",
+        description="Print a layout of master.families as TOML (redirect it into a file).",
+    )
+    lf.add_argument("family", metavar="FAMILY", help="random, wall, block, low, pocket, ...")
+    lf.add_argument("seed", type=int, metavar="SEED")
+    la.set_defaults(func=_cmd_layout)
 
     c = sub.add_parser(
         "compare",
@@ -261,6 +373,21 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--out", metavar="DIR", help="folder for each tool's results")
     x.set_defaults(func=_cmd_crosscheck)
 
+    k = sub.add_parser(
+        "conformance",
+        help="run a replacement FMU alone against a block's reference trajectory",
+        description="Check an FMU against a block contract, run it alone against the block's "
+        "reference (docs/interfaces.md) and print pass or fail with the worst deviation; "
+        "exit 0 pass, 1 fail, 2 bad input.",
+    )
+    k.add_argument(
+        "block",
+        metavar="BLOCK",
+        help="CranePlant, UltrasonicSensor, PathPlanner or AntiSwayController",
+    )
+    k.add_argument("fmu", metavar="FMU", help="the candidate .fmu")
+    k.set_defaults(func=_cmd_conformance)
+
     w = sub.add_parser(
         "sweep",
         help="run a parameter sweep or Monte Carlo study on Dask",
@@ -275,22 +402,67 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: errno values of an environment fault (exit code 1), not of bad input.
+IO_FAULTS = frozenset(
+    getattr(errno, n)
+    for n in ("ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EIO")
+    if hasattr(errno, n)
+)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``crane-cosim``; returns the exit code."""
+    """Entry point of ``crane-cosim``; returns the exit code.
+
+    Library warnings (numpy's, for example) are held back while the command
+    runs: after an error they are dropped, so the error is the one line on
+    stderr; after success each is shown once, as ``warning: ...``.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    held: list[str] = []
+
+    def hold(message, category, filename, lineno, file=None, line=None) -> None:
+        text = f"{category.__name__}: {plain_text(' '.join(str(message).split()))}"
+        if text not in held and len(held) < 20:
+            held.append(text)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = hold
+        code = _main(args)
+    if code == EXIT_OK:
+        for text in held:
+            print(f"crane-cosim {args.command}: warning: {text}", file=sys.stderr)
+    return code
+
+
+def _main(args: argparse.Namespace) -> int:
+    def error(text: object) -> None:
+        line = plain_text(" ".join(str(text).split()))
+        print(f"crane-cosim {args.command}: error: {line}", file=sys.stderr)
+
     try:
         return int(args.func(args))
+    except OutputError as exc:
+        error(exc)
+        return EXIT_FAULT
     except MasterError as exc:
-        print(f"crane-cosim {args.command}: error: {exc}", file=sys.stderr)
+        error(exc)
         return EXIT_INPUT
-    except (ValueError, OSError) as exc:
-        text = " ".join(str(exc).split())
-        print(f"crane-cosim {args.command}: error: {text}", file=sys.stderr)
+    except OSError as exc:
+        if exc.errno in IO_FAULTS and exc.filename is not None:
+            error(f"{exc.filename}: I/O error: {exc.strerror}")
+            return EXIT_FAULT
+        error(exc)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print(f"crane-cosim {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except ValueError as exc:
+        error(exc)
+        return EXIT_INPUT
+    except KeyboardInterrupt as exc:  # Ctrl-C, or RunInterrupted by SIGTERM / SIGHUP
+        signum = getattr(exc, "signum", None)
+        how = f" by {exc.signal}" if signum is not None else ""
+        print(f"crane-cosim {args.command}: interrupted{how}", file=sys.stderr)
+        return EXIT_INTERRUPTED if signum is None else 128 + signum
 
 
 if __name__ == "__main__":

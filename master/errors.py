@@ -14,25 +14,34 @@ may catch ``ValueError`` / ``RuntimeError`` as well as :class:`MasterError`.
 
 Exit codes of the command line (:data:`EXIT_CODES`): 0 success, 1 a run that
 started and was stopped by a fault (its results are kept), 2 bad input or
-configuration (nothing ran), 130 interrupted; ``validate`` exits with the
-number of problems. Every message is catalogued in ``docs/errors.md``.
+configuration (nothing ran), 3 a crane run that completed without success
+(stuck, time limit, collision or out of bounds: ``summary.json`` says which),
+130 interrupted; ``validate`` exits with the number of problems. Every message
+is catalogued in ``docs/errors.md``.
 """
 
 from __future__ import annotations
 
+import errno
+import signal
 from collections.abc import Iterable
 from pathlib import Path
+
+from .numbers import plain_text
 
 __all__ = [
     "EXIT_CODES",
     "EXIT_FAULT",
     "EXIT_INPUT",
     "EXIT_INTERRUPTED",
+    "EXIT_NO_SUCCESS",
     "EXIT_OK",
     "ConfigError",
     "FmuError",
     "MasterError",
     "NonFiniteError",
+    "OutputError",
+    "RunInterrupted",
     "SlaveCrashError",
     "StepTimeoutError",
     "SystemFileError",
@@ -45,6 +54,9 @@ EXIT_OK = 0
 EXIT_FAULT = 1
 #: Bad input or configuration: nothing was run.
 EXIT_INPUT = 2
+#: A crane run completed, but its transport did not succeed (issue 13): stuck,
+#: time limit, collision or out of bounds (``summary.json``: ``outcome``).
+EXIT_NO_SUCCESS = 3
 #: Interrupted by the user (Ctrl-C).
 EXIT_INTERRUPTED = 130
 #: Exit codes by name (see ``docs/errors.md``).
@@ -52,13 +64,17 @@ EXIT_CODES: dict[str, int] = {
     "ok": EXIT_OK,
     "fault": EXIT_FAULT,
     "input": EXIT_INPUT,
+    "no_success": EXIT_NO_SUCCESS,
     "interrupted": EXIT_INTERRUPTED,
 }
 
 
 def _one_line(text: str) -> str:
-    """Collapse ``text`` onto one line (newlines and runs of blanks -> one space)."""
-    return " ".join(str(text).split())
+    """Collapse ``text`` onto one line (newlines and runs of blanks -> one space).
+
+    Numpy scalar reprs (``np.float64(0.5)``) are printed as plain numbers.
+    """
+    return plain_text(" ".join(str(text).split()))
 
 
 class MasterError(Exception):
@@ -261,3 +277,47 @@ class SlaveCrashError(FmuError):
             f"component {component!r} at t={self.time:.9g} s: the FMU's process crashed "
             f"in {call} ({self.how}){tail}",
         )
+
+
+class OutputError(MasterError):
+    """Writing a result file failed: disk full, no permission, read-only file system.
+
+    A fault of the environment, not bad input: the command line exits with
+    :data:`EXIT_FAULT`. What was written before stays on disk.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (or folder) being written.
+    exc : OSError
+        The operating system's error.
+    """
+
+    def __init__(self, path: str | Path, exc: OSError) -> None:
+        self.path = str(path)
+        self.errno = exc.errno
+        self.strerror = exc.strerror or str(exc)
+        code = errno.errorcode.get(exc.errno or -1)
+        tail = f" ({code})" if code else ""
+        super().__init__(f"{self.path}: I/O error while writing results: {self.strerror}{tail}")
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run was stopped by a signal (SIGINT, SIGTERM or SIGHUP).
+
+    A :class:`KeyboardInterrupt`, so that code handling Ctrl-C handles all of
+    them. The command line exits with ``128 + signum`` (130 for SIGINT).
+
+    Parameters
+    ----------
+    signum : int
+        The signal number.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = int(signum)
+        try:
+            self.signal = signal.Signals(self.signum).name
+        except ValueError:
+            self.signal = f"signal {self.signum}"
+        super().__init__(self.signal)
