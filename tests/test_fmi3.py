@@ -22,7 +22,7 @@ from fmpy.validation import validate_fmu
 
 from master.crosscheck import crosscheck, fmi2_only_skips, format_table
 from master.engine.fmpy_slave3 import Fmpy3Slave, fmi_version, open_fmu_slave
-from master.errors import FmuError
+from master.errors import EXIT_NO_SUCCESS, EXIT_OK, FmuError
 from master.othertools import tool_missing
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -143,7 +143,9 @@ def _run(scenario: Path, out: Path, *extra: str) -> bytes:
         "-m", "master.cli", "run", str(scenario), "--stop-time", "0.2", "--out", str(out),
         "--quiet", "--no-plots", *extra,
     )  # fmt: skip
-    assert r.returncode == 0, r.stdout + r.stderr
+    # a 0.2 s run completes without reaching the goal: exit code 3 (EXIT_NO_SUCCESS)
+    assert r.returncode in (EXIT_OK, EXIT_NO_SUCCESS), r.stdout + r.stderr
+    assert "ended: completed" in r.stdout
     return (out / "results.csv").read_bytes()
 
 

@@ -18,7 +18,7 @@ import pytest
 from master.engine import Execution
 from master.engine.pacing import Pacer
 from master.engine.slave import MockSlave
-from master.errors import ConfigError
+from master.errors import EXIT_NO_SUCCESS, EXIT_OK, ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -119,7 +119,9 @@ def test_paper_run_in_real_time_reports_late_steps(built_fmus, tmp_path):
         "--stop-time", "0.2", "--real-time", "1", "--out", str(out), "--quiet", "--no-plots",
     ]  # fmt: skip
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stdout + r.stderr
+    # completed without reaching the goal in 0.2 s: exit code 3 (EXIT_NO_SUCCESS)
+    assert r.returncode in (EXIT_OK, EXIT_NO_SUCCESS), r.stdout + r.stderr
+    assert "ended: completed" in r.stdout
     rt = json.loads((out / "summary.json").read_text())["real_time"]
     assert rt["factor"] == 1.0 and rt["ticks"] == 200
     assert rt["wall_time_s"] >= 0.2 - 1e-3  # paced: not faster than the wall clock

@@ -486,7 +486,7 @@ def test_broken_system_reports_every_problem_at_once(tmp_path, fmus):
         ("truncated", "cannot read modelDescription.xml"),
         ("no_md", "no modelDescription.xml"),
         ("bad_xml", "cannot read modelDescription.xml"),
-        ("fmi3", "FMI version '3.0' is not 2.0"),
+        ("fmi4", "FMI version '4.0' is not 2.0 or 3.0"),  # (FMI 3.0 is run: test_fmi3.py)
         ("me_only", "does not support co-simulation"),
     ],
 )
@@ -505,8 +505,8 @@ def test_bad_fmus_are_problems_not_tracebacks(tmp_path, kind, reason):
     elif kind == "bad_xml":
         with zipfile.ZipFile(path, "w") as zf:
             zf.writestr("modelDescription.xml", "<fmiModelDescription fmiVersion=")
-    elif kind == "fmi3":
-        fake_fmu(path, PLANT_VARS, version="3.0")
+    elif kind == "fmi4":
+        fake_fmu(path, PLANT_VARS, version="4.0")
     else:
         fake_fmu(path, PLANT_VARS, cosim=False)
     spec = SystemSpec("s", (Component("plant", path),), (), stop_time=1.0, source=tmp_path / "s")
