@@ -226,6 +226,14 @@ def test_fmi3_status_names_and_fatal(built_fmus3):
     assert slave.unzip_directory is None
 
 
+def test_conformance_kit_passes_the_fmi3_plant(built_fmus3):
+    r = _python(
+        "-m", "master.cli", "conformance", "CranePlant", str(built_fmus3 / "CranePlant.fmu")
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.strip().splitlines()[-1].startswith("PASS CranePlant")
+
+
 # ------------------------------------------------------------------ the cross-check
 
 
