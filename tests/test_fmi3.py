@@ -193,6 +193,46 @@ def test_fmi3_slave_discards_a_nan_input_and_keeps_going(built_fmus3):
         slave.free()
 
 
+def test_fmi3_state_get_set_and_serialize_restore_exactly(built_fmus3, tmp_path):
+    """canGetAndSetFMUState / canSerializeFMUState, through FMPy's FMU3Slave."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    fmu = str(built_fmus3 / "CranePlant.fmu")
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=extract(fmu, str(tmp_path / "x")),
+        modelIdentifier="CranePlant",
+        instanceName="p",
+    )
+    s.instantiate(loggingOn=True)
+    try:
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        s.setFloat64([vr["u_x"]], [2.0])
+        for n in range(10):
+            s.doStep(n * 1e-3, 1e-3)
+        state = s.getFMUState()
+        data = s.serializeFMUState(state)
+
+        def twenty_more() -> list[float]:
+            for n in range(10, 30):
+                s.doStep(n * 1e-3, 1e-3)
+            return s.getFloat64([vr["x_t"], vr["vx_t"], vr["alpha"]])
+
+        first = twenty_more()
+        s.setFMUState(state)
+        again = twenty_more()
+        s.setFMUState(s.deserializeFMUState(data))
+        thawed = twenty_more()
+        assert first[1] > 0.0 and first == again == thawed
+        s.terminate()
+    finally:
+        s.freeInstance()
+
+
 def test_engine_tolerates_fmi3_discard_with_continue_and_stops_without(built_fmus3):
     """A NaN voltage from a mock controller: each plant step is discarded (fmi3Discard)."""
     from master.engine import Execution
