@@ -139,6 +139,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         ("min clearance [mm]", "min_clearance_mm"),
         ("collisions", "collisions"),
         ("reached goal", "reached_goal"),
+        # issue 13 (docs/results.md, "Honest outcome")
+        ("transport time, strict [s]", "transport_time_strict_s"),
+        ("peak rope angle [deg]", "max_rope_angle_deg"),
+        ("residual rope angle [deg]", "residual_rope_angle_deg"),
+        ("bound violations", "bound_violations"),
+        ("success", "success"),
+        ("outcome", "outcome"),
     ]
     names = [name for name, _ in rows]
     width = max(24, *(len(n) for n in names))

@@ -195,7 +195,13 @@ def transport_summary(
         (start and end time [s], deepest point ``x, y, z`` [m], depth [mm]); when
         the planner's ``reason_code`` (and ``sensor_faults``) were recorded, also
         ``planner_reason_code``, ``planner_reason`` (its text, the last recorded
-        value: why the planner stopped) and ``sensor_faults`` (bitmask).
+        value: why the planner stopped) and ``sensor_faults`` (bitmask). Issue 13
+        (:func:`master.outcome.outcome_figures`): ``success``, ``outcome``,
+        ``outcome_reason``, ``reached_goal_strict``, ``transport_time_strict_s``,
+        ``load_settled_time_s``, ``max_rope_angle_deg``, ``residual_rope_angle_deg``,
+        ``bound_violations``, ``bound_violation_max_depth_m`` and
+        ``bound_violation_events``; ``reached_goal`` and ``transport_time_s`` keep
+        the latched rule above.
     """
     t = np.asarray(cols["time"], dtype=float)
     xl, yl, zl = (np.asarray(cols[f"{plant}.{v}"]) for v in ("x_load", "y_load", "z_load"))
