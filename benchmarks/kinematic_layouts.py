@@ -9,6 +9,17 @@ mode, and prints success, collisions, the smallest true clearance and the
 stop codes.
 
     .venv/bin/python benchmarks/kinematic_layouts.py --layouts 200 --fan fixed --fan steer
+
+With ``--family NAME|all`` it drives the layout families of
+:mod:`master.families` instead, on the seeds of ``--seeds`` (default
+1000-1039: reporting seeds; tune on seeds below 1000 only), with the planner
+and reference speeds of the ``beyond_paper`` scenario (its ``planner.*``
+bindings, trolley 0.2 m/s, hoist 0.1 m/s) and the steered fan. Layouts that
+:func:`crane_components.layout.feasibility` finds infeasible on the true map
+are not driven; success is reported per family on the feasible ones, with and
+without noise:
+
+    .venv/bin/python benchmarks/kinematic_layouts.py --family all --seeds 1000-1019
 """
 
 from __future__ import annotations
@@ -30,10 +41,16 @@ if str(ROOT) not in sys.path:
 from crane_components.kinematic import kinematic_drive  # noqa: E402
 from crane_components.planner import PlannerConfig  # noqa: E402
 from crane_components.uss import SensorConfig  # noqa: E402
+from master.families import (  # noqa: E402
+    family_layout,
+    family_names,
+    feasible_seeds,
+    parse_seeds,
+)
 from master.layouts import random_layout  # noqa: E402
-from master.scenario import PAPER_GOAL, PAPER_START  # noqa: E402
+from master.scenario import BEYOND_EXTRA, PAPER_GOAL, PAPER_START  # noqa: E402
 
-__all__ = ["FANS", "drive_one", "main"]
+__all__ = ["BEYOND_PLANNER", "FANS", "drive_family", "drive_one", "main"]
 
 #: Sensor noise of the noisy drives [m].
 NOISE = 0.003
@@ -70,6 +87,127 @@ def drive_one(job: tuple[str, int, float]) -> dict[str, Any]:
     }
 
 
+#: The planner of the ``beyond_paper`` scenario: its ``planner.*`` bindings.
+BEYOND_PLANNER: dict[str, Any] = {
+    k.split(".", 1)[1]: v for k, v in BEYOND_EXTRA.items() if k.startswith("planner.")
+}
+#: Its reference speeds [m/s]: trolley (X-Y) and hoist.
+BEYOND_SPEED = (
+    float(BEYOND_EXTRA["controller.v_max_x"]),
+    float(BEYOND_EXTRA["controller.v_max_z"]),
+)
+
+
+def drive_family(job: tuple[str, int, float]) -> dict[str, Any]:
+    """One family drive ``(family, seed, noise)`` with the beyond_paper planner -> a row."""
+    family, seed, noise = job
+    lay = family_layout(family, seed)
+    sensor = SensorConfig(noise_std=noise, seed=seed)
+    t0 = time.process_time()
+    r = kinematic_drive(
+        lay.boxes,
+        lay.start,
+        lay.goal,
+        PlannerConfig(**BEYOND_PLANNER),
+        sensor,
+        steer=True,
+        speed=BEYOND_SPEED[0],
+        hoist_speed=BEYOND_SPEED[1],
+        t_max=400.0,
+    )
+    return {
+        "family": family,
+        "seed": seed,
+        "noise": noise,
+        "code": int(r.step.code),
+        "success": int(r.step.code) == 1 and not r.min_clearance < 0.0,
+        "time_s": round(r.time, 2),
+        "timed_out": r.timed_out,
+        "min_clearance_mm": 1e3 * r.min_clearance if math.isfinite(r.min_clearance) else None,
+        "reason": r.step.reason,
+        "cpu_s": round(time.process_time() - t0, 2),
+    }
+
+
+def family_summary(rows: list[dict[str, Any]], checked: dict[str, list[int]]) -> list[dict]:
+    """Per family and noise: feasible layouts, successes, collisions, stop codes."""
+    out = []
+    for fam, feasible in checked.items():
+        for noise in (0.0, NOISE):
+            mine = [r for r in rows if r["family"] == fam and r["noise"] == noise]
+            ok = sum(r["success"] for r in mine)
+            clear = [r["min_clearance_mm"] for r in mine if r["min_clearance_mm"] is not None]
+            out.append(
+                {
+                    "family": fam,
+                    "noise": noise,
+                    "layouts": feasible[1],
+                    "feasible": feasible[0],
+                    "success": ok,
+                    "success_rate": ok / len(mine) if mine else math.nan,
+                    "collisions": sum(c < 0 for c in clear),
+                    "timed_out": sum(r["timed_out"] for r in mine),
+                    "stops": dict(
+                        sorted(Counter(r["code"] for r in mine if not r["success"]).items())
+                    ),
+                    "cpu_s": round(sum(r["cpu_s"] for r in mine), 1),
+                }
+            )
+    return out
+
+
+def _family_main(a: argparse.Namespace) -> int:
+    families = family_names(a.family)
+    seeds = parse_seeds(a.seeds)
+    checked: dict[str, list[int]] = {}
+    infeasible: list[dict[str, Any]] = []
+    jobs = []
+    for fam in families:
+        ok, bad = feasible_seeds(fam, seeds)
+        jobs += [(fam, seed, noise) for seed in ok for noise in (0.0, NOISE)]
+        infeasible += bad
+        checked[fam] = [len(ok), len(seeds)]
+    # seed-major: a run stopped half-way has every family on its first seeds
+    jobs.sort(key=lambda j: (seeds.index(j[1]), families.index(j[0]), j[2]))
+    t0 = time.perf_counter()
+    rows = []
+    with Pool(a.workers) as pool:
+        for row in pool.imap_unordered(drive_family, jobs, chunksize=1):
+            rows.append(row)
+            if a.journal is not None:  # every finished drive at once: a stopped run keeps them
+                with open(a.journal, "a", encoding="utf-8") as f:
+                    f.write(json.dumps(row) + "\n")
+    wall = time.perf_counter() - t0
+    order = {job: k for k, job in enumerate(jobs)}
+    rows.sort(key=lambda r: order[(r["family"], r["seed"], r["noise"])])
+    summary = family_summary(rows, checked)
+    if a.json:
+        doc = {
+            "seeds": a.seeds,
+            "planner": BEYOND_PLANNER,
+            "speed_m_s": BEYOND_SPEED,
+            "summary": summary,
+            "infeasible": infeasible,
+            "drives": rows,
+            "wall_s": round(wall, 1),
+            "workers": a.workers,
+        }
+        print(json.dumps(doc, indent=1))
+        return 0
+    print(f"seeds {a.seeds}; beyond_paper planner {BEYOND_PLANNER}, steered fan")
+    print("| family | noise [mm] | feasible | success | collisions | timed out | stops | cpu [s] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in summary:
+        n = r["feasible"]
+        rate = f"{r['success']}/{n} ({100 * r['success_rate']:.0f} %)" if n else "-"
+        print(
+            f"| {r['family']} | {1e3 * r['noise']:.0f} | {n}/{r['layouts']} | {rate} "
+            f"| {r['collisions']} | {r['timed_out']} | {r['stops']} | {r['cpu_s']} |"
+        )
+    print(f"wall {wall:.0f} s for {len(rows)} drives, {a.workers} workers")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: one summary line per fan setting (or ``--json`` rows); exit code 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -77,7 +215,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fan", action="append", choices=list(FANS), help="fan setting(s)")
     ap.add_argument("--workers", type=int, default=2, help="drives at a time")
     ap.add_argument("--json", action="store_true", help="print every drive as JSON")
+    ap.add_argument("--family", help="layout family (master.families) or 'all'")
+    ap.add_argument("--seeds", default="1000-1039", help="family seeds, e.g. 1000-1039 (default)")
+    ap.add_argument("--journal", type=Path, help="family drives: append each to this JSONL file")
     a = ap.parse_args(argv)
+    if a.family is not None:
+        try:
+            return _family_main(a)
+        except ValueError as exc:
+            ap.error(str(exc))
     fans = a.fan or ["fixed", "steer"]
     jobs = [(f, s, n) for f in fans for s in range(a.layouts) for n in (0.0, NOISE)]
     t0 = time.perf_counter()

@@ -14,6 +14,16 @@ stop reasons over the layouts.
 
     .venv/bin/python benchmarks/transport.py                 # table, 200 layouts
     .venv/bin/python benchmarks/transport.py --layouts 20 --json
+
+``--family NAME|all`` runs the layout families of :mod:`master.families`
+instead (seeds ``--seeds``, default 1000-1039: reporting seeds; tune on seeds
+below 1000 only), by default with the ``beyond_paper`` combination only. The
+feasibility filter (:func:`crane_components.layout.feasibility`, on the true
+map with the planner's margin) drops the layouts without a route; success
+(reached, no collision) is reported per family on the feasible ones, with and
+without noise, one row each:
+
+    .venv/bin/python benchmarks/transport.py --family wall --seeds 1000-1003 --json
 """
 
 from __future__ import annotations
@@ -34,9 +44,10 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from master.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
 from master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 
-__all__ = ["COMBINATIONS", "main", "run_combination"]
+__all__ = ["COMBINATIONS", "main", "run_combination", "run_family"]
 
 #: Sensor noise of the "noisy" runs [m] (one HC-SR04 quantisation step).
 NOISE = 0.003
@@ -149,6 +160,8 @@ _JOURNAL_KEYS = (
 
 
 def _ok(s: dict[str, Any]) -> bool:
+    if "success" in s:  # the summary's own outcome rule, where it has one
+        return bool(s["success"])
     return bool(s.get("reached_goal")) and not s.get("collisions")
 
 
@@ -195,11 +208,7 @@ def run_combination(
 
     def one(job: tuple[dict[str, Any], float]) -> dict[str, Any]:
         s = _run(job[0], fmu_dir, timeout, job[1])
-        if journal is not None:
-            keep = {k: s.get(k) for k in _JOURNAL_KEYS}
-            line = json.dumps({"mode": label, "params": job[0], **keep}, default=str)
-            with lock, open(journal, "a", encoding="utf-8") as f:
-                f.write(line + "\n")
+        _journal_line(journal, lock, label, job[0], s)
         return s
 
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -244,6 +253,130 @@ def run_combination(
     }
 
 
+def _journal_line(
+    journal: Path | None, lock: threading.Lock, label: str, params: dict, s: dict
+) -> None:
+    """Append one finished run to the JSON-lines journal (if any)."""
+    if journal is None:
+        return
+    keep = {k: s.get(k) for k in _JOURNAL_KEYS}
+    line = json.dumps({"mode": label, "params": params, **keep}, default=str)
+    with lock, open(journal, "a", encoding="utf-8") as f:
+        f.write(line + "\n")
+
+
+def run_family(
+    label: str,
+    family: str,
+    seeds: list[int],
+    workers: int,
+    fmu_dir: str | None,
+    timeout: float,
+    stop_time: float = 60.0,
+    journal: Path | None = None,
+) -> list[dict[str, Any]]:
+    """The feasible layouts of one family, with and without noise: one row per noise.
+
+    Each run's world is the family layout (``obstacles``, ``start`` and ``goal``
+    of the sweep parameters); the run stops 2.5 s after the planner's verdict,
+    at ``stop_time`` at the latest.
+    """
+    import time
+
+    base = dict(COMBINATIONS[label])
+    ok, infeasible = feasible_seeds(family, seeds)
+    jobs: list[dict[str, Any]] = []
+    for seed in ok:
+        lay = family_layout(family, seed)
+        world = {
+            "obstacles": [[b.x_min, b.x_max, b.y_min, b.y_max, b.height] for b in lay.boxes],
+            "start": list(lay.start),
+            "goal": list(lay.goal),
+        }
+        for noise in (0.0, NOISE):
+            jobs.append({**base, **world, "sensor_noise_std": noise, "stop_time": stop_time})
+    lock = threading.Lock()
+
+    def one(params: dict[str, Any]) -> dict[str, Any]:
+        s = _run(params, fmu_dir, timeout, 2.5)
+        _journal_line(journal, lock, f"{label} | {family}", params, s)
+        return s
+
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(one, jobs))
+    wall = time.perf_counter() - t0
+    rows = []
+    for noise in (0.0, NOISE):
+        mine = [
+            (j, s) for j, s in zip(jobs, results, strict=True) if j["sensor_noise_std"] == noise
+        ]
+        n = len(mine)
+        rows.append(
+            {
+                "mode": label,
+                "family": family,
+                "noise": noise,
+                "seeds": f"{min(seeds)}-{max(seeds)}" if seeds else "",
+                "layouts": len(seeds),
+                "feasible": len(ok),
+                "infeasible": infeasible,
+                "runs": n,
+                "success": sum(_ok(s) for _, s in mine),
+                "success_rate": (sum(_ok(s) for _, s in mine) / n) if n else math.nan,
+                "collisions": int(sum(int(s.get("collisions") or 0) for _, s in mine)),
+                "failure_reasons": dict(
+                    Counter(
+                        s.get("planner_reason") or s.get("error") or s.get("planner_status") or "?"
+                        for _, s in mine
+                        if not _ok(s)
+                    )
+                ),
+                "failures": [
+                    {
+                        "seed": ok[k // 2],
+                        "status": s.get("planner_status"),
+                        "code": s.get("planner_reason_code"),
+                        "collisions": s.get("collisions"),
+                    }
+                    for k, (j, s) in enumerate(zip(jobs, results, strict=True))
+                    if j["sensor_noise_std"] == noise and not _ok(s)
+                ],
+                "wall_s": round(wall, 1),
+            }
+        )
+    return rows
+
+
+def _family_main(a: argparse.Namespace, labels: list[str]) -> int:
+    rows = []
+    for lb in labels:
+        for fam in family_names(a.family):
+            rows += run_family(
+                lb,
+                fam,
+                parse_seeds(a.seeds),
+                a.workers,
+                a.fmu_dir,
+                a.timeout,
+                a.stop_time,
+                a.journal,
+            )
+    if a.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    print("| combination | family | noise [mm] | feasible | success | collisions | failures |")
+    print("|" + "---|" * 7)
+    for r in rows:
+        n = r["feasible"]
+        rate = f"{r['success']}/{n} ({100 * r['success_rate']:.0f} %)" if n else "-"
+        print(
+            f"| {r['mode']} | {r['family']} | {1e3 * r['noise']:.0f} | {n}/{r['layouts']} "
+            f"| {rate} | {r['collisions']} | {r['failure_reasons']} |"
+        )
+    return 0
+
+
 def _fmt(v: Any, nd: int = 2) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
@@ -266,11 +399,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--journal", type=Path, default=None, help="append every finished run to this JSONL file"
     )
+    ap.add_argument("--family", help="layout family (master.families) or 'all'")
+    ap.add_argument("--seeds", default="1000-1039", help="family seeds (default 1000-1039)")
     a = ap.parse_args(argv)
-    labels = a.only or list(COMBINATIONS)
+    labels = a.only or ([BEYOND] if a.family else list(COMBINATIONS))
     unknown = [lb for lb in labels if lb not in COMBINATIONS]
     if unknown:
         ap.error(f"unknown combination {unknown[0]!r}; known: {', '.join(COMBINATIONS)}")
+    if a.family is not None:
+        try:
+            family_names(a.family)
+            parse_seeds(a.seeds)
+        except ValueError as exc:
+            ap.error(str(exc))
+        return _family_main(a, labels)
     rows = [
         run_combination(
             lb, a.layouts, a.workers, a.fmu_dir, a.timeout, a.first_seed, a.stop_time, a.journal

@@ -49,12 +49,12 @@ import random
 from collections.abc import Callable
 
 from crane_components.geometry import Box, Workspace
-from crane_components.layout import Layout
+from crane_components.layout import Layout, feasibility
 
 from .layouts import footprint_distance, random_layout
 from .scenario import PAPER_GOAL, PAPER_START
 
-__all__ = ["FAMILIES", "family_layout", "family_names"]
+__all__ = ["FAMILIES", "family_layout", "family_names", "feasible_seeds", "parse_seeds"]
 
 WS = Workspace()
 #: Height range of tall walls and blocks [m]: above the load's highest bottom
@@ -285,3 +285,40 @@ def family_layout(family: str, seed: int) -> Layout:
     if family not in FAMILIES:
         raise ValueError(f"unknown layout family {family!r}; known: {', '.join(FAMILIES)}")
     return FAMILIES[family](int(seed))
+
+
+def parse_seeds(spec: str) -> list[int]:
+    """``"1000-1039"``, ``"5"`` or ``"1,2,10-12"`` -> the seeds (ValueError if malformed).
+
+    Tuning uses seeds below 1000, reporting seeds from 1000 up (docs/results.md).
+    """
+    seeds: list[int] = []
+    for part in spec.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi) if dash else int(lo)
+        except ValueError:
+            raise ValueError(f"--seeds {spec!r}: expected N, N-M or a comma list of them") from None
+        if b < a or a < 0:
+            raise ValueError(f"--seeds {spec!r}: need 0 <= first <= last")
+        seeds.extend(range(a, b + 1))
+    return seeds
+
+
+def feasible_seeds(family: str, seeds: list[int]) -> tuple[list[int], list[dict[str, object]]]:
+    """The feasibility filter: seeds whose layout has a route with the planner's margin.
+
+    Returns
+    -------
+    (list of int, list of dict)
+        The feasible seeds, and ``{"family", "seed", "spare_mm"}`` of the others.
+    """
+    ok: list[int] = []
+    bad: list[dict[str, object]] = []
+    for seed in seeds:
+        f = feasibility(family_layout(family, seed))
+        if f.feasible:
+            ok.append(seed)
+        else:
+            bad.append({"family": family, "seed": seed, "spare_mm": round(1e3 * f.spare, 1)})
+    return ok, bad

@@ -88,3 +88,57 @@ def test_kinematic_layouts_json(tmp_path: Path) -> None:
         assert r["min_clearance_mm"] is None or (
             math.isfinite(r["min_clearance_mm"]) and r["min_clearance_mm"] > 0.0
         )
+
+
+def test_kinematic_layouts_family_json() -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "benchmarks/kinematic_layouts.py",
+            "--family",
+            "low",
+            "--seeds",
+            "1000",
+            "--workers",
+            "1",
+            "--json",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads(r.stdout)
+    assert [(s["family"], s["noise"]) for s in doc["summary"]] == [("low", 0.0), ("low", 0.003)]
+    for s in doc["summary"]:
+        assert s["layouts"] == 1 and s["feasible"] == 1
+        assert 0 <= s["success"] <= 1 and s["collisions"] == 0
+    assert [(d["seed"], d["noise"]) for d in doc["drives"]] == [(1000, 0.0), (1000, 0.003)]
+    assert doc["planner"]["escape"] is True  # the beyond_paper planner
+
+
+def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> None:
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.transport import BEYOND, run_family
+    from master.families import feasible_seeds, parse_seeds
+
+    assert parse_seeds("1000-1003,7") == [1000, 1001, 1002, 1003, 7]
+    # block 1018 has no route with the planner's margin: nothing is run for it
+    ok, bad = feasible_seeds("block", [1018])
+    assert ok == [] and bad[0]["seed"] == 1018 and bad[0]["spare_mm"] < 0
+    rows = run_family(BEYOND, "block", [1018], 1, None, 60.0)
+    assert [(r["noise"], r["feasible"], r["runs"]) for r in rows] == [(0.0, 0, 0), (0.003, 0, 0)]
+    for script, bad_args, words in (
+        ("transport.py", ["--family", "walls"], "unknown layout family"),
+        ("transport.py", ["--family", "wall", "--seeds", "9-3"], "--seeds"),
+        ("kinematic_layouts.py", ["--family", "all", "--seeds", "x"], "--seeds"),
+    ):
+        r = subprocess.run(
+            [sys.executable, f"benchmarks/{script}", *bad_args],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 2 and words in r.stderr, r.stderr
