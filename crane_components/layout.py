@@ -12,9 +12,10 @@ The planner (:class:`~crane_components.planner.SrinivasPlanner`, and the
 coarse search of :mod:`crane_components.search`) measures clearance as the
 gap between the load column (a vertical cylinder of radius ``R`` and height
 ``h``) and each box, and moves the load inside its reachable box
-``[R, X - R] x [R, Y - R] x [0, Z - h]`` (the workspace walls bound the load
-column; the ceiling bounds the load's top; the hoist's shortest rope,
-``L_min``, is far above that ceiling for the paper's crane). The gap to a box
+``[R, X - R] x [R, Y - R] x [0, z_top]`` (the workspace walls bound the load
+column; ``z_top`` is ``Z - h``, the load's top at the ceiling, unless the
+hoist's shortest rope ``L_min`` stops it lower; for the paper's crane the rope
+would allow 0.55 m). The gap to a box
 is the Euclidean distance from the load's bottom-face centre to the convex set
 "footprint widened by ``R``, from ``-h`` to the box top", so
 
@@ -235,7 +236,9 @@ def feasibility(
         raise ParameterError("step", step, "must be > 0 [m]")
     R, h = params.load_radius, params.load_height
     ws = layout.workspace
-    z_top = ws.z_size - h
+    # the load's highest bottom: its top at the ceiling, or the hoist's shortest rope
+    # (load centre at suspension height - L_min), whichever is lower
+    z_top = min(ws.z_size - h, params.suspension_height - params.L_min - 0.5 * h)
     res = step / math.sqrt(2.0)
     lo, hi = boxes_array(layout.boxes)
     start = np.asarray(layout.start, dtype=float)

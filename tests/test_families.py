@@ -185,3 +185,12 @@ def test_layout_rejects_boxes_outside_and_ends_inside_boxes() -> None:
         )
     with pytest.raises(ParameterError, match="'start'"):
         Layout((), (0.05, 0.10, 0.5), PAPER_GOAL)
+
+
+def test_a_short_hoist_lowers_the_top_of_the_route() -> None:
+    # with L_min = 0.5 m the load's bottom rises to 0.665 - 0.5 - 0.015 = 0.15 m at most
+    params = DEFAULT_PARAMETERS.replace(L_min=0.5)
+    field = Layout((Box(0.5, 0.7, 0.0, WS.y_size, 0.05),), PAPER_START, (1.05, 0.65, 0.1))
+    f = feasibility(field, params=params)
+    assert f.clearance == pytest.approx(0.15 - 0.05, abs=1e-9) and f.where[2] == pytest.approx(0.15)
+    assert feasibility(field).clearance == pytest.approx(Z_TOP - 0.05, abs=1e-9)
