@@ -539,3 +539,114 @@ def test_d9_a_rerun_removes_what_the_earlier_run_wrote(tmp_path, fault_fmu):
         "summary.json",
         "notes.txt",
     }
+
+
+# --------------------------------------------------------------------------- D4: planner grid
+
+
+def paper_with(tmp: Path, build: Path, planner_params: dict[str, str]) -> Path:
+    """The paper's 2-DOF scenario with extra planner parameters (``{name: ssv element}``)."""
+    text = (ROOT / "scenarios" / "paper_2dof_case2" / "SystemStructure.ssd").read_text()
+    text = text.replace('source="../../fmus/build/', f'source="{build}/')
+    extra = "".join(
+        f'<ssv:Parameter name="{k}">{v}</ssv:Parameter>' for k, v in planner_params.items()
+    )
+    anchor = '<ssv:Parameter name="x_g">'
+    assert text.count(anchor) == 1
+    return write_scenario(tmp / "paper", text.replace(anchor, extra + anchor))
+
+
+def test_d4_tiny_planner_cell_is_refused_before_the_grid_is_built(tmp_path, built_fmus):
+    from crane_components.geometry import Workspace
+    from crane_components.grid import MAX_GRID_CELLS, check_grid_size
+
+    ws = Workspace()
+    cells = (ws.x_size / 1e-4) * (ws.y_size / 1e-4)  # the oracle: the workspace over the cell
+    assert cells > MAX_GRID_CELLS
+    folder = paper_with(tmp_path, built_fmus, {"cell": '<ssv:Real value="0.0001"/>'})
+    out = tmp_path / "out"
+    r = cli("run", str(folder), "--out", str(out), "--quiet", "--no-plots", timeout=300)
+    assert r.returncode == EXIT_FAULT, r.stderr
+    line = error_line(r)
+    assert "'planner' at t=0 s" in line and "parameter 'cell' = 0.0001" in line, line
+    assert f"{cells:.3g} cells" in line and f"max_grid_cells = {MAX_GRID_CELLS}" in line
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ended"] == "error" and s["failed_time_s"] == 0.0 and s["steps"] == 0
+    # the paper's cell (24 x 15 cells) passes, and a documented parameter lifts the bound
+    assert check_grid_size(ws, 0.05) == 24 * 15
+    assert check_grid_size(ws, 1e-4, max_cells=1e8) == round(cells)
+    with pytest.raises(ValueError, match="max_grid_cells = 10"):
+        check_grid_size(ws, 0.05, max_cells=10)
+
+
+# --------------------------------------------------------------------------- D11: messages
+
+
+@pytest.mark.parametrize("fails", [True, False], ids=["error", "success"])
+def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails):
+    import numpy as np
+
+    import master.run
+
+    def noisy(path, opts):
+        with np.errstate(divide="warn", invalid="warn"):
+            x = np.float64(1.0) / np.zeros(1)  # numpy's RuntimeWarning, for real
+            _ = np.zeros(1) / np.zeros(1)
+        if fails:
+            raise ConfigError(f"step {np.float64(0.5)!r} and {np.int64(3)!r}: {x[0]!r}")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(master.run, "run_scenario", noisy)
+    from master.cli import main
+
+    code = main(["run", "x", "--quiet"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    if fails:
+        assert code == EXIT_INPUT
+        assert lines == ["crane-cosim run: error: step 0.5 and 3: inf"], err
+    else:  # the command's own outcome line, then nothing numpy said is lost either
+        assert lines == ["crane-cosim run: interrupted"], err
+    assert "np.float64" not in err and "RuntimeWarning" not in err
+
+
+def test_d11_warnings_are_shown_after_a_successful_command(monkeypatch, capsys):
+    import numpy as np
+
+    import master.cli
+
+    def ok(args):
+        with np.errstate(divide="warn"):
+            np.float64(1.0) / np.zeros(1)
+        print("done")
+        return 0
+
+    monkeypatch.setattr(master.cli, "_cmd_compare", ok)
+    assert master.cli.main(["compare", "x"]) == 0
+    out = capsys.readouterr()
+    assert out.out == "done\n"
+    (line,) = out.err.splitlines()
+    assert line.startswith("crane-cosim compare: warning: RuntimeWarning: divide by zero")
+
+
+def test_d11_core_messages_print_plain_numbers():
+    import numpy as np
+
+    from crane_components.errors import ParameterError
+
+    assert str(ParameterError("L0", np.float64(-0.25), "must be > 0")) == (
+        "parameter 'L0' = -0.25: must be > 0"
+    )
+    assert str(MasterError(f"x = {np.float32(2.5)!r}, n = {np.int64(7)!r}")) == "x = 2.5, n = 7"
+
+
+def test_an_fmu_without_a_binary_for_this_platform_is_one_line(tmp_path):
+    """Found by tests/test_fuzz.py: FMPy's plain Exception from loading the library."""
+    from master.engine.fmpy_slave import FmpySlave
+
+    fmu = fake_fmu(
+        tmp_path / "NoBinary.fmu",
+        [("u", "input", "Real", {"start": "0"}), ("x", "output", "Real", {})],
+    )
+    with pytest.raises(ConfigError, match=r"'f': cannot load the FMU's binary: .*m\.so"):
+        FmpySlave(fmu, "f")

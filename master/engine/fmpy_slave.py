@@ -216,12 +216,19 @@ class FmpySlave(Slave):
             # extracted by us, not fmpy.extract: entries escaping the folder are refused
             self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu-")
             safe_extract(self.fmu_path, self._unzipdir)
-            self._fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=self._unzipdir,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=name,
-            )
+            try:
+                self._fmu = FMU2Slave(
+                    guid=md.guid,
+                    unzipDirectory=self._unzipdir,
+                    modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name,
+                )
+            except Exception as exc:  # no binary for this platform, a broken library, ...
+                why = " ".join(str(exc).replace(self._unzipdir, "<FMU>").split())
+                raise ConfigError(
+                    f"{self.fmu_path}: component {name!r}: cannot load the FMU's binary: "
+                    f"{why or type(exc).__name__}"
+                ) from None
             self._env = next(_IDS)
             _SLAVES[self._env] = self
             # the FMU keeps a pointer to this struct: it lives as long as self
