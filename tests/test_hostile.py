@@ -650,3 +650,10 @@ def test_an_fmu_without_a_binary_for_this_platform_is_one_line(tmp_path):
     )
     with pytest.raises(ConfigError, match=r"'f': cannot load the FMU's binary: .*m\.so"):
         FmpySlave(fmu, "f")
+
+
+def test_d12_the_run_opener_applies_the_policy_before_fmpy_reads(tmp_path):
+    from master.engine.fmpy_slave import FmpySlave
+
+    with pytest.raises(ConfigError, match=r"'f': FMU entry 'resources/zeros\.bin' expands"):
+        FmpySlave(bomb(tmp_path / "Bomb.fmu"), "f")

@@ -72,6 +72,7 @@ from fmpy.fmi2 import (
 )
 
 from master.errors import ConfigError, FmuError
+from master.safezip import open_archive
 from master.ssp import safe_extract
 
 from .slave import BUFFER_DTYPES, STATUS_NAMES, Slave, Variable
@@ -182,6 +183,10 @@ class FmpySlave(Slave):
         self._fatal = False  # an FMI call returned fmi2Fatal
         self._time = 0.0
         try:
+            zf, problem = open_archive(self.fmu_path)  # the one zip policy, before FMPy reads
+            if zf is None:
+                raise ConfigError(f"{self.fmu_path}: component {name!r}: FMU {problem}")
+            zf.close()
             try:
                 md = read_model_description(str(self.fmu_path))
             except Exception as exc:  # FMPy's ValidationError, zip and XML errors: one line
