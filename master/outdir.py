@@ -37,6 +37,7 @@ __all__ = [
     "atomic_target",
     "atomic_write",
     "check_stop",
+    "lock_folder",
     "signals_interrupt",
 ]
 
@@ -88,6 +89,42 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
     return final
 
 
+def lock_folder(path: Path, name: str = LOCK_NAME, who: str = "run") -> int:
+    """Take the exclusive lock ``path/name`` (created with ``path``) and write our PID in it.
+
+    Returns
+    -------
+    int
+        The locked file descriptor; closing it releases the lock (so does the
+        end of the process, however it ends).
+
+    Raises
+    ------
+    ConfigError
+        The folder cannot be written, or another process holds the lock: the
+        message names the folder and the holder's PID.
+    """
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path / name, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise ConfigError(
+            f"output directory {path}: cannot be written ({exc.strerror or exc})"
+        ) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+        os.close(fd)
+        raise ConfigError(
+            f"output directory {path}: in use by another {who} (PID {holder}); "
+            "wait for it to end or choose another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
+
+
 class OutputFolder:
     """An output folder held by one run: lock, manifest and clean-up of the last run.
 
@@ -113,25 +150,7 @@ class OutputFolder:
 
     # -- lock ---------------------------------------------------------------
     def _acquire(self) -> None:
-        try:
-            self.path.mkdir(parents=True, exist_ok=True)
-            fd = os.open(self.path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise ConfigError(
-                f"output directory {self.path}: cannot be written ({exc.strerror or exc})"
-            ) from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
-            os.close(fd)
-            raise ConfigError(
-                f"output directory {self.path}: in use by another run (PID {holder}); "
-                "wait for it to end or choose another --out"
-            ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        self._lock = fd
+        self._lock = lock_folder(self.path, LOCK_NAME, "run")
 
     def _release(self) -> None:
         fd, self._lock = self._lock, None

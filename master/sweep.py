@@ -57,6 +57,7 @@ from crane_components.params import DEFAULT_PARAMETERS
 
 from .errors import ConfigError
 from .numbers import json_loads, number
+from .outdir import lock_folder
 from .scenario import FMU_FILES, VARIANTS, CraneScenario
 
 __all__ = [
@@ -1040,15 +1041,11 @@ def _client(scheduler: str | None, workers: int | None, n_runs: int) -> Iterator
 
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
-    with open(out / ".sweep.lock", "w") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError as exc:
-            raise ConfigError(f"{out}: another sweep is writing to this folder") from exc
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    fd = lock_folder(out, ".sweep.lock", "sweep")  # names the holder's PID
+    try:
+        yield
+    finally:
+        os.close(fd)
 
 
 def sweep(

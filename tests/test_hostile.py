@@ -657,3 +657,21 @@ def test_d12_the_run_opener_applies_the_policy_before_fmpy_reads(tmp_path):
 
     with pytest.raises(ConfigError, match=r"'f': FMU entry 'resources/zeros\.bin' expands"):
         FmpySlave(bomb(tmp_path / "Bomb.fmu"), "f")
+
+
+def test_d8_a_sweep_folder_in_use_names_the_holder(tmp_path):
+    from master.outdir import lock_folder
+    from master.sweep import _locked
+
+    fd = lock_folder(tmp_path, ".sweep.lock", "sweep")
+    try:
+        with pytest.raises(ConfigError) as info, _locked(tmp_path):
+            pass
+        assert str(info.value) == (
+            f"output directory {tmp_path}: in use by another sweep (PID {os.getpid()}); "
+            "wait for it to end or choose another --out"
+        )
+    finally:
+        os.close(fd)
+    with _locked(tmp_path):  # free again
+        pass
