@@ -341,7 +341,10 @@ def _run_in_folder(
             ex, error, ended = None, exc, "error"
         if ex is not None:
             with ex:
-                every = ex.ticks(opts.interval, "--interval") if opts.interval else 1
+                try:  # a bad --interval is reported by the CSV observer, as before
+                    every = ex.ticks(opts.interval, "--interval") if opts.interval else 1
+                except ConfigError:
+                    every = 1
                 opts.limits.check_results(
                     ticks // max(1, every) + 1, len(ex.output_names()), "results.csv"
                 )
