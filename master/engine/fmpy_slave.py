@@ -72,6 +72,7 @@ from fmpy.fmi2 import (
 )
 
 from master.errors import ConfigError, FmuError
+from master.safezip import open_archive
 from master.ssp import safe_extract
 
 from .slave import BUFFER_DTYPES, STATUS_NAMES, Slave, Variable
@@ -182,6 +183,10 @@ class FmpySlave(Slave):
         self._fatal = False  # an FMI call returned fmi2Fatal
         self._time = 0.0
         try:
+            zf, problem = open_archive(self.fmu_path)  # the one zip policy, before FMPy reads
+            if zf is None:
+                raise ConfigError(f"{self.fmu_path}: component {name!r}: FMU {problem}")
+            zf.close()
             try:
                 md = read_model_description(str(self.fmu_path))
             except Exception as exc:  # FMPy's ValidationError, zip and XML errors: one line
@@ -216,12 +221,19 @@ class FmpySlave(Slave):
             # extracted by us, not fmpy.extract: entries escaping the folder are refused
             self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu-")
             safe_extract(self.fmu_path, self._unzipdir)
-            self._fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=self._unzipdir,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=name,
-            )
+            try:
+                self._fmu = FMU2Slave(
+                    guid=md.guid,
+                    unzipDirectory=self._unzipdir,
+                    modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name,
+                )
+            except Exception as exc:  # no binary for this platform, a broken library, ...
+                why = " ".join(str(exc).replace(self._unzipdir, "<FMU>").split())
+                raise ConfigError(
+                    f"{self.fmu_path}: component {name!r}: cannot load the FMU's binary: "
+                    f"{why or type(exc).__name__}"
+                ) from None
             self._env = next(_IDS)
             _SLAVES[self._env] = self
             # the FMU keeps a pointer to this struct: it lives as long as self
