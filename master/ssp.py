@@ -1197,7 +1197,7 @@ def validate_system(
         if focus is not None and not touched & focus:
             continue
         where = f"{src}: connection {conn}"
-        ends, end_mds = [], []
+        ends = []
         for comp, var, want in (
             (conn.start_component, conn.start_variable, "output"),
             (conn.end_component, conn.end_variable, "input"),
@@ -1224,7 +1224,6 @@ def validate_system(
                     f"{v.causality!r}, needs {want!r}"
                 )
             ends.append(v)
-            end_mds.append(md)
         a, b = ends
         if a is not None and b is not None:
             if a.type != b.type:
@@ -1233,7 +1232,8 @@ def validate_system(
                     f"{conn.end_component!r} variable {conn.end_variable!r})"
                 )
             ua, ub = _unit(a), _unit(b)
-            why = ua and ub and unit_difference(ua, end_mds[0].units, ub, end_mds[1].units)
+            ma, mb = md_of(conn.start_component), md_of(conn.end_component)
+            why = ua and ub and ma and mb and unit_difference(ua, ma.units, ub, mb.units)
             if why:  # compared by base units, factor and offset, not by spelling
                 problems.append(
                     f"{where}: unit mismatch {ua!r} -> {ub!r}: {why} (component "

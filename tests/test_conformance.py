@@ -12,6 +12,7 @@ from master.errors import ConfigError
 from tests.fmu_helpers.rewrite import (
     FLIP_CONTROLLER_SWING,
     FLIP_PLANT_SWING,
+    offset_outputs,
     patch_python_fmu,
     remove_variables,
     rewrite_fmu,
@@ -81,3 +82,28 @@ def test_unknown_block_or_file(built_fmus: Path) -> None:
         run_conformance("Crane", built_fmus / "CranePlant.fmu")
     with pytest.raises(ConfigError, match="no such file"):
         run_conformance("CranePlant", built_fmus / "nope.fmu")
+
+
+@pytest.mark.parametrize(
+    ("block", "names", "offset", "fails"),
+    [
+        ("UltrasonicSensor", ("r[2]", "r[6]"), 0.01, {"r[2]", "r[6]"}),
+        ("PathPlanner", ("y_n",), 0.02, {"route"}),
+    ],
+)
+def test_sensor_and_planner_kits_see_an_offset(
+    block: str, names: tuple, offset: float, fails: set, tmp_path: Path, built_fmus: Path
+) -> None:
+    fmu = patch_python_fmu(
+        built_fmus / f"{block}.fmu",
+        tmp_path / "off.fmu",
+        "off",
+        offset_outputs(block, names, offset),
+    )
+    report = run_conformance(block, fmu)
+    assert not report.passed
+    assert fails <= _failed(report)
+    if block == "UltrasonicSensor":
+        assert _failed(report) == fails
+        worst = {c.signal: c.worst for c in report.checks}
+        assert all(worst[n] == pytest.approx(offset) for n in names)

@@ -174,3 +174,20 @@ def _flipped_step_core(self, t, h, u):
 
 AntiSwayController.step_core = _flipped_step_core
 """
+
+
+def offset_outputs(cls: str, names: tuple[str, ...], offset: float) -> str:
+    """Code appended to adapter ``cls``: add ``offset`` to the outputs ``names``."""
+    return f"""
+_crane_read_outputs = {cls}.read_outputs
+
+
+def _offset_read_outputs(self):
+    out = dict(_crane_read_outputs(self))
+    for name in {names!r}:
+        out[name] = out[name] + {offset!r}
+    return out
+
+
+{cls}.read_outputs = _offset_read_outputs
+"""
