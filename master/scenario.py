@@ -54,7 +54,8 @@ PAPER_LAYOUT = (
     Box(0.55, 0.67, 0.05, 0.50, 0.18),
     Box(0.70, 0.78, 0.20, 0.42, 0.30),
 )
-N_SLOTS = 8
+#: Obstacle slots of the sensor and planner FMUs (fmus/_sensing.py).
+N_SLOTS = 32
 BUILD_DIR = Path(__file__).resolve().parents[1] / "fmus" / "build"
 FMU_FILES = {
     "plant": "CranePlant.fmu",
@@ -74,7 +75,7 @@ class CraneScenario:
     name : str
         System name.
     obstacles : sequence of Box
-        True obstacles (at most 8).
+        True obstacles (at most :data:`N_SLOTS` = 32).
     start, goal : tuple of float
         Start and goal of the load's bottom-face centre [m].
     mode : {"feedforward", "2dof"}
@@ -252,8 +253,8 @@ PAPER_VARIANTS: dict[str, CraneScenario] = {
 #: The best combination of the beyond-the-paper modes (docs/results.md, "Beyond
 #: the paper"): planning while moving with escape and guarded unknown cells, the
 #: steered sensor fan, a faster reference (0.2 m/s and 0.4 m/s2 in X-Y, the
-#: hoist at 0.1 m/s and 0.2 m/s2) and the ZVD shaper scheduled on the rope
-#: length, on the paper's layout, start and goal.
+#: hoist at 0.1 m/s and 0.2 m/s2), the ZVD shaper scheduled on the rope
+#: length and the controller's keep-in option, on the paper's layout, start and goal.
 BEYOND_EXTRA: dict[str, ParameterValue] = {
     "planner.mode": 1,
     "planner.escape": True,
@@ -267,6 +268,9 @@ BEYOND_EXTRA: dict[str, ParameterValue] = {
     "controller.a_max_z": 0.2,
     "controller.shaper": 3,
     "controller.schedule_L": True,
+    # keep the load inside the workspace (the goal's top is on the workspace top,
+    # the route passes along the y = 0.75 m wall): docs/beyond_paper_control.md
+    "controller.keep_in": True,
 }
 BEYOND_VARIANTS: dict[str, CraneScenario] = {
     "beyond_paper": CraneScenario(
