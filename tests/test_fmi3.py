@@ -9,6 +9,8 @@ names: a rebuilt FMU must not meet its old code in one process).
 
 from __future__ import annotations
 
+import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -20,7 +22,7 @@ from fmpy.validation import validate_fmu
 
 from master.crosscheck import crosscheck, fmi2_only_skips, format_table
 from master.engine.fmpy_slave3 import Fmpy3Slave, fmi_version, open_fmu_slave
-from master.errors import FmuError
+from master.errors import EXIT_NO_SUCCESS, EXIT_OK, FmuError
 from master.othertools import tool_missing
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,6 +72,24 @@ def test_fmi3_fmus_pass_fmpy_validation_and_the_fmi3_schema(built_fmus3, name):
         assert f"binaries/x86_64-linux/{name}.so" in zf.namelist()
         module = zf.read("resources/slavemodule.txt").decode()
     assert module.startswith(f"{name.lower()}3_")  # unique to the FMI 3.0 build
+
+
+_FMUTOOL = shutil.which("fmutool", path=str(Path(sys.executable).parent))
+
+
+@pytest.mark.skipif(_FMUTOOL is None, reason="fmu-manipulation-toolbox not installed")
+def test_fmutool_finds_the_fmi3_fmus_compliant(built_fmus3):
+    for name in NAMES:
+        p = subprocess.run(
+            [_FMUTOOL, "-input", str(built_fmus3 / f"{name}.fmu"), "-check"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        text = p.stdout + p.stderr
+        assert p.returncode == 0, text
+        assert "compliant with FMI-3.0" in text and "No semantic error" in text, text
+        assert not re.search(r"WARNING|ERROR", text), text
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -123,7 +143,9 @@ def _run(scenario: Path, out: Path, *extra: str) -> bytes:
         "-m", "master.cli", "run", str(scenario), "--stop-time", "0.2", "--out", str(out),
         "--quiet", "--no-plots", *extra,
     )  # fmt: skip
-    assert r.returncode == 0, r.stdout + r.stderr
+    # a 0.2 s run completes without reaching the goal: exit code 3 (EXIT_NO_SUCCESS)
+    assert r.returncode in (EXIT_OK, EXIT_NO_SUCCESS), r.stdout + r.stderr
+    assert "ended: completed" in r.stdout
     return (out / "results.csv").read_bytes()
 
 
@@ -167,6 +189,41 @@ def test_fmi3_slave_discards_a_nan_input_and_keeps_going(built_fmus3):
         assert slave.get_values("real", [1_000_000])[0] == pytest.approx(1e-3)  # time
     finally:
         slave.free()
+
+
+def test_engine_tolerates_fmi3_discard_with_continue_and_stops_without(built_fmus3):
+    """A NaN voltage from a mock controller: each plant step is discarded (fmi3Discard)."""
+    from master.engine import Execution
+    from master.engine.slave import MockSlave
+    from master.system import Connection
+
+    def system(on_discard: str) -> Execution:
+        nan = MockSlave("ctrl", outputs={"u": float("nan")})
+        plant = open_fmu_slave(built_fmus3 / "CranePlant.fmu", "plant")
+        link = Connection("ctrl", "u", "plant", "u_x")
+        return Execution(
+            [nan, plant], [link], stop_time=0.005, base_step=1e-3, on_discard=on_discard
+        )
+
+    with system("continue") as ex:
+        result = ex.run()
+    assert result.components["plant"].discards == 5 and result.ticks == 5
+    with system("stop") as ex, pytest.raises(FmuError) as err:
+        ex.run()
+    assert err.value.status == "fmi3Discard" and err.value.component == "plant"
+    assert ex.tick == 0
+
+
+def test_fmi3_status_names_and_fatal(built_fmus3):
+    slave = Fmpy3Slave(built_fmus3 / "CranePlant.fmu", "plant")
+    try:
+        names = [slave._failed(code, "fmi3DoStep").status for code in (2, 3)]
+        assert names == ["fmi3Discard", "fmi3Error"] and not slave._fatal
+        assert slave._failed(4, "fmi3DoStep").status == "fmi3Fatal" and slave._fatal
+    finally:
+        slave._fatal = False  # (a real fatal leaks the instance; this one is healthy)
+        slave.free()
+    assert slave.unzip_directory is None
 
 
 # ------------------------------------------------------------------ the cross-check
