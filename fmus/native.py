@@ -1,24 +1,22 @@
-"""Build the native (C, Python-free) plant FMU, and the qfmu cross-check FMU.
+"""Build the native (C, Python-free) FMUs, and the qfmu cross-check FMU.
 
-:func:`build_native_plant` generates the variable table ``cp_variables.h`` and
-``modelDescription.xml`` from ``fmus.crane_plant.CranePlant.VARIABLES`` (by
-``native/generate.py``), compiles ``native/crane_model.c`` and
-``native/fmi2_crane_plant.c`` with gcc against FMPy's FMI 2.0 headers, and packs
-``CranePlantNative.fmu`` (``binaries/linux64/CranePlantNative.so``, the sources
-under ``sources/``, ``documentation/``) reproducibly: the GUID is a hash of the
-sources and the declarations, zip entries are sorted and stamped 1980-01-01.
+:func:`build_native` builds one native FMU of ``native/generate.py``'s ``MODELS``
+(``CranePlantNative``, ``AntiSwayControllerNative``): the generator writes the
+variable table ``fmu_variables.h`` and ``modelDescription.xml`` from the Python
+FMU's ``VARIABLES``; gcc compiles the shared FMI 2.0 layer ``native/fmi2_layer.c``
+with the model's part (``plant_fmu.c`` + ``crane_model.c``, or ``controller_fmu.c``
++ ``controller_core.c`` + ``crane_model.c``) against FMPy's FMI 2.0 headers; the
+archive (``binaries/linux64/<id>.so``, the sources under ``sources/``,
+``documentation/``) is packed reproducibly: the GUID is a hash of the sources, the
+generator, the declarations and the compiler flags, zip entries are sorted and
+stamped 1980-01-01. :func:`build_native_plant` and :func:`build_native_controller`
+are the two calls.
 
 :func:`build_qfmu_plant` hands the exact zero-order hold of both axes of eq. (12)
 to qfmu (an optional tool with old pinned dependencies, run in its own
 interpreter: see ``docs/native.md``).
 
 Usage: ``python -m fmus.native [OUT_DIR]`` (default ``fmus/build``).
-
-:func:`build_native_controller` does the same for ``AntiSwayControllerNative.fmu``:
-the variable table ``ac_variables.h`` and ``modelDescription.xml`` from
-``fmus.anti_sway_controller.AntiSwayController.VARIABLES`` (by
-``native/controller_generate.py``), compiled from ``native/controller_core.c``,
-``native/controller_fmi2.c`` and the plant's ``native/crane_model.c`` (its ``cm_expm``).
 """
 
 from __future__ import annotations
@@ -43,7 +41,6 @@ from crane_components.errors import ParameterError
 from crane_components.model import axis_state_space
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from fmus.build import DEFAULT_OUT, markdown_to_html, variable_table
-from fmus.crane_plant import CranePlant
 
 __all__ = [
     "CONTROLLER_IDENTIFIER",
@@ -53,6 +50,7 @@ __all__ = [
     "NATIVE_DIR",
     "QFMU_IDENTIFIER",
     "QFMU_STEP",
+    "build_native",
     "build_native_controller",
     "build_native_plant",
     "build_qfmu_plant",
@@ -63,11 +61,7 @@ __all__ = [
 
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE_DIR = ROOT / "native"
-MODEL_IDENTIFIER = "CranePlantNative"
-#: C files compiled into the shared library (and shipped under ``sources/``).
-C_SOURCES: tuple[str, ...] = ("crane_model.c", "fmi2_crane_plant.c")
-_HEADERS = ("crane_model.h",)
-_FORMAT = "crane-cosim-native-fmu-1"  # bump when the layout produced here changes
+_FORMAT = "crane-cosim-native-fmu-2"  # bump when the layout produced here changes
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 _CFLAGS = (
     "-std=c99",
@@ -80,24 +74,29 @@ _CFLAGS = (
     "-Wextra",
     "-Werror",
 )
-CONTROLLER_IDENTIFIER = "AntiSwayControllerNative"
-#: C files of the native controller (crane_model.c for its matrix exponential).
-CONTROLLER_SOURCES: tuple[str, ...] = ("controller_core.c", "controller_fmi2.c", "crane_model.c")
-_CONTROLLER_HEADERS = ("controller_core.h", "crane_model.h")
 QFMU_IDENTIFIER = "CranePlantQfmu"
 #: The communication step the qfmu FMU is built for [s] (its Euler step must equal it).
 QFMU_STEP = 1e-3
 
 
-def _generator(file: str = "generate.py") -> ModuleType:
-    name = "crane_native_" + file.removesuffix(".py")
+def _generator() -> ModuleType:
+    """``native/generate.py``, loaded by path (``native/`` is not a package)."""
+    name = "crane_native_generate"
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, NATIVE_DIR / file)
+    spec = importlib.util.spec_from_file_location(name, NATIVE_DIR / "generate.py")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
     return mod
+
+
+_GEN = _generator()
+MODEL_IDENTIFIER: str = _GEN.PLANT.identifier
+CONTROLLER_IDENTIFIER: str = _GEN.CONTROLLER.identifier
+#: C files compiled into each shared library (and shipped under ``sources/``).
+C_SOURCES: tuple[str, ...] = _GEN.PLANT.c_sources
+CONTROLLER_SOURCES: tuple[str, ...] = _GEN.CONTROLLER.c_sources
 
 
 def fmi_include_dir() -> Path:
@@ -131,86 +130,94 @@ def _zip(target: Path, files: dict[str, bytes]) -> Path:
     return target
 
 
-def _compile_and_pack(
-    out_dir: Path,
-    *,
-    identifier: str,
-    slave: type,
-    xml: bytes | str,
-    header_name: str,
-    header: bytes,
-    sources: dict[str, bytes],
-    c_sources: tuple[str, ...],
-    doc_md: str,
-    tmp_prefix: str,
-) -> Path:
-    """Compile a generated native FMU with gcc and pack it (shared by both native builds).
+def _doc_page(model: object) -> str:
+    """The FMU's documentation page: ``native/<doc>`` plus its variable table."""
+
+    class _Declared:  # variable_table reads .VARIABLES: list this FMU's own
+        VARIABLES = model.variables
+
+    text = (NATIVE_DIR / model.doc).read_text(encoding="utf-8")
+    return (
+        text.rstrip()
+        + "\n\n## Variables\n\n"
+        + variable_table(_Declared)
+        + "\n## Requirements of the machine that runs it\n\n"
+        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
+        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
+    )
+
+
+def build_native(identifier: str, out_dir: Path) -> Path:
+    """Generate, compile (gcc) and pack the native FMU ``identifier``.
 
     Parameters
     ----------
-    out_dir : Path
-        Destination folder.
     identifier : str
-        Model identifier (library and archive name).
-    slave : type
-        The Python adapter whose variables the documentation table lists.
-    xml : bytes or str
-        The generated ``modelDescription.xml``.
-    header_name, header : str, bytes
-        The generated variable header and its file name.
-    sources : dict
-        ``{file name: bytes}`` of the C sources and headers to compile and ship.
-    c_sources : tuple of str
-        The translation units passed to gcc.
-    doc_md : str
-        The FMU's documentation page (Markdown).
-    tmp_prefix : str
-        Prefix of the temporary build folder.
+        A model of ``native/generate.py`` ``MODELS`` (``"CranePlantNative"``,
+        ``"AntiSwayControllerNative"``).
+    out_dir : Path
+        Destination folder (created if needed).
 
     Returns
     -------
     Path
         ``out_dir / f"{identifier}.fmu"``.
+
+    Raises
+    ------
+    KeyError
+        If ``identifier`` is not a native model.
+    FileNotFoundError
+        If gcc or FMPy's FMI headers are missing.
+    subprocess.CalledProcessError
+        If the compilation fails (gcc's messages are in the exception's ``stderr``).
     """
+    model = _GEN.MODELS[identifier]
     gcc = shutil.which("gcc")
     if gcc is None:
         raise FileNotFoundError("gcc not found on PATH")
     include = fmi_include_dir()
+    sources = {n: (NATIVE_DIR / n).read_bytes() for n in (*model.c_sources, *model.all_headers)}
+    digest = hashlib.sha256(f"{_FORMAT}\0{identifier}\0".encode())
+    for name in sorted(sources):
+        digest.update(name.encode() + b"\0" + sources[name] + b"\0")
+    digest.update((NATIVE_DIR / "generate.py").read_bytes())
+    digest.update(repr(model.variables).encode())
+    digest.update(" ".join(_CFLAGS).encode())
+    uid = uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{identifier}/{digest.hexdigest()}")
+    guid = "{" + str(uid) + "}"
+    header = _GEN.c_header(model, guid).encode()
+    xml = _GEN.model_description(
+        model,
+        guid,
+        source_files=model.c_sources,
+        generation_tool="crane-cosim fmus.native (native/generate.py, gcc)",
+    )
     lib = f"{identifier}.so"
-    with tempfile.TemporaryDirectory(prefix=tmp_prefix) as tmp:
+    with tempfile.TemporaryDirectory(prefix="crane_native_") as tmp:
         t = Path(tmp)
         for name, data in sources.items():
             (t / name).write_bytes(data)
-        (t / header_name).write_bytes(header)
+        (t / _GEN.HEADER).write_bytes(header)
+        cmd = [gcc, *_CFLAGS, "-shared", "-I", str(include), "-I", ".", "-o", lib]
         subprocess.run(
-            [gcc, *_CFLAGS, "-shared", "-I", str(include), "-I", ".", "-o", lib, *c_sources, "-lm"],
-            cwd=t,
-            check=True,
-            capture_output=True,
-            text=True,
+            [*cmd, *model.c_sources, "-lm"], cwd=t, check=True, capture_output=True, text=True
         )
         binary = (t / lib).read_bytes()
-    page = (
-        doc_md.rstrip()
-        + "\n\n## Variables\n\n"
-        + variable_table(slave)
-        + "\n## Requirements of the machine that runs it\n\n"
-        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
-        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
-    )
+    page = _doc_page(model)
     files = {
         "modelDescription.xml": xml,
         f"binaries/linux64/{lib}": binary,
         "documentation/index.html": markdown_to_html(page, identifier).encode(),
         f"documentation/{identifier}.md": page.encode(),
-        f"sources/{header_name}": header,
+        f"sources/{_GEN.HEADER}": header,
         **{f"sources/{n}": d for n, d in sources.items()},
     }
     return _zip(Path(out_dir) / f"{identifier}.fmu", files)
 
 
 def build_native_plant(out_dir: Path) -> Path:
-    """Generate, compile (gcc) and pack ``CranePlantNative.fmu``.
+    """Build ``CranePlantNative.fmu`` (:func:`build_native`).
 
     Parameters
     ----------
@@ -221,56 +228,16 @@ def build_native_plant(out_dir: Path) -> Path:
     -------
     Path
         ``out_dir / "CranePlantNative.fmu"``.
-
-    Raises
-    ------
-    FileNotFoundError
-        If gcc or FMPy's FMI headers are missing.
-    subprocess.CalledProcessError
-        If the compilation fails (gcc's messages are in the exception's ``stderr``).
     """
-    gen = _generator()
-    sources = {n: (NATIVE_DIR / n).read_bytes() for n in (*C_SOURCES, *_HEADERS)}
-    doc_md = (NATIVE_DIR / f"{MODEL_IDENTIFIER}.md").read_text(encoding="utf-8")
-    digest = hashlib.sha256(f"{_FORMAT}\0".encode())
-    for name in sorted(sources):
-        digest.update(name.encode() + b"\0" + sources[name] + b"\0")
-    digest.update((NATIVE_DIR / "generate.py").read_bytes())
-    digest.update(repr(gen.VARIABLES).encode())
-    digest.update(" ".join(_CFLAGS).encode())
-    h = digest.hexdigest()
-    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{MODEL_IDENTIFIER}/{h}")) + "}"
-    header = gen.c_header(gen.VARIABLES, guid).encode()
-    xml = gen.model_description(
-        gen.VARIABLES,
-        guid,
-        description=CranePlant.DESCRIPTION + " - native C implementation",
-        step_size=CranePlant.STEP_SIZE,
-        stop_time=CranePlant.STOP_TIME,
-        source_files=C_SOURCES,
-        generation_tool="crane-cosim fmus.native (native/generate.py, gcc)",
-    )
-    return _compile_and_pack(
-        out_dir,
-        identifier=MODEL_IDENTIFIER,
-        slave=CranePlant,
-        xml=xml,
-        header_name="cp_variables.h",
-        header=header,
-        sources=sources,
-        c_sources=C_SOURCES,
-        doc_md=doc_md,
-        tmp_prefix="crane_native_",
-    )
+    return build_native(MODEL_IDENTIFIER, out_dir)
 
 
 def build_native_controller(out_dir: Path) -> Path:
-    """Generate, compile (gcc) and pack ``AntiSwayControllerNative.fmu``.
+    """Build ``AntiSwayControllerNative.fmu`` (:func:`build_native`).
 
     The Python-free twin of ``AntiSwayController.fmu``: same variables (generated
     from ``AntiSwayController.VARIABLES``), same algorithm in C, LQR gains computed
-    in ``fmi2ExitInitializationMode`` (``docs/native.md``). Reproducible like
-    :func:`build_native_plant`.
+    in ``fmi2ExitInitializationMode`` (``docs/native.md``).
 
     Parameters
     ----------
@@ -281,51 +248,8 @@ def build_native_controller(out_dir: Path) -> Path:
     -------
     Path
         ``out_dir / "AntiSwayControllerNative.fmu"``.
-
-    Raises
-    ------
-    FileNotFoundError
-        If gcc or FMPy's FMI headers are missing.
-    subprocess.CalledProcessError
-        If the compilation fails (gcc's messages are in the exception's ``stderr``).
     """
-    from fmus.anti_sway_controller import AntiSwayController
-
-    gen = _generator("controller_generate.py")
-    names = (*CONTROLLER_SOURCES, *_CONTROLLER_HEADERS)
-    sources = {n: (NATIVE_DIR / n).read_bytes() for n in names}
-    doc_md = (NATIVE_DIR / "controller_doc.md").read_text(encoding="utf-8")
-    digest = hashlib.sha256(f"{_FORMAT}\0{CONTROLLER_IDENTIFIER}\0".encode())
-    for name in sorted(sources):
-        digest.update(name.encode() + b"\0" + sources[name] + b"\0")
-    digest.update((NATIVE_DIR / "controller_generate.py").read_bytes())
-    digest.update(repr(gen.VARIABLES).encode())
-    digest.update(" ".join(_CFLAGS).encode())
-    h = digest.hexdigest()
-    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{CONTROLLER_IDENTIFIER}/{h}"))
-    guid += "}"
-    header = gen.c_header(gen.VARIABLES, guid).encode()
-    xml = gen.model_description(
-        gen.VARIABLES,
-        guid,
-        description=AntiSwayController.DESCRIPTION + " - native C implementation",
-        step_size=AntiSwayController.STEP_SIZE,
-        stop_time=AntiSwayController.STOP_TIME,
-        source_files=CONTROLLER_SOURCES,
-        generation_tool="crane-cosim fmus.native (native/controller_generate.py, gcc)",
-    )
-    return _compile_and_pack(
-        out_dir,
-        identifier=CONTROLLER_IDENTIFIER,
-        slave=AntiSwayController,
-        xml=xml,
-        header_name="ac_variables.h",
-        header=header,
-        sources=sources,
-        c_sources=CONTROLLER_SOURCES,
-        doc_md=doc_md,
-        tmp_prefix="crane_native_ctl_",
-    )
+    return build_native(CONTROLLER_IDENTIFIER, out_dir)
 
 
 # ---- qfmu ---------------------------------------------------------------------------

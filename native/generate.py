@@ -1,16 +1,24 @@
-"""Generate the variable table (C header) and modelDescription.xml of CranePlantNative.
+"""Generate the variable table (C header) and modelDescription.xml of a native FMU.
 
-Both come from ONE declaration list, ``fmus.crane_plant.CranePlant.VARIABLES`` (the
-Python CranePlant.fmu's own), so the native FMU's names, value references, types,
-causalities, variabilities, initials, units, descriptions and start values cannot
-drift from the Python plant's. The C sources (``native/crane_model.c``,
-``native/fmi2_crane_plant.c``) refer to the variables only through the generated
-``CP_R_<name>`` / ``CP_B_<name>`` indices, so a renamed or removed variable is a
-compile error, not a silent mismatch.
+One generator for every native FMU (:data:`MODELS`: ``CranePlantNative``,
+``AntiSwayControllerNative``). Both files come from ONE declaration list, the
+Python FMU's own ``VARIABLES`` (``fmus.crane_plant.CranePlant``,
+``fmus.anti_sway_controller.AntiSwayController``), so a native FMU's names, value
+references, types, causalities, variabilities, initials, units, descriptions and
+start values cannot drift from the Python FMU's. The C sources refer to the
+variables only through the generated indices ``FMU_R_<name>`` / ``FMU_I_<name>`` /
+``FMU_B_<name>`` (``[``, ``]``, ``.`` of structured names become ``_``: ``Q[1]`` ->
+``FMU_R_Q_1``), so a renamed or removed variable is a compile error, not a silent
+mismatch.
 
-Usage (normally called by ``fmus.native.build_native_plant``)::
+The generated ``fmu_variables.h`` is what the shared FMI 2.0 layer
+(``native/fmi2_layer.c``) needs of a model besides its model part: identifier,
+GUID, the magic number of its saved state, the tables and value-reference lookups,
+and the ``#include`` of the model's header (its ``FmuModelState``).
 
-    python native/generate.py OUT_DIR     # writes cp_variables.h and modelDescription.xml
+Usage (normally called by ``fmus.native``)::
+
+    python native/generate.py MODEL OUT_DIR   # writes fmu_variables.h, modelDescription.xml
 """
 
 from __future__ import annotations
@@ -18,34 +26,141 @@ from __future__ import annotations
 import re
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from fmus._slave import UNITS, Var
+from fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
 
-from fmus._slave import UNITS, Var  # noqa: E402
-from fmus.crane_plant import CranePlant  # noqa: E402
+# _fmt: the start-value format of the Python FMUs' modelDescription.xml
+from fmus.build import _fmt
+from fmus.crane_plant import CranePlant
 
 __all__ = [
-    "MODEL_IDENTIFIER",
-    "VARIABLES",
+    "CONTROLLER",
+    "HEADER",
+    "MODELS",
+    "PLANT",
+    "NativeModel",
     "c_header",
+    "c_name",
     "main",
     "model_description",
 ]
 
-MODEL_IDENTIFIER = "CranePlantNative"
-#: The declarations of the Python CranePlant.fmu (the interface contract).
-VARIABLES: tuple[Var, ...] = CranePlant.VARIABLES
-_CAUSALITY = {"input": "CP_INPUT", "output": "CP_OUTPUT", "parameter": "CP_PARAMETER"}
+#: File name of the generated variable header (the same in every native FMU).
+HEADER = "fmu_variables.h"
+#: The shared FMI 2.0 layer, compiled into every native FMU.
+LAYER_SOURCES: tuple[str, ...] = ("fmi2_layer.c",)
+LAYER_HEADERS: tuple[str, ...] = ("fmi2_layer.h",)
+_CAUSALITY = {
+    "input": "FMU_INPUT",
+    "output": "FMU_OUTPUT",
+    "parameter": "FMU_PARAMETER",
+    "calculatedParameter": "FMU_CALCULATED",
+}
+_PREFIX = {"Real": "R", "Integer": "I", "Boolean": "B"}
+_TABLE = {"Real": "FMU_REAL_VARS", "Integer": "FMU_INT_VARS", "Boolean": "FMU_BOOL_VARS"}
+_LOOKUP = {"Real": "fmu_real_index", "Integer": "fmu_int_index", "Boolean": "fmu_bool_index"}
 
 
-def _c_ident(name: str) -> str:
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
-        raise ValueError(f"variable {name!r} is not a C identifier; extend the generator")
-    return name
+@dataclass(frozen=True)
+class NativeModel:
+    """What the generator and the build need to know of one native FMU.
+
+    Attributes
+    ----------
+    identifier : str
+        Model identifier (library and archive name).
+    slave : type
+        The Python adapter it replaces (description, default experiment).
+    variables : tuple of Var
+        The declarations it implements (the adapter's, possibly a subset).
+    declared_in : str
+        Where the declarations are (for the generated header's comment).
+    model_header : str
+        The model's header that defines ``FmuModelState``.
+    magic : int
+        Magic number of its saved FMU state (32 bit).
+    sources : tuple of str
+        The model's own C files (besides the shared layer), compiled and shipped.
+    headers : tuple of str
+        The headers they need (besides the layer's and the generated one).
+    doc : str
+        The FMU's documentation page (Markdown, in ``native/``).
+    """
+
+    identifier: str
+    slave: type
+    variables: tuple[Var, ...]
+    declared_in: str
+    model_header: str
+    magic: int
+    sources: tuple[str, ...]
+    headers: tuple[str, ...]
+    doc: str
+
+    @property
+    def description(self) -> str:
+        """The modelDescription's ``description``."""
+        return self.slave.DESCRIPTION + " - native C implementation"
+
+    @property
+    def c_sources(self) -> tuple[str, ...]:
+        """Every translation unit: the shared layer, then the model's files."""
+        return (*LAYER_SOURCES, *self.sources)
+
+    @property
+    def all_headers(self) -> tuple[str, ...]:
+        """Every hand-written header (the generated one not included)."""
+        return (*LAYER_HEADERS, *self.headers)
+
+
+PLANT = NativeModel(
+    identifier="CranePlantNative",
+    slave=CranePlant,
+    variables=CranePlant.VARIABLES,
+    declared_in="fmus/crane_plant.py CranePlant.VARIABLES",
+    model_header="plant_fmu.h",
+    magic=0x43504E31,  # "CPN1"
+    sources=("plant_fmu.c", "crane_model.c"),
+    headers=("plant_fmu.h", "crane_model.h"),
+    doc="CranePlantNative.md",
+)
+#: The controller without the parameters beyond the paper (input shapers, scheduling
+#: on L), which are not implemented in C.
+CONTROLLER = NativeModel(
+    identifier="AntiSwayControllerNative",
+    slave=AntiSwayController,
+    variables=tuple(v for v in AntiSwayController.VARIABLES if v.name not in EXTENSION_PARAMETERS),
+    declared_in="fmus/anti_sway_controller.py AntiSwayController.VARIABLES",
+    model_header="controller_fmu.h",
+    magic=0x41434E31,  # "ACN1"
+    sources=("controller_fmu.c", "controller_core.c", "crane_model.c"),  # crane_model: cm_expm
+    headers=("controller_fmu.h", "controller_core.h", "crane_model.h"),
+    doc="AntiSwayControllerNative.md",
+)
+MODELS: dict[str, NativeModel] = {m.identifier: m for m in (PLANT, CONTROLLER)}
+
+
+def c_name(name: str) -> str:
+    """C identifier part of a structured FMI name (``"Q[1]"`` -> ``"Q_1"``).
+
+    Parameters
+    ----------
+    name : str
+        FMI variable name.
+
+    Returns
+    -------
+    str
+        The name with ``[``, ``]`` and ``.`` replaced by ``_`` (trailing ``_`` removed).
+    """
+    ident = re.sub(r"[\[\].]", "_", name).rstrip("_")
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", ident):
+        raise ValueError(f"variable {name!r} does not map to a C identifier")
+    return ident
 
 
 def _c_string(text: str) -> str:
@@ -55,10 +170,13 @@ def _c_string(text: str) -> str:
 def _check(variables: Sequence[Var]) -> None:
     names = [v.name for v in variables]
     vrs = [v.vr for v in variables]
+    idents = [c_name(n) for n in names]
     if len(set(names)) != len(names) or len(set(vrs)) != len(vrs):
         raise ValueError("duplicate variable name or value reference")
+    if len(set(idents)) != len(idents):
+        raise ValueError("two variable names map to the same C identifier")
     for v in variables:
-        if v.type not in ("Real", "Boolean"):
+        if v.type not in _PREFIX:
             raise ValueError(f"{v.name}: type {v.type} is not supported by the native FMU")
         if v.causality not in _CAUSALITY:
             raise ValueError(f"{v.name}: causality {v.causality} is not supported")
@@ -66,106 +184,98 @@ def _check(variables: Sequence[Var]) -> None:
             raise ValueError(f"{v.name}: unknown unit {v.unit!r}")
 
 
-def c_header(variables: Sequence[Var], guid: str) -> str:
-    """The C variable table ``cp_variables.h``.
+def c_header(model: NativeModel, guid: str) -> str:
+    """The C variable table ``fmu_variables.h`` of a native FMU.
 
     Parameters
     ----------
-    variables : sequence of Var
-        The declarations (Real and Boolean inputs, outputs, parameters).
+    model : NativeModel
+        The FMU (its declarations: Real, Integer, Boolean; inputs, outputs,
+        parameters, calculated parameters).
     guid : str
         The FMU's GUID (also written into ``modelDescription.xml``).
 
     Returns
     -------
     str
-        C source: index enums ``CP_R_<name>``, ``CP_B_<name>``, the tables
-        ``CP_REAL_VARS`` / ``CP_BOOL_VARS`` (value reference, name, causality,
-        start) and the value-reference lookups ``cp_real_index`` / ``cp_bool_index``.
+        C source: ``FMU_MODEL_IDENTIFIER``, ``FMU_GUID``, ``FMU_MAGIC``, the counts
+        ``FMU_NR`` / ``FMU_NI`` / ``FMU_NB``, index enums ``FMU_R_<name>``,
+        ``FMU_I_<name>``, ``FMU_B_<name>``, the tables ``FMU_REAL_VARS`` /
+        ``FMU_INT_VARS`` / ``FMU_BOOL_VARS`` (value reference, name, causality,
+        start) and the lookups ``fmu_real_index`` / ``fmu_int_index`` /
+        ``fmu_bool_index`` (value reference -> index, -1 if unknown).
     """
+    variables = model.variables
     _check(variables)
-    reals = [v for v in variables if v.type == "Real"]
-    bools = [v for v in variables if v.type == "Boolean"]
+    groups = {t: [v for v in variables if v.type == t] for t in _PREFIX}
     out = [
-        "/* cp_variables.h -- GENERATED by native/generate.py from",
-        " * fmus/crane_plant.py CranePlant.VARIABLES; do not edit. */",
-        "#ifndef CP_VARIABLES_H",
-        "#define CP_VARIABLES_H",
+        f"/* {HEADER} -- GENERATED by native/generate.py for {model.identifier} from",
+        f" * {model.declared_in}; do not edit. */",
+        "#ifndef FMU_VARIABLES_H",
+        "#define FMU_VARIABLES_H",
         "",
-        f"#define CP_MODEL_IDENTIFIER {_c_string(MODEL_IDENTIFIER)}",
-        f"#define CP_GUID {_c_string(guid)}",
-        f"#define CP_NR {len(reals)}",
-        f"#define CP_NB {len(bools)}",
+        f'#include "{model.model_header}" /* FmuModelState */',
         "",
-        "enum { CP_INPUT = 0, CP_OUTPUT = 1, CP_PARAMETER = 2 };",
+        f"#define FMU_MODEL_IDENTIFIER {_c_string(model.identifier)}",
+        f"#define FMU_GUID {_c_string(guid)}",
+        f"#define FMU_MAGIC 0x{model.magic:08x}u",
+        f"#define FMU_NR {len(groups['Real'])}",
+        f"#define FMU_NI {len(groups['Integer'])}",
+        f"#define FMU_NB {len(groups['Boolean'])}",
         "",
+        "enum { FMU_INPUT = 0, FMU_OUTPUT = 1, FMU_PARAMETER = 2, FMU_CALCULATED = 3 };",
+        "",
+        "/* One variable; the start value of an Integer or Boolean is an exact double. */",
         "typedef struct { unsigned int vr; const char *name; int causality; double start; }"
-        " CpRealVar;",
-        "typedef struct { unsigned int vr; const char *name; int causality; int start; }"
-        " CpBoolVar;",
+        " FmuVar;",
         "",
-        "enum {",
-        *(f"    CP_R_{_c_ident(v.name)} = {i}," for i, v in enumerate(reals)),
-        "};",
-        "enum {",
-        *(f"    CP_B_{_c_ident(v.name)} = {i}," for i, v in enumerate(bools)),
-        "};",
-        "",
-        "static const CpRealVar CP_REAL_VARS[CP_NR] = {",
     ]
-    for v in reals:
-        start = "0.0" if v.start is None else repr(float(v.start))
-        out.append(f"    {{{v.vr}u, {_c_string(v.name)}, {_CAUSALITY[v.causality]}, {start}}},")
-    out += ["};", "", f"static const CpBoolVar CP_BOOL_VARS[{max(len(bools), 1)}] = {{"]
-    for v in bools:
-        start = int(bool(v.start))
-        out.append(f"    {{{v.vr}u, {_c_string(v.name)}, {_CAUSALITY[v.causality]}, {start}}},")
-    if not bools:
-        out.append('    {0u, "", 0, 0},')
-    out += ["};", ""]
-    for kind, vs in (("real", reals), ("bool", bools)):
-        out.append(f"static int cp_{kind}_index(unsigned int vr) {{")
-        out.append("    switch (vr) {")
-        for i, v in enumerate(vs):
-            out.append(f"    case {v.vr}u: return {i};")
+    for typ, vs in groups.items():
+        p = _PREFIX[typ]
+        out += ["enum {", *(f"    FMU_{p}_{c_name(v.name)} = {i}," for i, v in enumerate(vs))]
+        out += [f"    FMU_{p}_COUNT_ = {len(vs)}", "};"]
+    out.append("")
+    for typ, vs in groups.items():
+        out.append(f"static const FmuVar {_TABLE[typ]}[{max(len(vs), 1)}] = {{")
+        for v in vs:
+            if typ == "Real":
+                start = "0.0" if v.start is None else repr(float(v.start))
+            else:
+                start = str(int(v.start or 0))
+            cause = _CAUSALITY[v.causality]
+            out.append(f"    {{{v.vr}u, {_c_string(v.name)}, {cause}, {start}}},")
+        if not vs:
+            out.append('    {0u, "", 0, 0},')
+        out += ["};", ""]
+    for typ, vs in groups.items():
+        out += [f"static inline int {_LOOKUP[typ]}(unsigned int vr) {{", "    switch (vr) {"]
+        out += [f"    case {v.vr}u: return {i};" for i, v in enumerate(vs)]
         out += ["    default: return -1;", "    }", "}", ""]
     out += ["#endif", ""]
     return "\n".join(out)
 
 
-def _fmt(value: object, typ: str) -> str:
-    if typ == "Real":
-        return repr(float(value))
-    return "true" if value else "false"
-
-
 def model_description(
-    variables: Sequence[Var],
+    model: NativeModel,
     guid: str,
     *,
-    description: str,
-    step_size: float,
-    stop_time: float,
     source_files: Sequence[str] = (),
     generation_tool: str = "crane-cosim native/generate.py",
 ) -> bytes:
-    """The FMI 2.0 ``modelDescription.xml`` of the native plant.
+    """The FMI 2.0 ``modelDescription.xml`` of a native FMU.
 
-    Same variable attributes as the Python CranePlant.fmu (``fmus.build``): explicit
-    causality / variability / initial, SI units with their base units, exact
-    (``repr``) start values, outputs without direct feed-through, every calculated
-    variable an initial unknown.
+    Same variable attributes as the Python FMU (``fmus.build``): explicit causality /
+    variability / initial, SI units with their base units, exact (``repr``) start
+    values, outputs without direct feed-through, outputs and calculated parameters
+    as initial unknowns; plus ``needsExecutionTool="false"`` and ``SourceFiles``.
 
     Parameters
     ----------
-    variables : sequence of Var
-        The declarations.
+    model : NativeModel
+        The FMU (identifier, declarations, Python adapter for the description and
+        the default experiment).
     guid : str
         GUID, ``{...}``.
-    description : str
-        Model description.
-    step_size, stop_time : float
-        Default experiment [s].
     source_files : sequence of str
         C files shipped under ``sources/`` (listed in ``SourceFiles``).
     generation_tool : str
@@ -176,14 +286,15 @@ def model_description(
     bytes
         UTF-8 XML.
     """
+    variables = model.variables
     _check(variables)
     root = ET.Element(
         "fmiModelDescription",
         {
             "fmiVersion": "2.0",
-            "modelName": MODEL_IDENTIFIER,
+            "modelName": model.identifier,
             "guid": guid,
-            "description": description,
+            "description": model.description,
             "version": "0.1.0",
             "generationTool": generation_tool,
             "variableNamingConvention": "structured",
@@ -194,7 +305,7 @@ def model_description(
         root,
         "CoSimulation",
         {
-            "modelIdentifier": MODEL_IDENTIFIER,
+            "modelIdentifier": model.identifier,
             "needsExecutionTool": "false",
             "canHandleVariableCommunicationStepSize": "true",
             "canInterpolateInputs": "false",
@@ -219,68 +330,58 @@ def model_description(
             {k: str(e) for k, e in UNITS[name].items()},
         )
     cats = ET.SubElement(root, "LogCategories")
-    for name, text in (
-        ("logStatusWarning", "Log messages with fmi2Warning status."),
-        ("logStatusDiscard", "Log messages with fmi2Discard status."),
-        ("logStatusError", "Log messages with fmi2Error status."),
-        ("logStatusFatal", "Log messages with fmi2Fatal status."),
-        ("logAll", "Log all messages."),
-    ):
-        ET.SubElement(cats, "Category", name=name, description=text)
+    for status in ("Warning", "Discard", "Error", "Fatal"):
+        text = f"Log messages with fmi2{status} status."
+        ET.SubElement(cats, "Category", name=f"logStatus{status}", description=text)
+    ET.SubElement(cats, "Category", name="logAll", description="Log all messages.")
     ET.SubElement(
         root,
         "DefaultExperiment",
         startTime="0.0",
-        stopTime=repr(float(stop_time)),
-        stepSize=repr(float(step_size)),
+        stopTime=repr(float(model.slave.STOP_TIME)),
+        stepSize=repr(float(model.slave.STEP_SIZE)),
     )
     mv = ET.SubElement(root, "ModelVariables")
     index: dict[str, int] = {}
-    for v in variables:  # declaration order, as in CranePlant.fmu
+    for v in variables:  # declaration order, as in the Python FMU
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description}
         attrs.update(causality=v.causality, variability=v.variability)
         if v.initial:
             attrs["initial"] = v.initial
-        el = ET.SubElement(mv, "ScalarVariable", attrs)
-        tattrs = {}
-        if v.unit:
-            tattrs["unit"] = v.unit
+        tattrs = {"unit": v.unit} if v.unit else {}
         if v.initial != "calculated":
             tattrs["start"] = _fmt(v.start, v.type)
-        ET.SubElement(el, v.type, tattrs)
+        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), v.type, tattrs)
         index[v.name] = len(index) + 1
     ms = ET.SubElement(root, "ModelStructure")
-    outs = [v for v in variables if v.causality == "output"]
-    if outs:
-        node = ET.SubElement(ms, "Outputs")
-        for v in outs:
-            ET.SubElement(node, "Unknown", index=str(index[v.name]), dependencies="")
-    calc = [v for v in variables if v.initial == "calculated"]
-    if calc:
-        node = ET.SubElement(ms, "InitialUnknowns")
-        for v in calc:
-            ET.SubElement(node, "Unknown", index=str(index[v.name]))
+    for tag, chosen, deps in (
+        ("Outputs", [v for v in variables if v.causality == "output"], {"dependencies": ""}),
+        ("InitialUnknowns", [v for v in variables if v.initial == "calculated"], {}),
+    ):
+        if chosen:
+            node = ET.SubElement(ms, tag)
+            for v in chosen:
+                ET.SubElement(node, "Unknown", index=str(index[v.name]), **deps)
     ET.indent(root, "  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Write ``cp_variables.h`` and ``modelDescription.xml`` into ``argv[0]`` (for inspection)."""
+    """Write ``fmu_variables.h`` and ``modelDescription.xml`` of ``argv[0]`` into ``argv[1]``.
+
+    For inspection (the GUID is all zeros); the build is ``fmus.native``.
+    """
     args = list(sys.argv[1:] if argv is None else argv)
-    out = Path(args[0] if args else ".")
+    if not args or args[0] not in MODELS:
+        print(f"usage: generate.py {{{','.join(MODELS)}}} [OUT_DIR]", file=sys.stderr)
+        return 2
+    model = MODELS[args[0]]
+    out = Path(args[1] if len(args) > 1 else ".")
     out.mkdir(parents=True, exist_ok=True)
     guid = "{00000000-0000-0000-0000-000000000000}"
-    (out / "cp_variables.h").write_text(c_header(VARIABLES, guid), encoding="utf-8")
-    (out / "modelDescription.xml").write_bytes(
-        model_description(
-            VARIABLES,
-            guid,
-            description=CranePlant.DESCRIPTION,
-            step_size=CranePlant.STEP_SIZE,
-            stop_time=CranePlant.STOP_TIME,
-        )
-    )
-    print(out / "cp_variables.h")
+    (out / HEADER).write_text(c_header(model, guid), encoding="utf-8")
+    (out / "modelDescription.xml").write_bytes(model_description(model, guid))
+    print(out / HEADER)
     print(out / "modelDescription.xml")
     return 0
 

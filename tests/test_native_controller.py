@@ -243,10 +243,9 @@ def test_fmutool_check_clean(native):
 def test_archive_layout_and_reproducible(native, tmp_path):
     names = set(zipfile.ZipFile(native[0]).namelist())
     assert f"binaries/linux64/{CONTROLLER_IDENTIFIER}.so" in names
-    assert {"sources/controller_core.c", "sources/controller_fmi2.c", "sources/crane_model.c"} <= (
-        names
-    )
-    assert "sources/ac_variables.h" in names
+    shipped = {"fmi2_layer.c", "controller_fmu.c", "controller_core.c", "crane_model.c"}
+    assert {f"sources/{n}" for n in shipped} <= names
+    assert "sources/fmu_variables.h" in names
     md = native[1]
     assert md.coSimulation.modelIdentifier == CONTROLLER_IDENTIFIER
     assert md.coSimulation.needsExecutionTool is False

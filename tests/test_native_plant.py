@@ -173,9 +173,10 @@ def test_archive_layout_and_exports(native):
     assert f"binaries/linux64/{MODEL_IDENTIFIER}.so" in names
     assert {"modelDescription.xml", "documentation/index.html"} <= names
     assert {
+        "sources/fmi2_layer.c",
+        "sources/plant_fmu.c",
         "sources/crane_model.c",
-        "sources/fmi2_crane_plant.c",
-        "sources/cp_variables.h",
+        "sources/fmu_variables.h",
     } <= names
     md = native[1]
     assert md.coSimulation.modelIdentifier == MODEL_IDENTIFIER

@@ -1,0 +1,128 @@
+/*
+ * controller_fmu.c -- the model part of AntiSwayControllerNative.fmu.
+ *
+ * Written for crane-cosim. The FMI 2.0 functions are the shared fmi2_layer.c;
+ * this file connects them to the controller of controller_core.c: the parameters
+ * from the variable values (generated fmu_variables.h, from
+ * fmus/anti_sway_controller.py AntiSwayController.VARIABLES), the LQR gains as
+ * calculated parameters, a communication step of n whole control periods (the
+ * controller ticks n times with the inputs held), the outputs.
+ */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmi2_layer.h"
+
+static void params_from_values(const FmuData *d, AcParams *p) {
+    const double *r = d->r;
+    p->K_x = r[FMU_R_K_x];
+    p->K_y = r[FMU_R_K_y];
+    p->T_x = r[FMU_R_T_x];
+    p->T_y = r[FMU_R_T_y];
+    p->K_z = r[FMU_R_K_z];
+    p->T_z = r[FMU_R_T_z];
+    p->D_x = r[FMU_R_D_x];
+    p->D_y = r[FMU_R_D_y];
+    p->L0 = r[FMU_R_L0];
+    p->g = r[FMU_R_g];
+    p->m = r[FMU_R_m];
+    p->Q[0] = r[FMU_R_Q_1];
+    p->Q[1] = r[FMU_R_Q_2];
+    p->Q[2] = r[FMU_R_Q_3];
+    p->Q[3] = r[FMU_R_Q_4];
+    p->R = r[FMU_R_R];
+    p->mode = d->i[FMU_I_mode];
+    p->v_max_x = r[FMU_R_v_max_x];
+    p->v_max_y = r[FMU_R_v_max_y];
+    p->v_max_z = r[FMU_R_v_max_z];
+    p->a_max = r[FMU_R_a_max];
+    p->a_max_z = r[FMU_R_a_max_z];
+    p->u_max = r[FMU_R_u_max];
+    p->notch = d->b[FMU_B_notch] ? 1 : 0;
+    p->h = r[FMU_R_control_period];
+}
+
+/* Outputs and calculated parameters from the controller. Before the first tick the
+ * reference rests at the measurement (x_t, y_t, z_load), as in the Python adapter. */
+static void write_outputs(FmuData *d) {
+    static const int fx[4] = {FMU_R_F_x_1, FMU_R_F_x_2, FMU_R_F_x_3, FMU_R_F_x_4};
+    static const int fy[4] = {FMU_R_F_y_1, FMU_R_F_y_2, FMU_R_F_y_3, FMU_R_F_y_4};
+    double *r = d->r, ref[5];
+    const AcController *k = &d->model.ctl;
+    int i;
+    r[FMU_R_u_x] = k->u[0];
+    r[FMU_R_u_y] = k->u[1];
+    r[FMU_R_u_z] = k->u[2];
+    if (k->ticks == 0) {
+        ref[0] = r[FMU_R_x_t];
+        ref[1] = r[FMU_R_y_t];
+        ref[2] = r[FMU_R_z_load];
+        ref[3] = 0.0;
+        ref[4] = 0.0;
+    } else {
+        ac_reference(k, ref);
+    }
+    r[FMU_R_x_r] = ref[0];
+    r[FMU_R_y_r] = ref[1];
+    r[FMU_R_z_r] = ref[2];
+    r[FMU_R_vx_r] = ref[3];
+    r[FMU_R_vy_r] = ref[4];
+    for (i = 0; i < 4; i++) {
+        r[fx[i]] = k->x.F[i];
+        r[fy[i]] = k->y.F[i];
+    }
+}
+
+/* A parameter set to NaN/inf: the first one, by declaration order (index). */
+static int nonfinite_parameter(const FmuData *d) {
+    int i;
+    for (i = 0; i < FMU_NR; i++)
+        if (FMU_REAL_VARS[i].causality == FMU_PARAMETER && !isfinite(d->r[i])) return i;
+    return -1;
+}
+
+int fmu_model_build(FmuData *d, char *why, size_t why_size) {
+    AcParams p;
+    int k = nonfinite_parameter(d);
+    if (k >= 0) {
+        snprintf(why, why_size, "%s = %g: must be finite", FMU_REAL_VARS[k].name, d->r[k]);
+        return -1;
+    }
+    params_from_values(d, &p);
+    if (ac_init(&d->model.ctl, &p, why, why_size) != 0) return -1;
+    write_outputs(d);
+    return 0;
+}
+
+int fmu_model_step(FmuData *d, double h, char *why, size_t why_size) {
+    const double *r = d->r;
+    double hc = d->model.ctl.h, nd = floor(h / hc + 0.5), target[3];
+    AcController next;
+    AcMeas m;
+    long n, k;
+    if (!(nd >= 1.0 && nd < 1e9 && fabs(nd * hc - h) <= 1e-9 * h)) {
+        snprintf(why, why_size,
+                 "step size h = %.17g must be a multiple of control_period = %.17g s (state"
+                 " unchanged)",
+                 h, hc);
+        return -1;
+    }
+    n = (long)nd;
+    target[0] = r[FMU_R_x_n];
+    target[1] = r[FMU_R_y_n];
+    target[2] = r[FMU_R_z_n];
+    m.x_t = r[FMU_R_x_t];
+    m.y_t = r[FMU_R_y_t];
+    m.vx_t = r[FMU_R_vx_t];
+    m.vy_t = r[FMU_R_vy_t];
+    m.alpha = r[FMU_R_alpha];
+    m.beta = r[FMU_R_beta];
+    m.dalpha = r[FMU_R_dalpha];
+    m.dbeta = r[FMU_R_dbeta];
+    m.z_load = r[FMU_R_z_load];
+    next = d->model.ctl;
+    for (k = 0; k < n; k++) ac_step(&next, target, &m); /* inputs held over the step */
+    d->model.ctl = next;
+    write_outputs(d);
+    return 0;
+}

@@ -1,0 +1,17 @@
+/*
+ * controller_fmu.h -- the model state of AntiSwayControllerNative for the shared
+ * FMI 2.0 layer.
+ *
+ * Written for crane-cosim. Included by the generated fmu_variables.h; the layer
+ * (fmi2_layer.c) saves FmuModelState with the variable values as plain data.
+ */
+#ifndef CONTROLLER_FMU_H
+#define CONTROLLER_FMU_H
+
+#include "controller_core.h"
+
+typedef struct {
+    AcController ctl; /* gains, coefficients and state: plain data */
+} FmuModelState;
+
+#endif
