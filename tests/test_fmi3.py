@@ -233,6 +233,23 @@ def test_fmi3_state_get_set_and_serialize_restore_exactly(built_fmus3, tmp_path)
         s.freeInstance()
 
 
+def test_fmi3_slave_refuses_bad_archives_in_one_line(built_fmus, built_fmus3, tmp_path):
+    from master.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"'p' is not an FMI 3\.0 co-simulation FMU"):
+        Fmpy3Slave(built_fmus / "CranePlant.fmu", "p")  # an FMI 2.0 archive
+    stripped = tmp_path / "NoBinary.fmu"
+    with (
+        zipfile.ZipFile(built_fmus3 / "CranePlant.fmu") as src,
+        zipfile.ZipFile(stripped, "w") as dst,
+    ):
+        for info in src.infolist():
+            if not info.filename.startswith("binaries/"):
+                dst.writestr(info, src.read(info))
+    with pytest.raises(ConfigError, match=r"'p': cannot load the FMU's binary: .*CranePlant\.so"):
+        open_fmu_slave(stripped, "p")
+
+
 def test_engine_tolerates_fmi3_discard_with_continue_and_stops_without(built_fmus3):
     """A NaN voltage from a mock controller: each plant step is discarded (fmi3Discard)."""
     from master.engine import Execution

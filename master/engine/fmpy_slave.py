@@ -140,6 +140,31 @@ def _release_pythonfmu_state(fmu: FMU2Slave) -> None:
     release()
 
 
+def read_fmu_description(path: Path, name: str, version: str) -> Any:
+    """The FMU's model description (FMPy), checked: zip policy, readable, ``version``, CS.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and the component.
+    """
+    zf, problem = open_archive(path)  # the one zip policy, before FMPy reads
+    if zf is None:
+        raise ConfigError(f"{path}: component {name!r}: FMU {problem}")
+    zf.close()
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:  # FMPy's ValidationError, zip and XML errors: one line
+        problems = getattr(exc, "problems", None) or [str(exc) or type(exc).__name__]
+        raise ConfigError(
+            f"{path}: component {name!r}: cannot load modelDescription.xml: "
+            f"{problems[0]}" + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
+        ) from None
+    if md.fmiVersion != version or md.coSimulation is None:
+        raise ConfigError(f"{path}: component {name!r} is not an FMI {version} co-simulation FMU")
+    return md
+
+
 class FmpySlave(Slave):
     """One instance of an FMI 2.0 co-simulation FMU.
 
@@ -183,23 +208,7 @@ class FmpySlave(Slave):
         self._fatal = False  # an FMI call returned fmi2Fatal
         self._time = 0.0
         try:
-            zf, problem = open_archive(self.fmu_path)  # the one zip policy, before FMPy reads
-            if zf is None:
-                raise ConfigError(f"{self.fmu_path}: component {name!r}: FMU {problem}")
-            zf.close()
-            try:
-                md = read_model_description(str(self.fmu_path))
-            except Exception as exc:  # FMPy's ValidationError, zip and XML errors: one line
-                problems = getattr(exc, "problems", None) or [str(exc) or type(exc).__name__]
-                raise ConfigError(
-                    f"{self.fmu_path}: component {name!r}: cannot load modelDescription.xml: "
-                    f"{problems[0]}"
-                    + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
-                ) from None
-            if md.fmiVersion != "2.0" or md.coSimulation is None:
-                raise ConfigError(
-                    f"{self.fmu_path}: component {name!r} is not an FMI 2.0 co-simulation FMU"
-                )
+            md = read_fmu_description(self.fmu_path, name, "2.0")
             self.model_description = md
             self._vars = {
                 v.name: Variable(
@@ -218,22 +227,7 @@ class FmpySlave(Slave):
                 self._feedthrough[unknown.variable.name] = (
                     None if deps is None else any(d.causality == "input" for d in deps)
                 )
-            # extracted by us, not fmpy.extract: entries escaping the folder are refused
-            self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu-")
-            safe_extract(self.fmu_path, self._unzipdir)
-            try:
-                self._fmu = FMU2Slave(
-                    guid=md.guid,
-                    unzipDirectory=self._unzipdir,
-                    modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName=name,
-                )
-            except Exception as exc:  # no binary for this platform, a broken library, ...
-                why = " ".join(str(exc).replace(self._unzipdir, "<FMU>").split())
-                raise ConfigError(
-                    f"{self.fmu_path}: component {name!r}: cannot load the FMU's binary: "
-                    f"{why or type(exc).__name__}"
-                ) from None
+            self._fmu = self._load_binary(FMU2Slave, md)
             self._env = next(_IDS)
             _SLAVES[self._env] = self
             # the FMU keeps a pointer to this struct: it lives as long as self
@@ -267,6 +261,28 @@ class FmpySlave(Slave):
         except BaseException:
             self.free()
             raise
+
+    def _load_binary(self, fmu_class: type, md: Any) -> Any:
+        """Extract the archive into a temporary folder and load its library (FMPy class).
+
+        Extracted by us, not ``fmpy.extract``: entries escaping the folder are
+        refused. A missing or broken binary is one ConfigError line.
+        """
+        self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu-")
+        safe_extract(self.fmu_path, self._unzipdir)
+        try:
+            return fmu_class(
+                guid=md.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=self.name,
+            )
+        except Exception as exc:  # no binary for this platform, a broken library, ...
+            why = " ".join(str(exc).replace(self._unzipdir, "<FMU>").split())
+            raise ConfigError(
+                f"{self.fmu_path}: component {self.name!r}: cannot load the FMU's binary: "
+                f"{why or type(exc).__name__}"
+            ) from None
 
     # -- logging ---------------------------------------------------------
     def _on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:

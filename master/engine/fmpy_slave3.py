@@ -34,7 +34,6 @@ from __future__ import annotations
 import ctypes
 import logging
 import re
-import tempfile
 import zipfile
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -42,7 +41,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import (
     FMU3Slave,
@@ -55,9 +53,14 @@ from fmpy.fmi3 import (
 )
 
 from master.errors import ConfigError, FmuError
-from master.ssp import safe_extract
 
-from .fmpy_slave import _IDS, _SLAVES, FmpySlave, _release_pythonfmu_state
+from .fmpy_slave import (
+    _IDS,
+    _SLAVES,
+    FmpySlave,
+    _release_pythonfmu_state,
+    read_fmu_description,
+)
 from .slave import BUFFER_DTYPES, Slave, Variable
 
 __all__ = ["STATUS_NAMES3", "Fmpy3Slave", "fmi_version", "open_fmu_slave"]
@@ -187,11 +190,7 @@ class Fmpy3Slave(FmpySlave):
         self._fatal = False
         self._time = 0.0
         try:
-            md = read_model_description(str(self.fmu_path))
-            if md.fmiVersion != "3.0" or md.coSimulation is None:
-                raise ConfigError(
-                    f"{self.fmu_path}: component {name!r} is not an FMI 3.0 co-simulation FMU"
-                )
+            md = read_fmu_description(self.fmu_path, name, "3.0")
             self.model_description = md
             self._types: dict[int, str] = {}
             self._vars: dict[str, Variable] = {}
@@ -212,14 +211,7 @@ class Fmpy3Slave(FmpySlave):
                 self._feedthrough[unknown.variable.name] = (
                     None if deps is None else any(d.causality == "input" for d in deps)
                 )
-            self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu3-")
-            safe_extract(self.fmu_path, self._unzipdir)
-            self._fmu = FMU3Slave(
-                guid=md.guid,
-                unzipDirectory=self._unzipdir,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=name,
-            )
+            self._fmu = self._load_binary(FMU3Slave, md)
             self._env = next(_IDS)
             _SLAVES[self._env] = self
             self._instantiate(md, logging_on)
