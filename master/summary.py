@@ -20,7 +20,7 @@ import numpy as np
 from crane_components.geometry import Box, cylinder_box_clearance
 from crane_components.planner import REASON_TEXT
 
-from .outcome import outcome_figures
+from .outcome import held_to_end, outcome_figures
 
 __all__ = [
     "PLANNER_REASONS",
@@ -224,10 +224,7 @@ def transport_summary(
     if status_col and status_col in cols:
         inside = inside & (np.asarray(cols[status_col]) == 1)
     # arrival: first sample from which the load stays within the goal tolerance
-    arrived_idx = None
-    if inside.size and inside[-1]:
-        outside = np.flatnonzero(~inside)
-        arrived_idx = int(outside[-1] + 1) if outside.size else 0
+    arrived_idx = held_to_end(inside)
     reached = arrived_idx is not None
     swing = np.degrees(np.maximum(np.abs(alpha), np.abs(beta)))
     if reached:
