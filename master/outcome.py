@@ -252,7 +252,7 @@ def transport_outcome(
         n = len(collisions)
         reason = (
             f"{n} collision{'s' if n > 1 else ''} with an obstacle, deepest "
-            f"{deepest['depth_mm']:.1f} mm at t = {deepest['start_s']:.2f} s"
+            f"{deepest['depth_mm']:.1f} mm (from t = {deepest['start_s']:.2f} s)"
         )
         if violations:
             also.append(f"{len(violations)} workspace-bound violation(s)")
@@ -398,4 +398,5 @@ def _speed(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Horizontal speed of a recorded position by central differences [m/s]."""
     if t.size < 2:
         return np.zeros(t.shape)
-    return np.hypot(np.gradient(x, t), np.gradient(y, t))
+    with np.errstate(divide="ignore", invalid="ignore"):  # repeated times: NaN, not at rest
+        return np.hypot(np.gradient(x, t), np.gradient(y, t))
