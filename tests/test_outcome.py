@@ -215,3 +215,17 @@ def test_outcome_line_of_runs_without_transport_figures() -> None:
     assert outcome_line({"ended": "error", "error_kind": "SlaveCrashError"}) == (
         "outcome: fault: SlaveCrashError"
     )
+
+
+def test_the_workspace_is_read_from_the_planner_bindings() -> None:
+    from master.summary import layout_from_parameters
+
+    paper = layout_from_parameters({}, {}, {})
+    assert paper.workspace == (1.2, 0.75, 0.35)
+    ws = layout_from_parameters({"y_size": 0.9}, {"x_size": 2.0, "z_size": 0.5}, {})
+    assert ws.workspace == (2.0, 0.9, 0.5)
+    # rated against it: a load 1 cm past y = 0.75 m is inside a 0.9 m wide workspace
+    t, x, y, z = _approach(5.0, 9.0, (0.5, 0.3, 0.2))
+    y = np.where((t > 2.0) & (t < 3.0), 0.71, y)
+    assert transport_summary(_cols(t, x, y, z), paper)["bound_violations"] == 1
+    assert transport_summary(_cols(t, x, y, z), ws)["bound_violations"] == 0
