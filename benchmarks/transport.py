@@ -272,7 +272,7 @@ def run_family(
     workers: int,
     fmu_dir: str | None,
     timeout: float,
-    stop_time: float = 60.0,
+    stop_time: float = 100.0,
     journal: Path | None = None,
 ) -> list[dict[str, Any]]:
     """The feasible layouts of one family, with and without noise: one row per noise.
@@ -395,13 +395,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fmu-dir", default=None, help="folder of the four FMUs")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall limit per run [s]")
     ap.add_argument("--first-seed", type=int, default=0, help="first layout seed")
-    ap.add_argument("--stop-time", type=float, default=60.0, help="simulated time per run [s]")
+    ap.add_argument(
+        "--stop-time",
+        type=float,
+        default=None,
+        help="simulated time per run [s] (default 60; with --family 100, beyond the planner's "
+        "90 s time limit of beyond_paper, so every run ends with a verdict)",
+    )
     ap.add_argument(
         "--journal", type=Path, default=None, help="append every finished run to this JSONL file"
     )
     ap.add_argument("--family", help="layout family (master.families) or 'all'")
     ap.add_argument("--seeds", default="1000-1039", help="family seeds (default 1000-1039)")
     a = ap.parse_args(argv)
+    if a.stop_time is None:
+        a.stop_time = 100.0 if a.family else 60.0
     labels = a.only or ([BEYOND] if a.family else list(COMBINATIONS))
     unknown = [lb for lb in labels if lb not in COMBINATIONS]
     if unknown:
