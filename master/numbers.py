@@ -10,7 +10,7 @@ of each format instead:
   :func:`xs_int`. Surrounding XML white space is allowed (the types
   *collapse* white space), digits are ASCII, the special values are exactly
   ``INF``, ``-INF`` and ``NaN``, and an exponent needs digits (libxml2's
-  validator lets ``1e`` pass; the grammar does not).
+  validator lets ``1e`` and ``1e-`` pass; the grammar does not).
 - Sweep files (JSON, RFC 8259; TOML 1.0): the parsers already follow the
   grammar of numbers, except that Python's ``json`` module accepts
   ``NaN``, ``Infinity`` and ``-Infinity``; :func:`json_loads` refuses them.

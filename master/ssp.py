@@ -932,10 +932,12 @@ def timing_problems(spec: SystemSpec) -> list[str]:
         out.append(f"{src}: algorithm {spec.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     if base_ok and math.isfinite(spec.start_time) and math.isfinite(spec.stop_time):
         span = spec.stop_time - spec.start_time
-        if span > 0 and _tick_range(span, base):
+        exact_span = _exact(spec.stop_time) - _exact(spec.start_time)
+        too_many = _tick_range(exact_span, base) if exact_span > 0 else ""
+        if too_many:
             out.append(
-                f"{src}: stop time {spec.stop_time!r} s is {_tick_range(span, base)} after the "
-                f"start time {spec.start_time!r} s, more than the limit of {MAX_TICK_COUNT} ticks"
+                f"{src}: stop time {spec.stop_time!r} s is {too_many} after the start time "
+                f"{spec.start_time!r} s, more than the limit of {MAX_TICK_COUNT} ticks"
             )
         elif span > 0 and _ticks(span, base) is None:
             out.append(f"{src}: interval {span!r} s is not a whole number of base steps {base!r} s")
@@ -958,18 +960,23 @@ def timing_problems(spec: SystemSpec) -> list[str]:
     return out
 
 
-def _tick_range(duration: float, base: float) -> str:
+def _exact(x: float) -> Fraction:
+    """``x`` as the exact decimal it prints as (``repr``), as the tick arithmetic reads it."""
+    return Fraction(repr(float(x)))
+
+
+def _tick_range(duration: float | Fraction, base: float) -> str:
     """``"<n> base steps of <base> s"`` if ``duration / base`` exceeds
-    :data:`MAX_TICK_COUNT` (a signed 64-bit count), else ``""`` (``duration``, ``base`` > 0)."""
-    ratio = duration / base  # a float: inf if the quotient overflows
+    :data:`MAX_TICK_COUNT` (a signed 64-bit count), else ``""``.
+
+    ``duration`` (> 0) may be an exact Fraction (a span whose float overflows).
+    """
+    d = duration if isinstance(duration, Fraction) else _exact(duration)
+    ratio = d / _exact(base)
     if ratio <= MAX_TICK_COUNT:
         return ""
-    n = (
-        f"{ratio:.3g}"
-        if math.isfinite(ratio)
-        else f"1e+{math.log10(duration) - math.log10(base):.0f}"
-    )
-    return f"{n} base steps of {base!r} s"
+    digits = str(int(ratio))  # no float: the count may exceed the float range
+    return f"{digits[0]}.{digits[1:3]}e+{len(digits) - 1} base steps of {base!r} s"
 
 
 def _ticks(duration: float, base: float) -> int | None:
@@ -979,7 +986,7 @@ def _ticks(duration: float, base: float) -> int | None:
     the quotient may miss an integer ``n`` by ``STEP_RTOL * max(1, n)`` ticks:
     the same rule as the engine's clock (``master.engine.schedule``).
     """
-    q = Fraction(repr(float(duration))) / Fraction(repr(float(base)))
+    q = _exact(duration) / _exact(base)
     n = round(q)
     if n < 1 or n > MAX_TICK_COUNT or abs(q - n) > STEP_RTOL * max(1, n):
         return None

@@ -14,6 +14,7 @@ import errno
 import io
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -82,6 +83,21 @@ def test_d1_huge_stop_time_names_value_and_limit(tmp_path):
 def test_d1_huge_component_step_in_the_ssd(tmp_path):
     line = refused(tmp_path, two(tmp_path, steps={"ctrl": 1e308}))
     assert "'ctrl'" in line and "1e+308" in line and str(MAX_TICK_COUNT) in line, line
+
+
+@pytest.mark.parametrize(
+    ("kw", "opts", "words"),
+    [
+        ({"base": 1e308}, (), ("not a whole number of base steps 1e+308 s",)),
+        ({}, ("--step", "1e308"), ("--step 1e+308", "not a whole number")),
+        ({"start": -1e308, "stop": 1e308}, (), ("1e+308 s is 2.00e+309 base steps of 0.1 s",)),
+    ],
+    ids=["ssd-base-step", "option-step", "start-to-stop-overflows"],
+)
+def test_d1_other_huge_times(tmp_path, kw, opts, words):
+    line = refused(tmp_path, two(tmp_path, **kw), *opts)
+    for w in words:
+        assert w in line, (w, line)
 
 
 def test_d5_tiny_base_step_is_refused_by_a_bound(tmp_path, fault_fmu):
@@ -180,7 +196,7 @@ def libxml2_accepts(attr: str, text: str) -> bool:
     return _XSD.validate(etree.ElementTree(el))
 
 
-LEXICAL = st.text(alphabet="0123456789.eE+-_ \tINFNa", max_size=8) | st.sampled_from(
+LEXICAL = st.text(alphabet="0123456789.eE+-_ \t\r\nINFNa", max_size=8) | st.sampled_from(
     ["1_0", "nan", "inf", "Infinity", "INF", "-INF", "+INF", "NaN", " 1.5 ", "1.", ".5", "٣"]
 )
 
@@ -195,8 +211,8 @@ def test_d10_numbers_follow_the_xml_schema_grammar(text):
             ours = True
         except ValueError:
             ours = False
-        # libxml2 also lets an empty exponent ("1e") pass, which the XSD grammar does not
-        dangling = attr == "d" and text.strip(" \t").endswith(("e", "E"))
+        # libxml2 also lets an empty exponent ("1e", "1e-") pass, which the grammar does not
+        dangling = attr == "d" and re.search(r"[eE][+-]?$", text.strip(" \t\r\n")) is not None
         assert ours == (libxml2_accepts(attr, text) and not dangling), (attr, text)
 
 
