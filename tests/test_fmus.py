@@ -87,7 +87,7 @@ PINNED = {
         "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 "
         "slide_below=419 mode=420 escape=421 lookahead=422 continuous_margin=423 "
         "unknown_policy=424 start_zone=425 start_zone_height=426 fan_steering=427 "
-        "fan_lookahead=428 stuck_time=429 time_limit=430 "
+        "fan_lookahead=428 stuck_time=429 time_limit=430 max_grid_cells=490 "
         "L0=508 load_radius=512 load_height=513 "
     ),
     "AntiSwayController": (
