@@ -10,12 +10,13 @@ Required or optional (the choice, stated in ``docs/interfaces.md``):
 
 * **required**: every input and output that the paper scenarios connect, the
   planner's ``status`` (the run loop reads it), the parameters the paper scenarios
-  set, and every obstacle slot (layouts fill any of them). A replacement without
-  one of them is refused.
+  set, and the obstacle slots 1 to 8 (the generated layouts use 1 to 4, the paper 2). A
+  replacement without one of them is refused.
 * **optional**: everything else: diagnostics (the controller's reference
   ``x_r``, ``y_r``, ``z_r``, ``vx_r``, ``vy_r``; the planner's ``r_fc``,
   ``reason_code``, ``sensor_faults``), the steered-fan signals of the beyond-paper
-  scenario, and the tuning parameters. A replacement without one is reported and
+  scenario, the tuning parameters and the obstacle slots beyond 8 (a layout that
+  sets one is refused by the parameter check). A replacement without one is reported and
   runs; what needs it is left out (``if_missing`` says what). A replacement that
   lacks an optional parameter must behave as with the contract's start value.
 """
@@ -37,7 +38,11 @@ __all__ = ["CONTRACT_DIR", "FORMAT", "OPTIONAL_EFFECT", "REQUIRED", "contract", 
 CONTRACT_DIR = HERE / "contracts"
 FORMAT = "crane-cosim-contract-1"
 
-_OBSTACLES = "obstacle["  # every obstacle slot parameter is required (layouts fill any)
+_OBSTACLES = "obstacle["
+#: Obstacle slots 1.._REQUIRED_SLOTS are required (the generated layouts use 1 to 4, the paper 2);
+#: the further slots are optional: a layout that sets one is refused by the
+#: parameter check when the FMU lacks it.
+_REQUIRED_SLOTS = 8
 _RANGES_SENSOR = " ".join(f"r[{k}]" for k in range(1, 8))
 
 #: Block -> names a replacement must have (plus every ``obstacle[...]`` parameter).
@@ -112,7 +117,9 @@ def _start_text(v: Any) -> str:
 def _required(block: str, name: str, causality: str) -> bool:
     if causality == "calculatedParameter":
         return False
-    return name in REQUIRED[block] or (causality == "parameter" and name.startswith(_OBSTACLES))
+    if causality == "parameter" and name.startswith(_OBSTACLES):
+        return int(name[len(_OBSTACLES) :].split("]")[0]) <= _REQUIRED_SLOTS
+    return name in REQUIRED[block]
 
 
 def contract(block: str) -> dict[str, Any]:
@@ -137,7 +144,9 @@ def contract(block: str) -> dict[str, Any]:
             "description": v.description,
         }
         if not req:
-            if v.causality == "parameter":
+            if v.causality == "parameter" and v.name.startswith(_OBSTACLES):
+                effect = "layouts that use this slot are refused"
+            elif v.causality == "parameter":
                 effect = f"the block must behave as with {v.name} = {_start_text(v)}"
             else:
                 effect = OPTIONAL_EFFECT.get((block, v.name), "results.csv has no such column")

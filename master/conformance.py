@@ -148,9 +148,9 @@ class _Driver:
 
 class _FmuDriver(_Driver):
     def __init__(self, fmu: Path, parameters: Mapping[str, Any]) -> None:
-        from .engine.fmpy_slave import FmpySlave
+        from .engine.fmpy_slave3 import open_fmu_slave
 
-        self.slave = FmpySlave(fmu, "candidate")
+        self.slave = open_fmu_slave(fmu, "candidate")  # FMI 2.0 or 3.0
         self.names = {n: (v.kind, v.reference) for n, v in self.slave.variables.items()}
         self.slave.setup(0.0, None)
         self.set(parameters)

@@ -15,7 +15,7 @@ import pytest
 from fmus.build import ADAPTERS
 from fmus.contracts import CONTRACT_DIR, render
 from master.contracts import check_fmu, check_swaps, load_contract, validate_against
-from master.errors import ValidationError
+from master.errors import EXIT_NO_SUCCESS, ValidationError
 from master.ssp import load_system, open_system
 from master.units import UnitMeaning, unit_difference
 from tests.fmu_helpers.rewrite import (
@@ -220,9 +220,24 @@ def test_swap_without_reference_outputs_runs_and_reports(tmp_path: Path, built_f
     )
     out = tmp_path / "run"
     r = _run_swapped(fmu, out, "0.3")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == EXIT_NO_SUCCESS, r.stderr  # ran to the end; 0.3 s cannot reach G
     assert r.stderr.count("reported: variable") == len(REFERENCE)
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["contract_deviations"]) == len(REFERENCE)
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
     assert "controller.u_x" in header and "controller.x_r" not in header
+
+
+def test_fmi3_fmus_meet_the_same_contracts(tmp_path: Path) -> None:
+    """The check reads FMPy's model description: FMI 3.0 (Float64, Int32) passes as well."""
+    pytest.importorskip("pythonfmu3")
+    from fmus.build import build_all
+
+    for fmu in build_all(tmp_path, names=["AntiSwayController", "PathPlanner"], fmi=3):
+        assert check_fmu(fmu, load_contract(fmu.stem)) == []
+    bad = rewrite_fmu(
+        tmp_path / "AntiSwayController.fmu", tmp_path / "bad.fmu", remove_variables("u_x")
+    )
+    assert [(d.level, d.variable) for d in check_fmu(bad, load_contract("AntiSwayController"))] == [
+        ("refused", "u_x")
+    ]

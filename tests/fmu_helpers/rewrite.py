@@ -33,6 +33,10 @@ def _variables(root: etree._Element) -> list[etree._Element]:
     return list(root.find("ModelVariables"))
 
 
+def _fmi3(root: etree._Element) -> bool:
+    return root.get("fmiVersion", "").startswith("3.")
+
+
 def _renumber(root: etree._Element, old_index: dict[int, int | None]) -> None:
     for unknown in list(root.iter("Unknown")):
         new = old_index.get(int(unknown.get("index")))
@@ -46,6 +50,16 @@ def remove_variables(*names: str) -> Edit:
     """Drop variables (and their ``ModelStructure`` entries; indices renumbered)."""
 
     def edit(root: etree._Element) -> None:
+        if _fmi3(root):  # FMI 3.0: ModelStructure names value references
+            gone = set()
+            for v in _variables(root):
+                if v.get("name") in names:
+                    gone.add(v.get("valueReference"))
+                    v.getparent().remove(v)
+            for entry in list(root.find("ModelStructure")):
+                if entry.get("valueReference") in gone:
+                    entry.getparent().remove(entry)
+            return
         mapping: dict[int, int | None] = {}
         k = 0
         for i, sv in enumerate(_variables(root), start=1):
@@ -61,7 +75,7 @@ def remove_variables(*names: str) -> Edit:
 
 
 def make_local(*names: str) -> Edit:
-    """Declare outputs ``local`` (and drop them from ``ModelStructure/Outputs``)."""
+    """Declare outputs ``local`` (and drop them from ``ModelStructure``: a valid FMU)."""
 
     def edit(root: etree._Element) -> None:
         drop = set()
@@ -69,10 +83,11 @@ def make_local(*names: str) -> Edit:
             if sv.get("name") in names:
                 sv.set("causality", "local")
                 drop.add(i)
-        outputs = root.find("ModelStructure/Outputs")
-        for unknown in list(outputs):
-            if int(unknown.get("index")) in drop:
-                outputs.remove(unknown)
+        for part in ("Outputs", "InitialUnknowns"):
+            node = root.find(f"ModelStructure/{part}")
+            for unknown in list(node if node is not None else ()):
+                if int(unknown.get("index")) in drop:
+                    node.remove(unknown)
 
     return edit
 
