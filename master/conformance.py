@@ -41,7 +41,7 @@ import numpy as np
 from .contracts import check_fmu, load_contract
 from .errors import ConfigError
 
-__all__ = ["BLOCKS", "TOLERANCES", "Check", "ConformanceReport", "run_conformance"]
+__all__ = ["BLOCKS", "KIT_NEEDS", "TOLERANCES", "Check", "ConformanceReport", "run_conformance"]
 
 #: Signal -> (tolerance on |candidate - reference|, unit); per block.
 TOLERANCES: dict[str, dict[str, tuple[float, str]]] = {
@@ -60,6 +60,8 @@ TOLERANCES: dict[str, dict[str, tuple[float, str]]] = {
     "PathPlanner": {"route": (0.01, "m"), "status": (0.0, "-")},
 }
 BLOCKS = tuple(TOLERANCES)
+#: Optional variables a kit cannot do without (the planner kit plans on a known map).
+KIT_NEEDS: dict[str, tuple[str, ...]] = {"PathPlanner": ("known_map",)}
 _SWING = ("alpha", "beta", "dalpha", "dbeta")
 
 
@@ -500,9 +502,15 @@ def run_conformance(block: str, fmu: Path) -> ConformanceReport:
         raise ConfigError(f"conformance {block} {fmu}: no such file")
     contract = load_contract(block)
     report = ConformanceReport(block, fmu)
-    refused = [d for d in check_fmu(fmu, contract) if d.refused]
-    if refused:
-        report.problems = [d.line(f"{fmu} against {block}") for d in refused]
+    devs = check_fmu(fmu, contract)
+    report.problems = [d.line(f"{fmu} against {block}") for d in devs if d.refused]
+    absent = {d.variable for d in devs if not d.refused and "missing" in d.text}
+    report.problems += [
+        f"{fmu}: the {block} kit needs the optional variable {n!r}"
+        for n in KIT_NEEDS.get(block, ())
+        if n in absent
+    ]
+    if report.problems:
         return report
     from .errors import MasterError
 

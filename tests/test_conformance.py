@@ -77,6 +77,17 @@ def test_contract_refusal_stops_the_kit(tmp_path: Path, built_fmus: Path) -> Non
     assert report.lines()[-1].endswith("differs in the contract")
 
 
+def test_planner_kit_needs_known_map(tmp_path: Path, built_fmus: Path) -> None:
+    fmu = rewrite_fmu(
+        built_fmus / "PathPlanner.fmu", tmp_path / "p.fmu", remove_variables("known_map")
+    )
+    report = run_conformance("PathPlanner", fmu)
+    assert not report.passed and not report.checks
+    assert report.problems == [
+        f"{fmu}: the PathPlanner kit needs the optional variable 'known_map'"
+    ]
+
+
 def test_unknown_block_or_file(built_fmus: Path) -> None:
     with pytest.raises(ConfigError, match="no such block"):
         run_conformance("Crane", built_fmus / "CranePlant.fmu")
