@@ -333,6 +333,8 @@ def check_swaps(before: SystemSpec, swaps: Mapping[str, Path] | Iterable[str]) -
     refused: list[str] = []
     reported: list[str] = []
     for inst, new in parse_swaps(swaps).items():
+        if not Path(new).is_file() or not zipfile.is_zipfile(new):
+            continue  # the swap check itself names a missing or broken file
         try:
             old = before.component(inst)
             model = fmpy.read_model_description(str(old.fmu), validate=False).modelName
