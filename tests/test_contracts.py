@@ -241,3 +241,16 @@ def test_fmi3_fmus_meet_the_same_contracts(tmp_path: Path) -> None:
     assert [(d.level, d.variable) for d in check_fmu(bad, load_contract("AntiSwayController"))] == [
         ("refused", "u_x")
     ]
+
+
+def test_contract_by_path_and_narrow_range_reported(tmp_path: Path, built_fmus: Path) -> None:
+    def edit(root) -> None:
+        for sv in root.iter("ScalarVariable"):
+            if sv.get("name") == "alpha":
+                sv[0].set("min", "-0.1")
+                sv[0].set("max", "0.1")
+
+    fmu = rewrite_fmu(built_fmus / "CranePlant.fmu", tmp_path / "p.fmu", edit)
+    lines, refused = validate_against(fmu, CONTRACT_DIR / "CranePlant.json")
+    assert refused == 0 and len(lines) == 1
+    assert "reported: variable 'alpha': declares range [-0.1, 0.1], narrower" in lines[0]
