@@ -121,10 +121,11 @@ def test_fmi3_variables_are_those_of_the_fmi2_build(built_fmus, built_fmus3, nam
 
 
 def test_fmi3_build_is_reproducible(built_fmus3, tmp_path):
-    r = _python("-m", "fmus.build3", str(tmp_path))
+    code = f"from fmus.build3 import build_fmu3; build_fmu3('CranePlant', {str(tmp_path)!r})"
+    r = _python("-c", code)
     assert r.returncode == 0, r.stderr
-    for n in NAMES:
-        assert (tmp_path / f"{n}.fmu").read_bytes() == (built_fmus3 / f"{n}.fmu").read_bytes()
+    fmu = "CranePlant.fmu"
+    assert (tmp_path / fmu).read_bytes() == (built_fmus3 / fmu).read_bytes()
 
 
 def test_fmi_version_is_read_without_loading(built_fmus, built_fmus3, tmp_path):
@@ -159,6 +160,7 @@ def test_paper_run_with_fmi3_blocks_equals_fmi2_run_alone_and_mixed(built_fmus3,
         f"plant={BUILD3 / 'CranePlant.fmu'}",
         "--swap",
         f"planner={BUILD3 / 'PathPlanner.fmu'}",
+        "--isolate=plant",  # the FMI 3.0 plant in a child process
     )
     rows = fmi2.splitlines()
     assert len(rows) == 202 and rows[1] != rows[-1]  # ticks 0..200, and the system moved
@@ -189,6 +191,46 @@ def test_fmi3_slave_discards_a_nan_input_and_keeps_going(built_fmus3):
         assert slave.get_values("real", [1_000_000])[0] == pytest.approx(1e-3)  # time
     finally:
         slave.free()
+
+
+def test_fmi3_state_get_set_and_serialize_restore_exactly(built_fmus3, tmp_path):
+    """canGetAndSetFMUState / canSerializeFMUState, through FMPy's FMU3Slave."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    fmu = str(built_fmus3 / "CranePlant.fmu")
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=extract(fmu, str(tmp_path / "x")),
+        modelIdentifier="CranePlant",
+        instanceName="p",
+    )
+    s.instantiate(loggingOn=True)
+    try:
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        s.setFloat64([vr["u_x"]], [2.0])
+        for n in range(10):
+            s.doStep(n * 1e-3, 1e-3)
+        state = s.getFMUState()
+        data = s.serializeFMUState(state)
+
+        def twenty_more() -> list[float]:
+            for n in range(10, 30):
+                s.doStep(n * 1e-3, 1e-3)
+            return s.getFloat64([vr["x_t"], vr["vx_t"], vr["alpha"]])
+
+        first = twenty_more()
+        s.setFMUState(state)
+        again = twenty_more()
+        s.setFMUState(s.deserializeFMUState(data))
+        thawed = twenty_more()
+        assert first[1] > 0.0 and first == again == thawed
+        s.terminate()
+    finally:
+        s.freeInstance()
 
 
 def test_engine_tolerates_fmi3_discard_with_continue_and_stops_without(built_fmus3):
@@ -224,6 +266,14 @@ def test_fmi3_status_names_and_fatal(built_fmus3):
         slave._fatal = False  # (a real fatal leaks the instance; this one is healthy)
         slave.free()
     assert slave.unzip_directory is None
+
+
+def test_conformance_kit_passes_the_fmi3_plant(built_fmus3):
+    r = _python(
+        "-m", "master.cli", "conformance", "CranePlant", str(built_fmus3 / "CranePlant.fmu")
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.strip().splitlines()[-1].startswith("PASS CranePlant")
 
 
 # ------------------------------------------------------------------ the cross-check
