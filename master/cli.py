@@ -319,8 +319,9 @@ def _main(args: argparse.Namespace) -> int:
         error(exc)
         return EXIT_INPUT
     except OSError as exc:
-        if exc.errno in IO_FAULTS and exc.filename is not None:
-            error(f"{exc.filename}: I/O error: {exc.strerror}")
+        if exc.errno in IO_FAULTS:  # the environment's fault, not bad input
+            where = f"{exc.filename}: " if exc.filename is not None else ""
+            error(f"{where}I/O error: {exc.strerror or exc}")
             return EXIT_FAULT
         error(exc)
         return EXIT_INPUT

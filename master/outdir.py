@@ -120,8 +120,12 @@ def lock_folder(path: Path, name: str = LOCK_NAME, who: str = "run") -> int:
             f"output directory {path}: in use by another {who} (PID {holder}); "
             "wait for it to end or choose another --out"
         ) from None
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    except OSError as exc:  # a full disk: a fault of the environment
+        os.close(fd)
+        raise OutputError(path / name, exc) from None
     return fd
 
 

@@ -8,6 +8,7 @@ planner finished, or an FMU failure), so nothing computed is lost.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import sys
@@ -182,6 +183,8 @@ def _writable_dir(path: Path) -> Path:
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):  # a fault, not bad input
+            raise OutputError(path, exc) from None
         raise ConfigError(
             f"output directory {path}: cannot be written ({exc.strerror or exc})"
         ) from exc
