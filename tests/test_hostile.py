@@ -526,11 +526,13 @@ def test_d7_a_real_full_disk(tmp_path, fault_fmu):
         assert not (mnt / "out" / "results.csv").exists()
         summary = mnt / "out" / "summary.json"
         assert not summary.exists() or json.loads(summary.read_text())["ended"] == "error"
-        fd = os.open(mnt / "filler", os.O_WRONLY | os.O_CREAT)  # fill the rest of the disk
-        with pytest.raises(OSError, match="No space left"):
-            while True:
-                os.write(fd, bytes(4096))
-        os.close(fd)
+        with pytest.raises(OSError, match="No space left"):  # fill the rest of the disk
+            fd = os.open(mnt / "filler", os.O_WRONLY | os.O_CREAT)  # (may be full already)
+            try:
+                while True:
+                    os.write(fd, bytes(4096))
+            finally:
+                os.close(fd)
         r = cli("run", str(tmp_path / "real"), "--out", str(mnt / "out2"), "--quiet")
         assert r.returncode == EXIT_FAULT, r.stderr  # a full disk is a fault, not bad input
         line = error_line(r)
