@@ -23,8 +23,11 @@ from master.errors import MasterError
 from master.fmucheck import fmu_problems
 from master.ssp import _read_md, load_system
 
+# the generator writes archives with duplicate names on purpose
+pytestmark = pytest.mark.filterwarnings("ignore:Duplicate name:UserWarning")
+
 #: Generated inputs per reader (the issue asks for at least 2,000).
-BUDGET = int(__import__("os").environ.get("H4_BUDGET", "2000"))
+BUDGET = 2000
 FUZZ = settings(
     max_examples=BUDGET,
     deadline=None,
