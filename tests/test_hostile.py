@@ -702,3 +702,36 @@ def test_d8_a_sweep_folder_in_use_names_the_holder(tmp_path):
         os.close(fd)
     with _locked(tmp_path):  # free again
         pass
+
+
+def test_d6_a_signal_is_acted_on_between_steps_a_second_one_at_once():
+    from master.errors import RunInterrupted
+    from master.outdir import check_stop, signals_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    reached = False
+    with pytest.raises(RunInterrupted) as info, signals_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)  # recorded only: an FMU's code may be running
+        time.sleep(0.05)
+        reached = True
+        check_stop()  # where the run loop acts on it
+    assert reached and info.value.signum == signal.SIGTERM and info.value.signal == "SIGTERM"
+    assert signal.getsignal(signal.SIGTERM) == before  # the old handler is back
+    with pytest.raises(RunInterrupted) as info, signals_interrupt():
+        os.kill(os.getpid(), signal.SIGHUP)
+        os.kill(os.getpid(), signal.SIGHUP)  # a second signal: at once (a stuck FMU call)
+        time.sleep(5)
+        pytest.fail("the second signal did not interrupt")
+    assert info.value.signum == signal.SIGHUP
+    cleaned = False
+    with pytest.raises(RunInterrupted), signals_interrupt():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        try:
+            check_stop()
+        finally:  # signals during the clean-up after the stop are ignored
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+            cleaned = True
+    assert cleaned
