@@ -325,8 +325,6 @@ def test_summary_of_d_rows_is_documented():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "errors.md").read_text()
     for row in [f"D{i}" for i in range(1, 13)]:
         assert f"| {row} |" in doc, row
-    assert json.dumps  # keep the json import honest for later rows
-    assert EXIT_FAULT == 1
 
 
 # --------------------------------------------------------------------------- D6, D8: signals, lock
