@@ -117,18 +117,36 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"crane-cosim run: error: {report.error}", file=sys.stderr)
     if "real_time" in s:
         print(s["real_time"]["message"])
-    print(
-        f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
-        f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
-        f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
-        f"collisions: {s.get('collisions')}"
-    )
+    if s.get("system_kind") == "generic":
+        print(generic_line(s))
+    else:
+        print(
+            f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
+            f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
+            f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
+            f"collisions: {s.get('collisions')}"
+        )
     print(outcome_line(s))
     if isinstance(report.error, OutputError):  # results could not be written: a fault
         return EXIT_FAULT
     if s.get("ended") in ("completed", "planner_done"):
         return EXIT_NO_SUCCESS if s.get("success") is False else EXIT_OK
     return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
+
+
+def generic_line(summary: dict[str, object]) -> str:
+    """The figures line of a run of a system the crane app does not recognise.
+
+    ``ended``, simulated time [s], base ticks, and per component its steps.
+    """
+    comps = summary.get("component_status")
+    steps = ", ".join(
+        f"{n} {c.get('steps')}" for n, c in (comps.items() if isinstance(comps, dict) else ())
+    )
+    return (
+        f"ended: {summary.get('ended')}  sim_time_s: {_fmt(summary.get('sim_time_s'), 3)}  "
+        f"ticks: {summary.get('steps')}  steps: {steps or '-'}"
+    )
 
 
 def outcome_line(summary: dict[str, object]) -> str:
@@ -143,6 +161,8 @@ def outcome_line(summary: dict[str, object]) -> str:
         kind = summary.get("error_kind")
         return f"outcome: fault: {kind}" if ended == "error" and kind else f"outcome: {ended}"
     outcome, reason = summary.get("outcome"), summary.get("outcome_reason")
+    if outcome is None and summary.get("system_kind") == "generic":
+        return f"outcome: {ended}"
     if outcome is None:
         return "outcome: completed (no transport figures)"
     return f"outcome: {outcome}: {reason}" if reason else f"outcome: {outcome}"

@@ -18,12 +18,18 @@ from typing import Any
 
 from .engine import Execution, RunResult, Slave
 from .errors import ConfigError, MasterError, OutputError, ValidationError
+from .generic_report import generic_summary
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
 from .limits import Limits
 from .observers import CsvObserver
 from .outdir import OutputFolder, atomic_write, check_stop, signals_interrupt
 from .ssp import open_system
-from .summary import layout_from_parameters, read_results_csv, transport_summary
+from .summary import (
+    is_crane_system,
+    layout_from_parameters,
+    read_results_csv,
+    transport_summary,
+)
 from .system import Component, SystemSpec
 
 __all__ = [
@@ -50,6 +56,7 @@ RUN_FILES = (
     "path_xy.png",
     "path_xz.png",
     "swing.png",
+    "signals.png",
 )
 
 
@@ -452,16 +459,25 @@ def _run_in_folder(
     summary["planner_status"] = planner_status
     if deviations:
         summary["contract_deviations"] = deviations
+    crane = any(c.name == "plant" for c in spec.components)  # if results.csv is unreadable
     try:
         cols = read_results_csv(out / "results.csv")
-        layout = layout_from_parameters(
-            _params(spec, "sensor"), _params(spec, "planner"), _params(spec, "plant")
+        crane = is_crane_system(cols)  # the crane app's figures only for a crane system
+        layout = (
+            layout_from_parameters(
+                _params(spec, "sensor"), _params(spec, "planner"), _params(spec, "plant")
+            )
+            if crane
+            else None
         )
-        if cols["time"].size and "plant.x_load" in cols:
+        if crane and cols["time"].size:
             summary.update(transport_summary(cols, layout))
     except (OSError, KeyError, ValueError) as exc:
-        summary["summary_error"] = f"transport figures not computed: {exc}"
+        what = "transport figures" if crane else "end state"
+        summary["summary_error"] = f"{what} not computed: {exc}"
         cols, layout = None, None
+    if not crane and planner_status is None:
+        summary.pop("planner_status")
     summary.update(
         {
             "sim_time_s": result.time - spec.start_time if result else 0.0,
@@ -474,6 +490,8 @@ def _run_in_folder(
                 n: {"steps": s.steps, "wall_time_s": s.wall_time}
                 for n, s in (result.components.items() if result else ())
             },
+            "system_kind": "crane" if crane else "generic",
+            **generic_summary(spec, cols, result),
         }
     )
     try:
@@ -492,6 +510,14 @@ def _run_in_folder(
         folder.add(*PLOT_FILES)
         try:
             files += plot_run(cols, layout, out, title=name)
+        except OutputError as exc:
+            error = error or exc
+    elif opts.plots and cols is not None and not crane:
+        from .generic_report import SIGNAL_FILES, plot_signals
+
+        folder.add(*SIGNAL_FILES)
+        try:
+            files += plot_signals(spec, cols, out, title=name)
         except OutputError as exc:
             error = error or exc
     return RunReport(out_dir=out, summary=summary, result=result, files=files, error=error)
@@ -531,6 +557,7 @@ def validate_file(path: Path) -> list[str]:
 
     try:
         with load_system(path) as loaded:
+            loaded.resolve_defaults()  # steps from the FMUs' DefaultExperiment
             return loaded.validate()
     except MasterError as exc:
         return exc.problems or [str(exc)]

@@ -343,6 +343,18 @@ class LoadedSystem:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def resolve_defaults(self, *, steps: bool = True) -> None:
+        """Fill a missing base step and stop time from the FMUs' ``DefaultExperiment``.
+
+        See :mod:`master.default_experiment`; a refusal (steps that are not
+        commensurable) is added to :attr:`problems`. ``steps=False``: only the
+        stop time (``--step`` gives the base step).
+        """
+        from .default_experiment import resolve_default_experiment
+
+        self.spec, problems = resolve_default_experiment(self.spec, steps=steps)
+        self.problems.extend(problems)
+
     def validate(self, spec: SystemSpec | None = None) -> list[str]:
         """Return schema and parse problems plus :func:`validate_system` problems of ``spec``."""
         spec = self.spec if spec is None else spec
@@ -437,6 +449,7 @@ def open_system(
     """
     loaded = load_system(path)
     try:
+        loaded.resolve_defaults(steps=base_step is None)  # the FMUs' DefaultExperiment
         spec = apply_overrides(
             loaded.spec,
             stop_time=stop_time,
@@ -926,7 +939,7 @@ def timing_problems(spec: SystemSpec) -> list[str]:
     if math.isnan(base):
         out.append(
             f"{src}: no base step (set the {ANNOTATION_TYPE} or {OSP_ANNOTATION_TYPE} "
-            "annotation or --step)"
+            "annotation, a DefaultExperiment stepSize in the FMUs, or --step)"
         )
     elif not base_ok:
         out.append(f"{src}: base step {base!r} s must be finite and > 0")

@@ -23,9 +23,11 @@ from crane_components.planner import REASON_TEXT
 from .outcome import outcome_figures
 
 __all__ = [
+    "CRANE_SIGNALS",
     "PLANNER_REASONS",
     "Collision",
     "TransportLayout",
+    "is_crane_system",
     "layout_from_parameters",
     "planner_reason",
     "read_results_csv",
@@ -137,6 +139,20 @@ def _workspace_of(
         float(planner.get(n, sensor.get(n, d)))
         for n, d in zip(("x_size", "y_size", "z_size"), default, strict=True)
     )
+
+
+#: Recorded signals by which the crane application recognises a crane system.
+CRANE_SIGNALS = ("plant.x_load", "plant.y_load", "plant.z_load")
+
+
+def is_crane_system(columns: Mapping[str, object] | list[str]) -> bool:
+    """True if the recorded signals are those of a crane (:data:`CRANE_SIGNALS`).
+
+    Only then are the transport figures, the planner status and the crane
+    figures computed; any other system gets the generic summary alone
+    (:mod:`master.generic_report`).
+    """
+    return all(name in columns for name in CRANE_SIGNALS)
 
 
 def read_results_csv(path: Path) -> dict[str, np.ndarray]:
