@@ -176,6 +176,14 @@ def _fmt(v: object, digits: int = 2) -> str:
     return str(v)
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import export_scenario
+
+    out = export_scenario(args.scenario, args.out, stop_time=args.stop_time, step=args.step)
+    print(out)
+    return EXIT_OK
+
+
 def _cmd_layout(args: argparse.Namespace) -> int:
     from .layout_file import layout_command
 
@@ -348,6 +356,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="largest lateness of a step [s] for which a paced run keeps up (default 0.1)",
     )
     r.set_defaults(func=_cmd_run)
+
+    e = sub.add_parser(
+        "export",
+        help="write a scenario as a self-contained .ssp archive (FMUs inside)",
+        description="Write SCENARIO as one .ssp: SystemStructure.ssd plus its FMUs and "
+        "parameter files under resources/, sources relative; runs in crane-cosim, libcosim "
+        "and Ecos from any folder.",
+    )
+    e.add_argument("scenario", metavar="SCENARIO", help="an .ssp, .ssd, folder or shipped name")
+    e.add_argument("out", metavar="OUT.ssp", help="the archive to write")
+    e.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
+    e.add_argument("--step", type=float, metavar="S", help="base step [s]")
+    e.set_defaults(func=_cmd_export)
 
     la = sub.add_parser(
         "layout",

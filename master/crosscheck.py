@@ -399,10 +399,11 @@ def crosscheck(
     from concurrent.futures import ThreadPoolExecutor
 
     from .othertools import run_tool, tool_missing
-    from .run import DEFAULT_SCENARIO, _ensure_our_fmus, _peek_spec, _swap_contracts
+    from .resources import find_scenario
+    from .run import _ensure_our_fmus, _peek_spec, _swap_contracts
     from .ssp import open_system, step_factors, write_ssp
 
-    path = Path(scenario) if scenario is not None else DEFAULT_SCENARIO
+    path = find_scenario(scenario)
     name = path.stem if path.suffix in (".ssp", ".ssd") else path.name
     if path.name == "SystemStructure.ssd":
         name = path.parent.name

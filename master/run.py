@@ -23,6 +23,7 @@ from .guards import NONFINITE_ACTIONS, NonFiniteGuard
 from .limits import Limits
 from .observers import CsvObserver
 from .outdir import OutputFolder, atomic_write, check_stop, signals_interrupt
+from .resources import build_dir, find_scenario
 from .ssp import open_system
 from .summary import (
     is_crane_system,
@@ -212,7 +213,8 @@ def _writable_dir(path: Path) -> Path:
 
 def _ensure_our_fmus(spec: SystemSpec) -> None:
     """Build our FMUs if the scenario points at a missing one in ``fmus/build``."""
-    for folder, fmi in ((BUILD_DIR, 2), (BUILD_DIR / "fmi3", 3)):  # FMI 3.0: build --fmi 3
+    build = build_dir()  # fmus/build, or the user cache of an installed package
+    for folder, fmi in ((build, 2), (build / "fmi3", 3)):  # FMI 3.0: build --fmi 3
         missing = [
             c.fmu
             for c in spec.components
@@ -327,7 +329,7 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
         folder cannot be written.
     """
     opts = options or RunOptions()
-    path = Path(path) if path is not None else DEFAULT_SCENARIO
+    path = find_scenario(path)  # default / shipped scenarios also from an installed wheel
     name = path.stem if path.suffix in (".ssp", ".ssd") else path.name
     if path.name == "SystemStructure.ssd":
         name = path.parent.name
