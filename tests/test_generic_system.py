@@ -191,3 +191,35 @@ def test_run_scenario_writes_generic_summary_without_plots(system: Path, tmp_pat
     assert rep.summary["connections"] == 1
     assert set(rep.summary["end_state"]) == {"osc.x0", "osc.x1", "amp.y"}
     assert not (tmp_path / "o" / "signals.png").exists()
+
+
+@pytest.mark.parametrize("tool", ["ours", "libcosim", "ecos"])
+def test_exported_archive_runs_in_every_master_from_any_folder(
+    system: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, tool: str
+) -> None:
+    """``export`` packs the system with its FMUs; each master runs the archive elsewhere."""
+    from master.export import export_scenario
+    from master.othertools import run_tool, tool_missing
+
+    if tool_missing(tool):
+        pytest.skip(tool_missing(tool))
+    ssp = export_scenario(system, tmp_path / "handed_on" / "vdp_gain.ssp")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    run = run_tool(
+        tool, ssp.resolve(), elsewhere / f"{tool}.csv", ["osc.x0", "amp.y"], interval_ticks=2
+    )
+    assert run.ok, run.error
+    cols = read_results_csv(elsewhere / f"{tool}.csv")
+    t = cols["time"]
+    assert t[-1] == pytest.approx(VDP_STOP)
+    ref = _vdp_reference(t)
+    assert np.max(np.abs(cols["osc.x0"] - ref[0])) < 1e-7  # the oscillator steps at the base step
+    n = np.rint(t / VDP_STEP).astype(int)  # base ticks of the rows (every 2nd tick)
+    full = _vdp_reference(np.arange(n[-1] + 1) * VDP_STEP)
+    # ours and libcosim: the gain samples x0 at the start of its 2-tick step and publishes
+    # at its end. Ecos 0.7.2 passes x0 on at every base tick, and this gain's output follows
+    # its input at once (feedthrough), so its rows show k x0 of the same tick.
+    lag = n if tool == "ecos" else np.maximum(n - 2, 0)
+    assert np.max(np.abs(cols["amp.y"] - K * full[0][lag])) < 1e-6
