@@ -41,8 +41,13 @@ PAPER_TABLES = {
 def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
 
+    from .resources import build_dir, is_source_checkout
+
+    fmi = int(getattr(args, "fmi", "2"))  # 3: pythonfmu3
     out = Path(args.out) if args.out else None
-    for path in build_all(out, fmi=int(getattr(args, "fmi", "2"))):  # 3: pythonfmu3
+    if out is None and not is_source_checkout():  # installed: the user cache, where run looks
+        out = build_dir() / ("fmi3" if fmi == 3 else "")
+    for path in build_all(out, fmi=fmi):
         print(path)
     return 0
 
@@ -251,7 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     b = sub.add_parser("build", help="build the four FMUs", description="Build the four FMUs.")
-    b.add_argument("--out", metavar="DIR", help="output folder (default: fmus/build)")
+    b.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: fmus/build; installed: the user cache, see README)",
+    )
     b.add_argument(
         "--fmi",
         choices=("2", "3"),

@@ -1,0 +1,72 @@
+"""Where scenarios and built FMUs live: the source checkout and an installed package.
+
+The installed case is simulated here (fast): ``is_source_checkout`` is False
+and the packaged scenarios are read from ``scenarios/``; ``tests/test_wheel.py``
+checks the real wheel.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from master import resources
+from master.resources import (
+    ROOT,
+    build_dir,
+    cache_dir,
+    find_scenario,
+    is_source_checkout,
+    scenario_dir,
+)
+from master.ssp import load_system
+
+
+def test_source_checkout_keeps_the_repository_folders() -> None:
+    assert is_source_checkout()
+    assert scenario_dir() == ROOT / "scenarios"
+    assert build_dir() == ROOT / "fmus" / "build"
+    assert find_scenario(None) == ROOT / "scenarios" / "paper_2dof_case2"
+
+
+@pytest.fixture
+def installed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("CRANE_COSIM_CACHE", str(cache))
+    monkeypatch.setattr(resources, "is_source_checkout", lambda: False)
+    monkeypatch.setattr(resources, "_packaged", lambda: ROOT / "scenarios")
+    monkeypatch.chdir(tmp_path)
+    return cache
+
+
+def test_installed_scenarios_are_copied_beside_the_fmu_cache(installed: Path) -> None:
+    assert cache_dir() == installed
+    folder = find_scenario("paper_2dof_case1")  # a shipped name, from any folder
+    assert folder == installed / "scenarios" / "paper_2dof_case1"
+    ssd = (folder / "SystemStructure.ssd").read_bytes()
+    assert ssd == (ROOT / "scenarios" / "paper_2dof_case1" / "SystemStructure.ssd").read_bytes()
+    with load_system(folder) as loaded:  # the relative sources land in the cache's build folder
+        assert {c.fmu.parent for c in loaded.spec.components} == {build_dir()}
+    assert build_dir() == installed / "fmus" / "build"
+    assert find_scenario("no_such_scenario") == Path("no_such_scenario")
+
+
+def test_installed_build_goes_to_the_cache(installed: Path, monkeypatch: pytest.MonkeyPatch):
+    import fmus.build
+    from master.cli import main
+
+    seen: list[tuple[Path | None, int]] = []
+    monkeypatch.setattr(fmus.build, "build_all", lambda out, fmi=2: seen.append((out, fmi)) or [])
+    assert main(["build"]) == 0
+    assert main(["build", "--fmi", "3"]) == 0
+    assert seen == [(installed / "fmus" / "build", 2), (installed / "fmus" / "build" / "fmi3", 3)]
+
+
+def test_cache_key_names_version_and_sources(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("CRANE_COSIM_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", "/somewhere")
+    d = cache_dir()
+    assert d.parent == Path("/somewhere/crane-cosim")
+    version, digest = d.name.rsplit("-", 1)
+    assert version and len(digest) == 12 and int(digest, 16) >= 0
