@@ -44,6 +44,7 @@ from __future__ import annotations
 import ctypes
 import itertools
 import logging
+import os
 import shutil
 import tempfile
 import weakref
@@ -270,6 +271,7 @@ class FmpySlave(Slave):
         """
         self._unzipdir = tempfile.mkdtemp(prefix="crane-fmu-")
         safe_extract(self.fmu_path, self._unzipdir)
+        cwd = os.getcwd()  # FMPy changes into binaries/ and stays there when loading fails
         try:
             return fmu_class(
                 guid=md.guid,
@@ -283,6 +285,8 @@ class FmpySlave(Slave):
                 f"{self.fmu_path}: component {self.name!r}: cannot load the FMU's binary: "
                 f"{why or type(exc).__name__}"
             ) from None
+        finally:
+            os.chdir(cwd)
 
     # -- logging ---------------------------------------------------------
     def _on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
