@@ -131,6 +131,16 @@ def planner_clearance(params: CraneParameters = DEFAULT_PARAMETERS) -> float:
     Swing chord of the longest rope at 2 degrees + tracking + sensor margin:
     42.7 mm for the paper's crane. Every route the planner takes keeps at least
     this gap between the load column and each box.
+
+    Parameters
+    ----------
+    params : CraneParameters
+        The crane whose rope length and load size set the margin.
+
+    Returns
+    -------
+    float
+        The margin beyond the load radius [m].
     """
     from .planner import PlannerConfig
 

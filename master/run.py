@@ -499,13 +499,12 @@ def _run_in_folder(
             **generic_summary(spec, cols, result),
         }
     )
+    if pacer is not None:
+        summary["real_time"] = pacer.report()
     try:
         atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     except OutputError as exc:
         error = error or exc
-    if pacer is not None:
-        summary["real_time"] = pacer.report()
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     files = [out / "results.csv", out / "summary.json"]
     if interrupted is not None:
         raise interrupted

@@ -159,10 +159,10 @@ CASES: list[tuple[str, Callable[[Path], Path], tuple[str, ...], tuple[str, ...]]
         ("Plant.fmu", "'plant'", "FMI version '1.0'"),
     ),
     (
-        "fmi-3.0",
-        lambda t: with_plant(t, lambda p: fake_fmu(p, PLANT, version="3.0")),
+        "fmi-4.0",
+        lambda t: with_plant(t, lambda p: fake_fmu(p, PLANT, version="4.0")),
         (),
-        ("Plant.fmu", "'plant'", "FMI version '3.0'"),
+        ("Plant.fmu", "'plant'", "FMI version '4.0'"),
     ),
     (
         "model-exchange",

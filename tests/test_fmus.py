@@ -96,7 +96,9 @@ PINNED = {
         "K_x=200 K_y=201 T_x=202 T_y=203 K_z=204 T_z=205 D_x=206 D_y=207 L0=208 g=210 m=211 "
         "Q[1]=400 Q[2]=401 Q[3]=402 Q[4]=403 R=404 mode=405 v_max_x=406 v_max_y=407 "
         "v_max_z=408 a_max=409 a_max_z=410 u_max=411 notch=412 control_period=413 "
-        "shaper=414 schedule_L=415 design_L=416 ei_vtol=417 L_scale=418 F_x[1]=500 "
+        "shaper=414 schedule_L=415 design_L=416 ei_vtol=417 L_scale=418 keep_in=419 "
+        "wall_margin=420 top_margin=421 x_size=422 y_size=423 z_size=424 load_radius=425 "
+        "load_height=426 F_x[1]=500 "
         "F_x[2]=501 F_x[3]=502 F_x[4]=503 F_y[1]=510 F_y[2]=511 F_y[3]=512 F_y[4]=513 "
     ),
 }

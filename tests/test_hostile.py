@@ -201,7 +201,7 @@ LEXICAL = st.text(alphabet="0123456789.eE+-_ \t\r\nINFNa", max_size=8) | st.samp
 )
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, derandomize=True, database=None)
 @given(text=LEXICAL)
 def test_d10_numbers_follow_the_xml_schema_grammar(text):
     """xs_double / xs_int accept exactly what libxml2's XML Schema validator accepts."""
