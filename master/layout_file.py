@@ -214,7 +214,7 @@ def parse_layout(data: Mapping[str, Any], source: str | os.PathLike[str] = "<lay
                     )
     if r.problems:
         n = len(r.problems)
-        more = f" (+{n - 1} more)" if n > 1 else ""
+        more = f" (+{n - 1} more; 'crane-cosim layout check' lists all)" if n > 1 else ""
         raise ConfigError(r.problems[0] + more, r.problems)
     try:
         return Layout(tuple(good), ends["start"], ends["goal"], ws, name)  # type: ignore[arg-type]
