@@ -41,8 +41,13 @@ PAPER_TABLES = {
 def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
 
+    from .resources import build_dir, is_source_checkout
+
+    fmi = int(getattr(args, "fmi", "2"))  # 3: pythonfmu3
     out = Path(args.out) if args.out else None
-    for path in build_all(out, fmi=int(getattr(args, "fmi", "2"))):  # 3: pythonfmu3
+    if out is None and not is_source_checkout():  # installed: the user cache, where run looks
+        out = build_dir() / ("fmi3" if fmi == 3 else "")
+    for path in build_all(out, fmi=fmi):
         print(path)
     return 0
 
@@ -117,18 +122,36 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"crane-cosim run: error: {report.error}", file=sys.stderr)
     if "real_time" in s:
         print(s["real_time"]["message"])
-    print(
-        f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
-        f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
-        f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
-        f"collisions: {s.get('collisions')}"
-    )
+    if s.get("system_kind") == "generic":
+        print(generic_line(s))
+    else:
+        print(
+            f"ended: {s.get('ended')}  reached_goal: {s.get('reached_goal')}  "
+            f"transport_time_s: {_fmt(s.get('transport_time_s'))}  "
+            f"max_swing_deg: {_fmt(s.get('max_swing_deg'))}  "
+            f"collisions: {s.get('collisions')}"
+        )
     print(outcome_line(s))
     if isinstance(report.error, OutputError):  # results could not be written: a fault
         return EXIT_FAULT
     if s.get("ended") in ("completed", "planner_done"):
         return EXIT_NO_SUCCESS if s.get("success") is False else EXIT_OK
     return EXIT_FAULT if isinstance(report.error, FmuError) else EXIT_INPUT
+
+
+def generic_line(summary: dict[str, object]) -> str:
+    """The figures line of a run of a system the crane app does not recognise.
+
+    ``ended``, simulated time [s], base ticks, and per component its steps.
+    """
+    comps = summary.get("component_status")
+    steps = ", ".join(
+        f"{n} {c.get('steps')}" for n, c in (comps.items() if isinstance(comps, dict) else ())
+    )
+    return (
+        f"ended: {summary.get('ended')}  sim_time_s: {_fmt(summary.get('sim_time_s'), 3)}  "
+        f"ticks: {summary.get('steps')}  steps: {steps or '-'}"
+    )
 
 
 def outcome_line(summary: dict[str, object]) -> str:
@@ -143,6 +166,8 @@ def outcome_line(summary: dict[str, object]) -> str:
         kind = summary.get("error_kind")
         return f"outcome: fault: {kind}" if ended == "error" and kind else f"outcome: {ended}"
     outcome, reason = summary.get("outcome"), summary.get("outcome_reason")
+    if outcome is None and summary.get("system_kind") == "generic":
+        return f"outcome: {ended}"
     if outcome is None:
         return "outcome: completed (no transport figures)"
     return f"outcome: {outcome}: {reason}" if reason else f"outcome: {outcome}"
@@ -154,6 +179,14 @@ def _fmt(v: object, digits: int = 2) -> str:
     if isinstance(v, float):
         return "-" if math.isnan(v) else f"{v:.{digits}f}"
     return str(v)
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import export_scenario
+
+    out = export_scenario(args.scenario, args.out, stop_time=args.stop_time, step=args.step)
+    print(out)
+    return EXIT_OK
 
 
 def _cmd_layout(args: argparse.Namespace) -> int:
@@ -223,7 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     b = sub.add_parser("build", help="build the four FMUs", description="Build the four FMUs.")
-    b.add_argument("--out", metavar="DIR", help="output folder (default: fmus/build)")
+    b.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: fmus/build; installed: the user cache, see README)",
+    )
     b.add_argument(
         "--fmi",
         choices=("2", "3"),
@@ -328,6 +365,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="largest lateness of a step [s] for which a paced run keeps up (default 0.1)",
     )
     r.set_defaults(func=_cmd_run)
+
+    e = sub.add_parser(
+        "export",
+        help="write a scenario as a self-contained .ssp archive (FMUs inside)",
+        description="Write SCENARIO as one .ssp: SystemStructure.ssd plus its FMUs and "
+        "parameter files under resources/, sources relative; runs in crane-cosim, libcosim "
+        "and Ecos from any folder.",
+    )
+    e.add_argument("scenario", metavar="SCENARIO", help="an .ssp, .ssd, folder or shipped name")
+    e.add_argument("out", metavar="OUT.ssp", help="the archive to write")
+    e.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
+    e.add_argument("--step", type=float, metavar="S", help="base step [s]")
+    e.set_defaults(func=_cmd_export)
 
     la = sub.add_parser(
         "layout",
@@ -457,8 +507,9 @@ def _main(args: argparse.Namespace) -> int:
         error(exc)
         return EXIT_INPUT
     except OSError as exc:
-        if exc.errno in IO_FAULTS and exc.filename is not None:
-            error(f"{exc.filename}: I/O error: {exc.strerror}")
+        if exc.errno in IO_FAULTS:  # the environment's fault, not bad input
+            where = f"{exc.filename}: " if exc.filename is not None else ""
+            error(f"{where}I/O error: {exc.strerror or exc}")
             return EXIT_FAULT
         error(exc)
         return EXIT_INPUT

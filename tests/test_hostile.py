@@ -201,7 +201,7 @@ LEXICAL = st.text(alphabet="0123456789.eE+-_ \t\r\nINFNa", max_size=8) | st.samp
 )
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, derandomize=True, database=None)
 @given(text=LEXICAL)
 def test_d10_numbers_follow_the_xml_schema_grammar(text):
     """xs_double / xs_int accept exactly what libxml2's XML Schema validator accepts."""
@@ -325,8 +325,6 @@ def test_summary_of_d_rows_is_documented():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "errors.md").read_text()
     for row in [f"D{i}" for i in range(1, 13)]:
         assert f"| {row} |" in doc, row
-    assert json.dumps  # keep the json import honest for later rows
-    assert EXIT_FAULT == 1
 
 
 # --------------------------------------------------------------------------- D6, D8: signals, lock
@@ -526,6 +524,17 @@ def test_d7_a_real_full_disk(tmp_path, fault_fmu):
         assert not (mnt / "out" / "results.csv").exists()
         summary = mnt / "out" / "summary.json"
         assert not summary.exists() or json.loads(summary.read_text())["ended"] == "error"
+        with pytest.raises(OSError, match="No space left"):  # fill the rest of the disk
+            fd = os.open(mnt / "filler", os.O_WRONLY | os.O_CREAT)  # (may be full already)
+            try:
+                while True:
+                    os.write(fd, bytes(4096))
+            finally:
+                os.close(fd)
+        r = cli("run", str(tmp_path / "real"), "--out", str(mnt / "out2"), "--quiet")
+        assert r.returncode == EXIT_FAULT, r.stderr  # a full disk is a fault, not bad input
+        line = error_line(r)
+        assert str(mnt / "out2") in line and "(ENOSPC)" in line, line
     finally:
         subprocess.run(["umount", str(mnt)], check=False)
 
@@ -691,3 +700,36 @@ def test_d8_a_sweep_folder_in_use_names_the_holder(tmp_path):
         os.close(fd)
     with _locked(tmp_path):  # free again
         pass
+
+
+def test_d6_a_signal_is_acted_on_between_steps_a_second_one_at_once():
+    from master.errors import RunInterrupted
+    from master.outdir import check_stop, signals_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    reached = False
+    with pytest.raises(RunInterrupted) as info, signals_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)  # recorded only: an FMU's code may be running
+        time.sleep(0.05)
+        reached = True
+        check_stop()  # where the run loop acts on it
+    assert reached and info.value.signum == signal.SIGTERM and info.value.signal == "SIGTERM"
+    assert signal.getsignal(signal.SIGTERM) == before  # the old handler is back
+    with pytest.raises(RunInterrupted) as info, signals_interrupt():
+        os.kill(os.getpid(), signal.SIGHUP)
+        os.kill(os.getpid(), signal.SIGHUP)  # a second signal: at once (a stuck FMU call)
+        time.sleep(5)
+        pytest.fail("the second signal did not interrupt")
+    assert info.value.signum == signal.SIGHUP
+    cleaned = False
+    with pytest.raises(RunInterrupted), signals_interrupt():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        try:
+            check_stop()
+        finally:  # signals during the clean-up after the stop are ignored
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+            cleaned = True
+    assert cleaned
