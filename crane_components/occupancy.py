@@ -1,0 +1,371 @@
+"""Occupancy recognition that keeps gaps open (issue 13, beyond the paper).
+
+The paper's recognizer (:class:`crane_components.uss.ObstacleRecognizer`)
+marks a whole 0.05 m cell occupied when any part of an echo's cap may lie in
+it, and keeps echoes that the free evidence contradicts: gaps between
+obstacles close. :class:`OccupancyRecognizer` keeps the evidence on fine cells
+(``cell / fine_factor``, 1 cm by default) and treats each fine cell as the
+vertical line through its centre:
+
+* **Free volume (the cone, exactly).** By first-echo semantics the whole cone
+  of a sensor is empty up to the echo range ``r`` (less ``free_margin``, the
+  range error). For every fine cell the lowest point of the vertical line
+  through its centre that lies inside the cone, inside the ball of radius
+  ``r - free_margin`` around the sensor and inside the workspace is computed in
+  closed form (the cone test is a quadratic in the height); ``ceiling`` keeps
+  the lowest such height ever seen: no obstacle reaches that high at the
+  centre. A reading without echo although the floor is in range is a dropout
+  and is ignored (the floor always echoes).
+* **Echo (first echo in the cone).** The reflector lies on the cap: the part
+  of the sphere of radius ``r`` inside the cone. The cap point above a cell's
+  centre has height ``p_z``; the column there reaches ``p_z`` if it is the
+  reflector. Cells whose ``ceiling`` is not below ``p_z - refute_tol`` are
+  candidates: their ``need`` (the smallest ``p_z`` of the surviving
+  hypotheses) and ``hits`` (how many echoes named them) are updated.
+* **Refutation.** When a later free cone passes over a cell's centre lower
+  than ``need - refute_tol``, no hypothesis of that cell can be the reflector:
+  ``need`` and ``hits`` are cleared. Echoes the free evidence refutes entirely
+  are dropped (noise, spurious echoes), never trusted "for good".
+* **Occupied** = ``hits >= hits_required`` (k-of-n evidence, robust to single
+  spurious echoes) and a surviving hypothesis higher than ``floor_tol``. The
+  height of an occupied cell is its ceiling plus ``refute_tol`` (an upper
+  bound: the free cone passed above it), at least ``need``, at most the
+  workspace height; never passed over: the workspace height.
+
+No dilation happens here: a cell is occupied only where its own centre may
+hold the reflector. The configuration-space growth by the load radius and the
+margins is the route planner's job (:mod:`crane_components.route`). A gap
+wider than the load plus its margins therefore stays open once the fan has
+looked through it (tests/test_occupancy.py).
+
+Each update touches only the fine cells in the bounding box of each sensor's
+cone (inside the workspace); everything is vectorised per sensor.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._checks import finite_input, nonnegative
+from .errors import InputError, ParameterError
+from .geometry import Workspace
+from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
+from .params import DEFAULT_PARAMETERS, CraneParameters
+from .uss import SensorConfig, cone_directions
+
+__all__ = ["OccupancyRecognizer"]
+
+
+class OccupancyRecognizer:
+    """Fuses range readings into fine occupancy evidence (see the module docstring).
+
+    Parameters
+    ----------
+    workspace : Workspace, optional
+        The transfer space (default: the paper's).
+    cell : float, optional
+        Edge of the summary grid's cells [m] (paper: 0.05); :attr:`grid`.
+    config : SensorConfig, optional
+        The sensors (must match the array that produced the readings).
+    params : CraneParameters, optional
+        Crane parameters (mounting height).
+    fine_factor : int, optional
+        Fine cells per summary cell edge (default 5: 1 cm cells).
+    free_margin : float, optional
+        Length cut from the free part of each cone [m]; default
+        ``resolution + 4 noise_std``.
+    refute_tol : float, optional
+        How far below a hypothesis a free cone must pass to refute it [m];
+        default ``resolution + 5 noise_std``.
+    floor_tol : float, optional
+        Heights up to this are the floor [m]; default ``0.01 + resolution + 5 noise_std``.
+    hits_required : int, optional
+        Echoes that must name a cell before it counts as occupied (default 2).
+    confirm_tol : float, optional
+        A hypothesis counts once a free cone came down to within this of it [m];
+        default ``0.01 + 2 free_margin + refute_tol``.
+
+    Attributes
+    ----------
+    ceiling, need : ndarray, shape (nxf, nyf)
+        Lowest free height over each fine cell's centre (``inf``: none) and the
+        smallest height of its surviving reflector hypotheses (``inf``: none) [m].
+    hits : ndarray of int, shape (nxf, nyf)
+        Echoes that named the cell since its last refutation.
+    version : int
+        Incremented whenever the occupied set or an occupied height changes.
+    """
+
+    def __init__(
+        self,
+        workspace: Workspace | None = None,
+        cell: float = 0.05,
+        config: SensorConfig | None = None,
+        params: CraneParameters = DEFAULT_PARAMETERS,
+        fine_factor: int = 5,
+        free_margin: float | None = None,
+        refute_tol: float | None = None,
+        floor_tol: float | None = None,
+        hits_required: int = 2,
+        confirm_tol: float | None = None,
+    ) -> None:
+        self.workspace = ws = workspace or Workspace()
+        self.config = c = config or SensorConfig()
+        self.params = params
+        self.grid = HeightGrid(ws, cell)
+        k = int(fine_factor)
+        if k != fine_factor or k < 1:
+            raise ParameterError("fine_factor", fine_factor, "must be an integer >= 1")
+        hr = int(hits_required)
+        if hr != hits_required or hr < 1:
+            raise ParameterError("hits_required", hits_required, "must be an integer >= 1")
+        self.hits_required = hr
+        self.fine = self.grid.cell / k
+        self.k = k
+        self.nxf, self.nyf = self.grid.nx * k, self.grid.ny * k
+        self.free_margin = nonnegative(
+            "free_margin", c.resolution + 4.0 * c.noise_std if free_margin is None else free_margin
+        )
+        self.refute_tol = nonnegative(
+            "refute_tol", c.resolution + 5.0 * c.noise_std if refute_tol is None else refute_tol
+        )
+        self.floor_tol = nonnegative(
+            "floor_tol",
+            0.01 + c.resolution + 5.0 * c.noise_std if floor_tol is None else floor_tol,
+        )
+        self.confirm_tol = nonnegative(
+            "confirm_tol",
+            0.01 + 2.0 * self.free_margin + self.refute_tol if confirm_tol is None else confirm_tol,
+        )
+        self.H = c.height(params)
+        self.Z = ws.z_size
+        self._cos = math.cos(c.half_angle)
+        dep = math.radians(c.depression_deg)
+        self._dep = dep
+        steep = math.sin(c.steepest)
+        self.floor_in_range = steep > 0.0 and self.H / steep <= c.r_max
+        self._sin_steep = steep
+        #: fine-cell centre coordinates [m]
+        self.xc = (np.arange(self.nxf) + 0.5) * self.fine
+        self.yc = (np.arange(self.nyf) + 0.5) * self.fine
+        self._rim: dict[float, np.ndarray] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything."""
+        shape = (self.nxf, self.nyf)
+        self.ceiling = np.full(shape, np.inf)
+        self.need = np.full(shape, np.inf)
+        self.hits = np.zeros(shape, dtype=np.int32)
+        self.version = 0
+        self.updates = 0
+        self.silent = np.zeros(self.config.count, dtype=int)
+        self._grid_at = -1
+
+    # ------------------------------------------------------------------ derived maps
+    @property
+    def occupied(self) -> np.ndarray:
+        """True where a fine cell counts as occupied, shape (nxf, nyf).
+
+        Occupied = named by ``hits_required`` echoes, with a surviving
+        hypothesis above the floor, and *confirmed*: a free cone came down to
+        within ``confirm_tol`` of that hypothesis (the surface was seen from
+        above). Hypotheses in space no cone has come down to are ambiguous
+        (the echo may have come from elsewhere on its cap): they stay unknown.
+        """
+        return (
+            (self.hits >= self.hits_required)
+            & (self.need > self.floor_tol)
+            & (self.ceiling <= self.need + self.confirm_tol)
+        )
+
+    def heights(self) -> np.ndarray:
+        """Recognised top of each fine cell [m]: 0 where not occupied (optimistic map).
+
+        The lowest free cone over the cell plus ``refute_tol`` (an upper bound
+        of the top), at least the hypothesis, at most the workspace height.
+        """
+        occ = self.occupied
+        h = np.minimum(np.maximum(self.ceiling + self.refute_tol, self.need), self.Z)
+        return np.where(occ, h, 0.0)
+
+    def bound(self) -> np.ndarray:
+        """Tallest obstacle each fine cell may hold [m] (the guard map).
+
+        Occupied: its recognised height. Else 0 where a free cone passed at
+        most ``floor_tol`` above the floor, the ceiling plus ``refute_tol``
+        where one passed higher, ``inf`` where none passed (never looked at).
+        """
+        occ = self.occupied
+        ce = self.ceiling
+        b = np.where(ce <= self.floor_tol, 0.0, ce + self.refute_tol)
+        return np.where(occ, self.heights(), b)
+
+    def silent_mask(self, readings: int = 20) -> int:
+        """Bitmask of the sensors that read "no echo" ``readings`` times in a row
+        with the floor in range (dead or blinded; bit k: sensor k + 1)."""
+        if not self.floor_in_range:
+            return 0
+        bits = np.flatnonzero(self.silent >= readings)
+        return int(sum(1 << int(b) for b in bits))
+
+    def height_grid(self) -> HeightGrid:
+        """The 0.05 m summary :attr:`grid` (refreshed when stale).
+
+        A cell is ``OCCUPIED`` (height: the largest of its fine cells) when one
+        of its fine cells is, ``FREE`` when every fine cell was seen down to the
+        floor, else ``UNKNOWN``; ``bound`` is the largest fine bound.
+        """
+        if self._grid_at == self.updates:
+            return self.grid
+        g, k = self.grid, self.k
+        shp = (g.nx, k, g.ny, k)
+        occ = self.occupied.reshape(shp).any(axis=(1, 3))
+        h = self.heights().reshape(shp).max(axis=(1, 3))
+        b = self.bound()
+        free = (b <= 0.0).reshape(shp).all(axis=(1, 3))
+        g.state[:] = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN))
+        g.height[:] = np.where(occ, h, 0.0)
+        g.bound[:] = b.reshape(shp).max(axis=(1, 3))
+        self._grid_at = self.updates
+        return g
+
+    # ------------------------------------------------------------------ update
+    def _rim_dirs(self, heading: float) -> np.ndarray:
+        """Axis and outer-ring ray directions of every cone, shape (count, 13, 3)."""
+        d = self._rim.get(heading)
+        if d is None:
+            c = self.config
+            d = cone_directions(c.bearings(heading), self._dep, c.half_angle, ((0.0, 1), (1.0, 12)))
+            if len(self._rim) > 512:
+                self._rim.clear()
+            self._rim[heading] = d
+        return d
+
+    def update(
+        self, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None = None
+    ) -> None:
+        """Fuse one reading of all sensors taken at trolley position ``(x_t, y_t)``.
+
+        Vectorised over the sensors: each cone's cells are the fine cells in
+        the bounding box of its part inside the workspace (up to its range),
+        stacked into one array.
+
+        Parameters
+        ----------
+        ranges : ndarray, shape (count,)
+            Ranges [m] as produced by :meth:`UltrasonicArray.measure`.
+        x_t, y_t : float
+            Trolley position at the time of the reading [m].
+        heading : float, optional
+            Bearing of the middle sensor [rad]; defaults to ``config.heading``.
+        """
+        c = self.config
+        r = np.asarray(ranges, dtype=float)
+        if r.shape != (c.count,):
+            raise InputError("ranges", r.shape, f"must have shape ({c.count},)")
+        if not np.all(np.isfinite(r)) or np.any(r < 0.0):
+            raise InputError("ranges", ranges, "must be finite and >= 0")
+        x_t = finite_input("x_t", x_t)
+        y_t = finite_input("y_t", y_t)
+        h = float(c.heading if heading is None else finite_input("heading", heading))
+        oz = self.H
+        ox, oy = x_t + c.mount_offset * math.cos(h), y_t + c.mount_offset * math.sin(h)
+        echo = r < c.r_max
+        self.silent = np.where(echo, 0, self.silent + 1)
+        self.updates += 1
+        use = echo | (not self.floor_in_range)  # no echo with the floor in range: a dropout
+        if not np.any(use):
+            return
+        rs = np.where(echo, r, c.r_max)[use]
+        d = self._rim_dirs(h)[use]  # (s, 13, 3)
+        Z, f, tol = self.Z, self.fine, self.refute_tol
+        # --- the window of each cone: its part inside the workspace, up to its range
+        dz = -d[..., 2]
+        t_end = np.minimum(rs[:, None] + f, oz / dz)
+        t_top = np.minimum(np.maximum((oz - Z) / dz, 0.0), t_end)
+        px = np.concatenate([ox + t_top * d[..., 0], ox + t_end * d[..., 0]], axis=1)
+        py = np.concatenate([oy + t_top * d[..., 1], oy + t_end * d[..., 1]], axis=1)
+        i0 = np.clip(np.floor(px.min(axis=1) / f).astype(int) - 1, 0, self.nxf)
+        i1 = np.clip(np.ceil(px.max(axis=1) / f).astype(int) + 1, 0, self.nxf)
+        j0 = np.clip(np.floor(py.min(axis=1) / f).astype(int) - 1, 0, self.nyf)
+        j1 = np.clip(np.ceil(py.max(axis=1) / f).astype(int) + 1, 0, self.nyf)
+        W, Hh = int((i1 - i0).max()), int((j1 - j0).max())
+        if W <= 0 or Hh <= 0:
+            return
+        II = i0[:, None] + np.arange(W)  # (s, W)
+        JJ = j0[:, None] + np.arange(Hh)
+        inside = (II < i1[:, None])[:, :, None] & (JJ < j1[:, None])[:, None, :]
+        II = np.minimum(II, self.nxf - 1)
+        JJ = np.minimum(JJ, self.nyf - 1)
+        flat = II[:, :, None] * self.nyf + JJ[:, None, :]  # (s, W, H)
+        # --- where the vertical line through each centre is inside the cone
+        a = d[:, 0, :]  # axis (s, 3)
+        dx = (self.xc[II] - ox)[:, :, None]
+        dy = (self.yc[JJ] - oy)[:, None, :]
+        ax, ay, az = (a[:, k][:, None, None] for k in range(3))
+        b = dx * ax + dy * ay
+        rho2 = dx * dx + dy * dy
+        c2 = self._cos * self._cos
+        A = az * az - c2  # < 0: no cone steeper than 90 deg - half angle
+        baz = b * az
+        disc = baz * baz - A * (b * b - c2 * rho2)
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        w_lo = (sq - baz) / A
+        w_hi = np.minimum((-baz - sq) / A, b / -az)  # the forward nappe: v . a >= 0
+        cone = inside & (disc >= 0.0) & (b > 0.0)
+        ceil_flat = self.ceiling.reshape(-1)
+        need_flat = self.need.reshape(-1)
+        hits_flat = self.hits.reshape(-1)
+        k_req = self.hits_required
+        changed = False
+        # --- free volume: the cone inside the ball of radius r - free_margin
+        fr = (rs - self.free_margin)[:, None, None]
+        fr2 = fr * fr
+        ball = -np.sqrt(np.maximum(fr2 - rho2, 0.0))
+        lo = np.maximum(np.maximum(w_lo, ball), -oz)
+        hi = np.minimum(w_hi, Z - oz)
+        z_free = np.maximum(oz + lo, 0.0)
+        carve = cone & (fr > 0.0) & (rho2 <= fr2) & (lo <= hi)
+        carve &= z_free < ceil_flat[flat]
+        if np.any(carve):
+            idx = flat[carve]
+            np.minimum.at(ceil_flat, idx, z_free[carve])
+            held = np.isfinite(need_flat[idx])
+            if np.any(held):
+                idx = idx[held]
+                gone = ceil_flat[idx] < need_flat[idx] - tol
+                if np.any(gone):
+                    g = idx[gone]
+                    changed = bool(np.any(hits_flat[g] >= k_req))
+                    need_flat[g] = np.inf
+                    hits_flat[g] = 0
+                if not changed:  # the height of an occupied cell went down
+                    changed = bool(np.any(hits_flat[idx] >= k_req))
+        # --- echoes nearer than the floor could be: reflector candidates on the cap
+        ev = echo[use] & (oz - rs * self._sin_steep > self.floor_tol)
+        if np.any(ev):
+            r2 = (rs * rs)[:, None, None]
+            wc = -np.sqrt(np.maximum(r2 - rho2, 0.0))
+            pz = oz + wc
+            cand = cone & ev[:, None, None] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
+            cand &= (pz <= Z) & (pz >= 0.0)
+            if np.any(cand):
+                idx = flat[cand]
+                p = pz[cand]
+                ok = ceil_flat[idx] >= p - tol
+                idx, p = idx[ok], p[ok]
+                if idx.size:
+                    before = hits_flat[idx] >= k_req
+                    old_need = need_flat[idx]
+                    np.minimum.at(need_flat, idx, p)
+                    np.add.at(hits_flat, idx, 1)
+                    after = hits_flat[idx] >= k_req
+                    if not changed:
+                        changed = bool(
+                            np.any(after & ~before) or np.any(before & (need_flat[idx] < old_need))
+                        )
+        if changed:
+            self.version += 1

@@ -1,0 +1,120 @@
+"""Occupancy recognition (crane_components.occupancy) on crafted echoes and drives."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from crane_components.geometry import Box
+from crane_components.occupancy import OccupancyRecognizer
+from crane_components.params import DEFAULT_PARAMETERS as P
+from crane_components.planner import PlannerConfig
+from crane_components.route import RouteSearch
+from crane_components.uss import SensorConfig, UltrasonicArray
+
+MARGIN = PlannerConfig().margin(P)
+REACH = P.load_radius + MARGIN  # the load axis must keep this from every column
+
+
+def sweep(boxes, cfg, xs, y, headings=(0.0, 0.35, -0.35)):
+    """Readings of the simulated array along a straight pass, fused into a recognizer."""
+    arr = UltrasonicArray(boxes, config=cfg)
+    rec = OccupancyRecognizer(config=cfg)
+    for x in xs:
+        for h in headings:
+            rec.update(arr.measure(x, y, h), x, y, h)
+    return rec
+
+
+def test_free_cone_matches_a_direct_angle_test() -> None:
+    """The closed-form carve equals the lowest point of each centre's vertical line
+    that is within the half angle of the axis (arccos test) and the range."""
+    cfg = SensorConfig(resolution=0.0, count=1)
+    rec = OccupancyRecognizer(config=cfg, free_margin=0.0)
+    r, o = 0.6, np.array([0.3, 0.4, rec.H])
+    rec.update(np.array([r]), o[0], o[1], 0.0)
+    dep, half = math.radians(55.0), math.radians(7.5)
+    axis = np.array([math.cos(dep), 0.0, -math.sin(dep)])
+    z = np.arange(0.0, rec.Z + 1e-9, 0.0005)
+    ii, jj = np.nonzero(np.ones(rec.ceiling.shape, dtype=bool))
+    sel = (np.abs(rec.xc[ii] - 0.6) < 0.35) & (np.abs(rec.yc[jj] - 0.4) < 0.15)
+    ii, jj = ii[sel], jj[sel]
+    v = np.stack(
+        [
+            np.broadcast_to((rec.xc[ii] - o[0])[:, None], (ii.size, z.size)),
+            np.broadcast_to((rec.yc[jj] - o[1])[:, None], (ii.size, z.size)),
+            np.broadcast_to(z[None, :] - o[2], (ii.size, z.size)),
+        ],
+        axis=-1,
+    )
+    n = np.linalg.norm(v, axis=-1)
+    ang = np.arccos(np.clip(v @ axis / n, -1.0, 1.0))
+    inside = (ang <= half) & (n <= r)
+    ref = np.where(inside.any(axis=1), np.where(inside, z[None, :], np.inf).min(axis=1), np.inf)
+    got = rec.ceiling[ii, jj]
+    assert np.isfinite(ref).sum() > 100
+    # equal up to the 0.5 mm height step (cells whose line only grazes the cone may
+    # fall between the steps: there the reference sees nothing)
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(got[fin], ref[fin], atol=0.0006)
+    assert np.all(np.isinf(got[~fin]) | (got[~fin] > 0.0))
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.003])
+def test_a_box_is_recognised(noise: float) -> None:
+    box = Box(0.55, 0.67, 0.25, 0.45, 0.12)
+    rec = sweep([box], SensorConfig(noise_std=noise, seed=4), np.arange(0.05, 0.5, 0.01), 0.35)
+    occ = rec.occupied
+    h = rec.heights()
+    xs, ys = np.meshgrid(rec.xc, rec.yc, indexing="ij")
+    top = (xs > 0.56) & (xs < 0.66) & (ys > 0.26) & (ys < 0.44)
+    assert occ[top].mean() > 0.8  # most of the top, seen from the approach
+    # heights: upper bounds of the true top, within a few centimetres
+    assert np.all(h[top & occ] >= box.height - 0.005)
+    assert np.median(h[top & occ]) < box.height + 0.035
+    # on floor seen down to floor_tol (before the box) no column rises above the
+    # noise band: a hypothesis survives only within refute_tol of a free cone
+    floor = (xs < 0.45) & (rec.ceiling <= rec.floor_tol)
+    assert np.any(floor)
+    assert np.all(h[floor] <= rec.floor_tol + 2.0 * rec.refute_tol + 1e-12)
+    if noise == 0.0:
+        assert not np.any(occ[floor])
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.003])
+def test_a_gap_10_mm_wider_than_needed_stays_open(noise: float) -> None:
+    """Two tall walls across x = 0.60 .. 0.66 leave a gap of 2 (R + margin) + 10 mm;
+    the trolley drives toward the gap's centre with the fan aimed through it.
+    The recognised map must still hold a route through the gap."""
+    gap = 2.0 * REACH + 0.010
+    yc = 0.375
+    lo_w = Box(0.60, 0.66, 0.0, yc - gap / 2, 0.33)
+    hi_w = Box(0.60, 0.66, yc + gap / 2, 0.75, 0.33)
+    cfg = SensorConfig(noise_std=noise, seed=7)
+    rec = sweep([lo_w, hi_w], cfg, np.arange(0.15, 0.42, 0.005), yc, (0.0, 0.12, -0.12))
+    assert np.any(rec.occupied)  # the walls are seen
+    rs = RouteSearch(
+        rec.workspace,
+        rec.fine,
+        np.array([1.0, yc, 0.2]),
+        P.load_radius,
+        P.load_height,
+        MARGIN,
+        0.03,
+        0.01,
+    )
+    rs.update(rec.heights())
+    route = rs.route(np.array([0.40, yc, 0.2]))
+    assert route.found, route.reason
+    # it goes through the gap (not around: the walls span the workspace)
+    at = np.abs(route.xy[:, 0] - 0.63) < 0.01
+    assert np.all(np.abs(route.xy[at, 1] - yc) < 0.01)
+
+
+def test_floor_and_dropouts_mark_nothing() -> None:
+    cfg = SensorConfig(noise_std=0.003, dropout_prob=0.3, seed=2)
+    rec = sweep([], cfg, np.arange(0.1, 0.6, 0.01), 0.35)
+    assert not np.any(rec.occupied)
+    assert np.any(rec.bound() == 0.0)  # floor seen free
