@@ -9,6 +9,12 @@ mode, and prints success, collisions, the smallest true clearance and the
 stop codes.
 
     .venv/bin/python benchmarks/kinematic_layouts.py --layouts 200 --fan fixed --fan steer
+
+``--route`` drives the route mode (:mod:`crane_components.route_policy`) on
+the layout families of :mod:`master.families` instead, with and without
+noise, and reports per family on the feasible layouts:
+
+    .venv/bin/python benchmarks/kinematic_layouts.py --route --family all --seeds 1000:1005
 """
 
 from __future__ import annotations
@@ -70,8 +76,72 @@ def drive_one(job: tuple[str, int, float]) -> dict[str, Any]:
     }
 
 
+def drive_route(job: tuple[str, int, float]) -> dict[str, Any]:
+    """One route-mode drive on a layout family: ``(family, seed, noise)`` -> a result row."""
+    from crane_components.kinematic import kinematic_route_drive
+    from crane_components.layout import feasibility
+    from master.families import family_layout
+
+    family, seed, noise = job
+    lay = family_layout(family, seed)
+    feas = feasibility(lay)
+    sensor = SensorConfig(noise_std=noise, seed=seed)
+    r = kinematic_route_drive(lay.boxes, lay.start, lay.goal, sensor=sensor, t_max=120.0)
+    return {
+        "family": family,
+        "seed": seed,
+        "noise": noise,
+        "feasible": bool(feas.feasible),
+        "code": int(r.step.code),
+        "time_s": round(r.time, 2),
+        "min_clearance_mm": 1e3 * r.min_clearance if math.isfinite(r.min_clearance) else None,
+        "cpu_ms_per_step": 1e3 * r.cpu_s / max(r.steps, 1),  # type: ignore[attr-defined]
+        "reason": r.step.reason,
+    }
+
+
+def main_route(argv: list[str]) -> int:
+    """``--route``: the route mode on layout families (per family and seed range)."""
+    from master.families import family_names
+
+    ap = argparse.ArgumentParser(description="route mode on layout families")
+    ap.add_argument("--route", action="store_true")
+    ap.add_argument("--family", default="all", help="family names, comma separated, or all")
+    ap.add_argument("--seeds", default="0:5", help="seed range A:B (tune below 1000)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    s0, s1 = (int(v) for v in a.seeds.split(":"))
+    fams = family_names(a.family)
+    jobs = [(f, s, n) for f in fams for s in range(s0, s1) for n in (0.0, NOISE)]
+    t0 = time.perf_counter()
+    with Pool(a.workers) as pool:
+        rows = pool.map(drive_route, jobs, chunksize=1)
+    wall = time.perf_counter() - t0
+    if a.json:
+        print(json.dumps(rows, indent=1))
+    for f in fams:
+        for n in (0.0, NOISE):
+            mine = [r for r in rows if r["family"] == f and r["noise"] == n and r["feasible"]]
+            ok = sum(r["code"] == 1 for r in mine)
+            clear = [r["min_clearance_mm"] for r in mine if r["min_clearance_mm"] is not None]
+            codes = Counter(r["code"] for r in mine if r["code"] != 1)
+            cpu = [r["cpu_ms_per_step"] for r in mine]
+            print(
+                f"{f:8s} noise {1e3 * n:.0f} mm: reached {ok}/{len(mine)} feasible, "
+                f"collisions {sum(c < 0 for c in clear)}, smallest clearance "
+                f"{min(clear, default=math.inf):.1f} mm, stops {dict(sorted(codes.items()))}, "
+                f"cpu {sum(cpu) / max(len(cpu), 1):.2f} ms/step"
+            )
+    print(f"wall {wall:.0f} s for {len(rows)} drives, {a.workers} workers")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: one summary line per fan setting (or ``--json`` rows); exit code 0."""
+    args = sys.argv[1:] if argv is None else argv
+    if "--route" in args:
+        return main_route(args)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--layouts", type=int, default=200, help="random layouts (seeds 0..N-1)")
     ap.add_argument("--fan", action="append", choices=list(FANS), help="fan setting(s)")

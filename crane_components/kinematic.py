@@ -14,18 +14,20 @@ the load column to every box is recorded after each move.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._checks import positive
 from .geometry import Box, cylinder_box_clearance
+from .occupancy import OccupancyRecognizer
 from .params import DEFAULT_PARAMETERS, CraneParameters
 from .planner import PlannerConfig, PlanStatus, PlanStep, SrinivasPlanner
+from .route_policy import RouteConfig, RoutePlanner
 from .uss import FanTurret, ObstacleRecognizer, SensorConfig, UltrasonicArray
 
-__all__ = ["DriveResult", "kinematic_drive"]
+__all__ = ["DriveResult", "kinematic_drive", "kinematic_route_drive"]
 
 
 @dataclass
@@ -45,6 +47,10 @@ class DriveResult:
         ``t_max`` was reached with the planner still moving.
     headings : list of float
         Fan bearing of every reading [rad].
+    cpu_s : float
+        Process time spent in recognition and planning [s].
+    steps : int
+        Planner periods run.
     """
 
     step: PlanStep
@@ -52,6 +58,8 @@ class DriveResult:
     time: float
     timed_out: bool
     headings: list[float] = field(default_factory=list)
+    cpu_s: float = 0.0
+    steps: int = 0
 
 
 def kinematic_drive(
@@ -99,32 +107,70 @@ def kinematic_drive(
     -------
     DriveResult
     """
-    for name, v in (("speed", speed), ("hoist_speed", hoist_speed), ("dt", dt)):
-        positive(name, v)
-    positive("t_max", t_max)
     scfg = sensor or SensorConfig()
-    arr = UltrasonicArray(boxes, config=scfg, params=params)
     rec = ObstacleRecognizer(config=scfg, params=params)
     pl = SrinivasPlanner(
         np.asarray(goal, dtype=float), config=planner or PlannerConfig(), params=params
     )
+    return _drive(
+        boxes,
+        start,
+        scfg,
+        pl,
+        rec.update,
+        steer,
+        fan_rate,
+        speed,
+        hoist_speed,
+        dt,
+        t_max,
+        params,
+    )
+
+
+def _drive(
+    boxes: Sequence[Box],
+    start: Sequence[float],
+    scfg: SensorConfig,
+    pl: object,
+    fuse: Callable[..., object],
+    steer: bool,
+    fan_rate: float,
+    speed: float,
+    hoist_speed: float,
+    dt: float,
+    t_max: float,
+    params: CraneParameters,
+) -> DriveResult:
+    """The drive loop: ``fuse(ranges, x, y, heading)`` returns what ``pl.update`` plans on."""
+    import time
+
+    for name, v in (("speed", speed), ("hoist_speed", hoist_speed), ("dt", dt)):
+        positive(name, v)
+    positive("t_max", t_max)
+    arr = UltrasonicArray(boxes, config=scfg, params=params)
     turret = FanTurret(scfg.heading, fan_rate)
     R, h_load = params.load_radius, params.load_height
     T = np.asarray(start, dtype=float).copy()
-    v, worst, t = 0.0, math.inf, 0.0
+    v, worst, t, cpu = 0.0, math.inf, 0.0, 0.0
     headings: list[float] = []
     for b in boxes:
         worst = min(worst, cylinder_box_clearance(T, R, h_load, b))
     step: PlanStep | None = None
+    timed_out = True
     while t < t_max:
         h = turret.heading
         headings.append(h)
-        grid = rec.update(arr.measure(T[0], T[1], h), T[0], T[1], h)
-        step = pl.update(T, v, grid, t=t)
+        r = arr.measure(T[0], T[1], h)
+        c0 = time.process_time()
+        m = fuse(r, T[0], T[1], h)
+        step = pl.update(T, v, m, t=t)  # type: ignore[attr-defined]
+        cpu += time.process_time() - c0
         if steer:
-            turret.step(pl.fan_heading(T[0], T[1], h), dt)
+            turret.step(pl.fan_heading(T[0], T[1], h), dt)  # type: ignore[attr-defined]
         if step.status != PlanStatus.MOVING:
-            return DriveResult(step, worst, t, False, headings)
+            timed_out = False
+            break
         s = step.np - T
         k = min(
             1.0,
@@ -135,4 +181,43 @@ def kinematic_drive(
         for b in boxes:
             worst = min(worst, cylinder_box_clearance(T, R, h_load, b))
     assert step is not None  # t_max > 0: at least one period ran
-    return DriveResult(step, worst, t, True, headings)
+    return DriveResult(step, worst, t, timed_out, headings, cpu, len(headings))
+
+
+def kinematic_route_drive(
+    boxes: Sequence[Box],
+    start: Sequence[float],
+    goal: Sequence[float],
+    config: RouteConfig | None = None,
+    sensor: SensorConfig | None = None,
+    *,
+    steer: bool = True,
+    fan_rate: float = math.pi,
+    speed: float = 0.1,
+    hoist_speed: float = 0.05,
+    dt: float = 0.05,
+    t_max: float = 400.0,
+    params: CraneParameters = DEFAULT_PARAMETERS,
+) -> DriveResult:
+    """:func:`kinematic_drive` with the route mode (occupancy recognition, route search).
+
+    Same motion model and parameters; the planner is a
+    :class:`~crane_components.route_policy.RoutePlanner` fed by an
+    :class:`~crane_components.occupancy.OccupancyRecognizer`.
+    """
+    scfg = sensor or SensorConfig()
+    rec = OccupancyRecognizer(config=scfg, params=params)
+    pl = RoutePlanner(
+        np.asarray(goal, dtype=float),
+        config=config or RouteConfig(),
+        params=params,
+        fine=rec.fine,
+    )
+
+    def fuse(r: np.ndarray, x: float, y: float, h: float) -> OccupancyRecognizer:
+        rec.update(r, x, y, h)
+        return rec
+
+    return _drive(
+        boxes, start, scfg, pl, fuse, steer, fan_rate, speed, hoist_speed, dt, t_max, params
+    )

@@ -1,0 +1,597 @@
+"""Route mode: occupancy recognition + global 3-D route search + active sensing (issue 13).
+
+:class:`RoutePlanner` is the planner of the route mode (the planner FMU's
+``algorithm = 1``; the paper's :class:`~crane_components.planner.SrinivasPlanner`
+stays the default). Each planner period:
+
+1. **Map.** The :class:`~crane_components.occupancy.OccupancyRecognizer` has
+   fused the reading. Its occupied fine cells (height: an upper bound) are the
+   *route map*: unknown space counts as free (optimistic). Its ``bound`` is the
+   *guard map*: unknown space is a column as tall as could hide there, never
+   seen space is unbounded; in the start zone (around the load's start axis)
+   the guarded policy's precondition holds: columns of at most
+   ``start_zone_height``, none in the load's pad.
+2. **Route.** When the route map has changed (its version), the
+   :class:`~crane_components.route.RouteSearch` recomputes the cost-to-go on
+   the fine lattice (3-D: passing over low columns is allowed up to the top
+   limit). No route: STUCK with ``PlanReason.NO_PATH`` and the reason.
+3. **Next position.** NP is the farthest route point within ``step`` whose
+   way from the load's rest position is clear in the *guard* map, so the load
+   only enters space that has been looked at (the blind zone under the
+   trolley included). The height follows the route's profile: hoist as early
+   as needed (the largest ``z_req`` still ahead), at most the top limit, the
+   goal's height at the end. The way is checked on both shapes the crane
+   may take: the straight segment (kinematic drive) and the per-axis
+   trapezoid path (diagonal first, then along one axis), with the hoist
+   assumed to lag (``climb_ratio``). Hand-over while moving: once the rest
+   position is within ``lookahead`` of NP the next NP is planned, with
+   ``handover_margin`` more clearance; otherwise stop-and-go.
+4. **Active sensing.** The steered fan looks at the first route point whose
+   surroundings are not yet known at the planned height (else
+   ``fan_lookahead`` along the route).
+5. **Stuck** only when the route map holds no route (code 4), when unseen
+   space has held the load for ``unseen_time`` (code 11), or by the time rules
+   (codes 12, 13).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._checks import finite_input, nonnegative, positive
+from .errors import InputError, ParameterError
+from .geometry import Workspace
+from .occupancy import OccupancyRecognizer
+from .params import DEFAULT_PARAMETERS, CraneParameters
+from .planner import PlanReason, PlanStatus, PlanStep
+from .route import Route, RouteSearch
+
+__all__ = ["RouteConfig", "RoutePlanner"]
+
+
+@dataclass(frozen=True)
+class RouteConfig:
+    """Tuning of the route mode (SI units).
+
+    Parameters
+    ----------
+    swing_angle_max, tracking_margin, sensor_margin : float
+        The margin as in :class:`~crane_components.planner.PlannerConfig`:
+        swing chord ``2 L0 sin(swing/2)`` + tracking + sensor [rad, m, m].
+    wall_margin : float or None
+        Clearance of the load's edge to the side walls [m]; None: swing chord + tracking.
+    top_margin : float
+        Clearance of the load's top below the workspace top while travelling [m]
+        (the goal itself may be higher).
+    step : float
+        Longest horizontal distance to the next position [m].
+    lookahead : float
+        Hand-over: plan the next NP when the rest position is this close to NP [m]
+        (0: stop-and-go).
+    handover_margin : float
+        Extra clearance of a hand-over NP's way [m] (the reference turns a corner).
+    climb_ratio : float
+        Hoist speed over trolley speed assumed in the way check (the hoist lags it).
+    goal_tol, arrive_tol, settle_speed : float
+        Goal reached / NP arrived: rest position within the tolerance [m] and
+        trolley speed below ``settle_speed`` [m/s] (arrival only).
+    fan_lookahead : float
+        The steered fan looks this far along the route when all is known ahead [m].
+    sense_range : float
+        Unknown route points farther than this along the route are not looked for [m].
+    start_zone, start_zone_height : float
+        Start-zone precondition (guarded policy): unseen cells within
+        ``start_zone`` of the start axis hold at most ``start_zone_height`` [m];
+        cells within load radius + margin are free.
+    unseen_time : float
+        STUCK (code 11) when unseen space has held the load this long [s].
+    stuck_time, time_limit : float
+        Time rules as in the paper planner (codes 12, 13) [s]; 0 or inf: off.
+    stuck_progress : float
+        Route-length progress that resets the stuck clock [m].
+    """
+
+    swing_angle_max: float = math.radians(2.0)
+    tracking_margin: float = 0.01
+    sensor_margin: float = 0.01
+    wall_margin: float | None = None
+    top_margin: float = 0.01
+    step: float = 0.3
+    lookahead: float = 0.1
+    handover_margin: float = 0.02
+    climb_ratio: float = 0.4
+    goal_tol: float = 0.005
+    arrive_tol: float = 0.005
+    settle_speed: float = 0.01
+    fan_lookahead: float = 0.43
+    sense_range: float = 1.0
+    start_zone: float = 0.25
+    start_zone_height: float = 0.15
+    unseen_time: float = 20.0
+    stuck_time: float = 30.0
+    time_limit: float = 300.0
+    stuck_progress: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("step", "goal_tol", "arrive_tol", "settle_speed", "fan_lookahead"):
+            positive(name, getattr(self, name))
+        for name in (
+            "tracking_margin",
+            "sensor_margin",
+            "top_margin",
+            "lookahead",
+            "handover_margin",
+            "start_zone",
+            "start_zone_height",
+            "stuck_progress",
+            "sense_range",
+        ):
+            nonnegative(name, getattr(self, name))
+        positive("climb_ratio", self.climb_ratio)
+        a = nonnegative("swing_angle_max", self.swing_angle_max)
+        if a >= 0.5 * math.pi:
+            raise ParameterError("swing_angle_max", a, "must be < pi/2 rad")
+        if self.wall_margin is not None:
+            nonnegative("wall_margin", self.wall_margin)
+        for name in ("unseen_time", "stuck_time", "time_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0.0:
+                raise ParameterError(name, v, "must be >= 0 [s] (0 or inf: off)")
+
+    def margin(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
+        """Clearance to every recognised column [m]: swing chord + tracking + sensor."""
+        return self.swing(params) + self.tracking_margin + self.sensor_margin
+
+    def swing(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
+        """Swing chord ``2 L0 sin(swing_angle_max / 2)`` [m]."""
+        return 2.0 * params.L0 * math.sin(0.5 * self.swing_angle_max)
+
+
+def _on(v: float) -> bool:
+    return 0.0 < v < math.inf
+
+
+class RoutePlanner:
+    """The route mode's planner (module docstring).
+
+    Parameters
+    ----------
+    goal : ndarray, shape (3,)
+        Goal [m] (bottom-face centre of the load).
+    workspace : Workspace, optional
+    config : RouteConfig, optional
+    params : CraneParameters, optional
+    fine : float, optional
+        Edge of the recognizer's fine cells [m] (the lattice step).
+    start : ndarray, shape (2,) or (3,), optional
+        Start axis of the start zone (default: the first rest position).
+    """
+
+    #: full route search at least every this many map changes (obstacles that
+    #: disappear may open a shorter route)
+    FULL_EVERY = 20
+    #: the fan's look point is recomputed every this many periods
+    LOOK_EVERY = 4
+
+    def __init__(
+        self,
+        goal: np.ndarray,
+        workspace: Workspace | None = None,
+        config: RouteConfig = RouteConfig(),
+        params: CraneParameters = DEFAULT_PARAMETERS,
+        fine: float = 0.01,
+        start: np.ndarray | None = None,
+    ) -> None:
+        if not isinstance(config, RouteConfig):
+            raise ParameterError("config", config, "must be a RouteConfig")
+        self.workspace = ws = workspace or Workspace()
+        self.config = cfg = config
+        self.params = params
+        g = np.asarray(goal, dtype=float)
+        R, h = params.load_radius, params.load_height
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ParameterError("goal", goal, "must be a finite 3-vector [m]")
+        lo = np.array([R, R, 0.0])
+        hi = np.array([ws.x_size - R, ws.y_size - R, ws.z_size - h])
+        if np.any(g < lo - 1e-9) or np.any(g > hi + 1e-9):
+            raise ParameterError(
+                "goal", tuple(g), f"outside the load's reachable box {tuple(lo)} .. {tuple(hi)} [m]"
+            )
+        self.goal = g.copy()
+        self.margin = cfg.margin(params)
+        wall = (
+            cfg.swing(params) + cfg.tracking_margin if cfg.wall_margin is None else cfg.wall_margin
+        )
+        self.search = RouteSearch(ws, fine, g, R, h, self.margin, wall, cfg.top_margin)
+        self.fine = float(fine)
+        self.reach = R + self.margin
+        K = math.ceil(self.reach / self.fine) + 1
+        oi, oj = np.meshgrid(np.arange(-K, K + 1), np.arange(-K, K + 1), indexing="ij")
+        self._oi, self._oj = oi.ravel(), oj.ravel()
+        self._start0 = None if start is None else np.asarray(start, dtype=float).ravel()[:2].copy()
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Back to the state after construction."""
+        self._step: PlanStep | None = None
+        self._terminal = False
+        self._ver = -1
+        self._route: Route | None = None
+        self._start = None if self._start0 is None else self._start0.copy()
+        self._zone: np.ndarray | None = None
+        self._pad: np.ndarray | None = None
+        self._look: np.ndarray | None = None
+        self._t0: float | None = None
+        self._best = math.inf
+        self._best_t: float | None = None
+        self._held_since: float | None = None
+        self._steps = 0
+        self._since_full = 0
+        self._tick = 0
+
+    def get_state(self) -> dict[str, Any]:
+        """A deep copy of the whole mutable state (FMU state saving)."""
+        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k.startswith("_")})
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state returned by :meth:`get_state`."""
+        if not isinstance(state, dict) or "_step" not in state:
+            raise ParameterError("state", type(state).__name__, "not a route planner state")
+        self.__dict__.update(copy.deepcopy(state))
+        self._ver = -1  # the search field is rebuilt from the map
+
+    @property
+    def steps(self) -> int:
+        """Next positions handed out so far."""
+        return self._steps
+
+    @property
+    def current(self) -> PlanStep | None:
+        """The current plan (None before the first :meth:`update`)."""
+        return self._step
+
+    @property
+    def route(self) -> Route | None:
+        """The last route (from the position of its computation)."""
+        return self._route
+
+    # ------------------------------------------------------------------ maps
+    def guard_map(self, rec: OccupancyRecognizer) -> np.ndarray:
+        """The recognizer's bound with the start-zone precondition applied [m]."""
+        b = rec.bound()
+        if self._start is not None:
+            if self._zone is None:
+                d = np.hypot(rec.xc[:, None] - self._start[0], rec.yc[None, :] - self._start[1])
+                self._zone = d <= self.config.start_zone
+                self._pad = d <= self.reach + self.fine
+            b = np.where(self._zone, np.minimum(b, self.config.start_zone_height), b)
+            b = np.where(self._pad & ~rec.occupied, 0.0, b)
+        return b
+
+    def clearance_ok(self, pts: np.ndarray, bound: np.ndarray, extra: float = 0.0) -> np.ndarray:
+        """True per load position (rows of ``pts``, [m]) that keeps the margin (plus
+        ``extra``) to every column of ``bound`` whose cell centre is within reach."""
+        p = np.atleast_2d(pts)
+        f = self.fine
+        nx, ny = bound.shape
+        bi = np.floor(p[:, 0] / f).astype(int)[:, None] + self._oi[None, :]
+        bj = np.floor(p[:, 1] / f).astype(int)[:, None] + self._oj[None, :]
+        inside = (bi >= 0) & (bi < nx) & (bj >= 0) & (bj < ny)
+        bi = np.clip(bi, 0, nx - 1)
+        bj = np.clip(bj, 0, ny - 1)
+        dx = (bi + 0.5) * f - p[:, 0:1]
+        dy = (bj + 0.5) * f - p[:, 1:2]
+        near = inside & (dx * dx + dy * dy < (self.reach + extra) ** 2)
+        hb = np.where(near, bound[bi, bj], 0.0)
+        need = np.where(hb > 0.0, hb + self.margin + extra, -np.inf).max(axis=1)
+        return p[:, 2] >= need - 1e-9
+
+    def _way(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """Load positions along both shapes of the way P -> Q (straight, per-axis)."""
+        d = Q[:2] - P[:2]
+        L = float(np.hypot(d[0], d[1]))
+        n = max(2, math.ceil(L / (0.5 * self.fine)) + 1)
+        u = np.linspace(0.0, 1.0, n)
+        dz = float(Q[2] - P[2])
+        if dz > 0.0:  # the hoist lags: no faster than climb_ratio x the trolley, nor the line
+            frac = np.minimum(u, u * L * self.config.climb_ratio / dz)
+        else:  # lowering: at the lower height at once
+            frac = np.where(u > 0.0, 1.0, 0.0)
+        z = P[2] + dz * np.minimum(frac, 1.0)
+        straight = np.column_stack([P[0] + u * d[0], P[1] + u * d[1], z])
+        # per-axis trapezoids from rest (equal limits): diagonal first, then one axis
+        m = min(abs(d[0]), abs(d[1]))
+        corner = P[:2] + m * np.sign(d)
+        s1 = math.sqrt(2.0) * m
+        tot = s1 + abs(abs(d[0]) - abs(d[1]))
+        if tot <= 0.0 or m <= 0.0:
+            return straight
+        s = u * tot
+        a = np.minimum(s / s1, 1.0)
+        b = np.maximum(s - s1, 0.0) / max(tot - s1, 1e-12)
+        xy = P[:2] + a[:, None] * (corner - P[:2]) + b[:, None] * (Q[:2] - corner)
+        return np.vstack([straight, np.column_stack([xy, z])])
+
+    # ------------------------------------------------------------------ planning
+    def _profile(self, route: Route) -> np.ndarray:
+        """Planned load height at each route point [m]."""
+        zr = route.z_req
+        suffix = np.maximum.accumulate(zr[::-1])[::-1]
+        z = np.minimum(np.maximum(suffix, self.goal[2]), self.search.z_cap)
+        z = np.maximum(z, zr)  # never below what a point needs
+        z[-1] = self.goal[2]
+        return z
+
+    def _trim(self, route: Route, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Route points from the one nearest to P on, their heights and distances along."""
+        z = self._profile(route)
+        xy = route.xy
+        k = int(np.argmin(np.hypot(xy[:, 0] - P[0], xy[:, 1] - P[1])))
+        xy, z = xy[k:], z[k:]
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        s = s + float(np.hypot(xy[0, 0] - P[0], xy[0, 1] - P[1]))
+        return xy, z, s
+
+    def _choose(
+        self, P: np.ndarray, bound: np.ndarray, extra: float
+    ) -> tuple[np.ndarray | None, str]:
+        """The next position from P, or None (held) with the reason."""
+        assert self._route is not None
+        xy, z, s = self._trim(self._route, P)
+        cfg = self.config
+        last = len(xy) - 1
+        cand = np.flatnonzero(s <= cfg.step + 1e-9)
+        if cand.size == 0:
+            cand = np.array([0])
+        # from the farthest: every 2nd point, then the rest
+        order = list(cand[::-1][::2]) + list(cand[::-1][1::2])
+        for k in order:
+            Q = self.goal.copy() if k == last else np.array([xy[k, 0], xy[k, 1], z[k]])
+            if np.hypot(*(Q[:2] - P[:2])) < 1e-3 and abs(Q[2] - P[2]) < 1e-3:
+                continue
+            if bool(np.all(self.clearance_ok(self._way(P, Q), bound, extra))):
+                if k < last and s[k] < 0.02 and Q[2] <= P[2] + 1e-3:
+                    continue  # not worth a step
+                return Q, "step along the route"
+        # no horizontal progress: hoist where the load is, if height is what is missing
+        ahead = np.flatnonzero(s <= 0.15)
+        pts = np.column_stack([xy[ahead], np.full(ahead.size, self.search.z_cap)])
+        if ahead.size and np.all(self.clearance_ok(pts, bound)):
+            zt = float(max(z[ahead].max(), P[2]))
+            lo_z = P[2]
+            # the lowest height that clears the first stretch
+            for zz in np.linspace(lo_z, self.search.z_cap, 16):
+                pts[:, 2] = zz
+                if np.all(self.clearance_ok(pts, bound)):
+                    zt = max(float(zz), P[2])
+                    break
+            zt = min(max(zt, float(z[0])), self.search.z_cap) if zt > P[2] + 1e-3 else zt
+            if zt > P[2] + 1e-3:
+                Q = np.array([P[0], P[1], zt])
+                if bool(np.all(self.clearance_ok(Q[None, :], bound, extra))):
+                    return Q, "hoist before the way on"
+        return None, "unseen or unsafe space ahead: holding while the fan looks"
+
+    def _route_ok(self, P: np.ndarray, heights: np.ndarray) -> bool:
+        """The current route still keeps the margin on the route map ``heights``."""
+        assert self._route is not None
+        if not self._route.found:
+            return False
+        xy, z, _ = self._trim(self._route, P)
+        pts = np.column_stack([xy, z])[::3]
+        return bool(np.all(self.clearance_ok(pts, heights)))
+
+    def _unseen_point(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
+        """The first route point ahead whose surroundings are not known at its height."""
+        if self._route is None:
+            return None
+        xy, z, s = self._trim(self._route, P)
+        sel = np.flatnonzero(s <= self.config.sense_range)[::2]
+        if sel.size == 0:
+            return None
+        pts = np.column_stack([xy[sel], z[sel]])
+        ok = self.clearance_ok(pts, bound)
+        bad = np.flatnonzero(~ok)
+        if bad.size == 0:
+            return None
+        return pts[bad[0]]
+
+    def _along(self, P: np.ndarray, dist: float) -> np.ndarray | None:
+        if self._route is None:
+            return None
+        xy, z, s = self._trim(self._route, P)
+        k = int(np.searchsorted(s, dist))
+        k = min(k, len(xy) - 1)
+        return np.array([xy[k, 0], xy[k, 1], z[k]])
+
+    def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
+        """Bearing a steered fan should face [rad]: toward the look point of the last update."""
+        look = self._look
+        if look is None:
+            return float(current)
+        dx, dy = float(look[0]) - float(x_t), float(look[1]) - float(y_t)
+        if math.hypot(dx, dy) < 0.01:
+            return float(current)
+        return math.atan2(dy, dx)
+
+    # ------------------------------------------------------------------ on-line loop
+    def update(
+        self,
+        T: np.ndarray,
+        speed: float,
+        rec: OccupancyRecognizer,
+        rest: np.ndarray | None = None,
+        t: float | None = None,
+    ) -> PlanStep:
+        """One planner period (module docstring); the current plan.
+
+        Parameters
+        ----------
+        T : ndarray, shape (3,)
+            Measured load position [m].
+        speed : float
+            Trolley speed [m/s] (>= 0).
+        rec : OccupancyRecognizer
+            The recognizer, updated with this period's reading.
+        rest : ndarray, shape (3,), optional
+            Rest position of the load (suspension point X-Y, load height) [m];
+            default T. Arrival and planning use it.
+        t : float, optional
+            Time [s]: enables the time rules.
+
+        Returns
+        -------
+        PlanStep
+            REACHED and STUCK are latched until :meth:`reset`.
+        """
+        T = self._vec("T", T)
+        v = float(speed)
+        if not math.isfinite(v) or v < 0.0:
+            raise InputError("speed", speed, "must be finite and >= 0 [m/s]")
+        if not isinstance(rec, OccupancyRecognizer):
+            raise InputError("rec", type(rec).__name__, "must be an OccupancyRecognizer")
+        P = T if rest is None else self._vec("rest", rest)
+        if self._start is None:
+            self._start = P[:2].copy()
+        if self._terminal:
+            assert self._step is not None
+            return self._step
+        cfg = self.config
+        if float(np.linalg.norm(P - self.goal)) < cfg.goal_tol:
+            return self._finish(
+                PlanStep(
+                    self.goal.copy(),
+                    PlanStatus.REACHED,
+                    0.0,
+                    None,
+                    "goal reached",
+                    int(PlanReason.REACHED),
+                )
+            )
+        t_now = None if t is None else finite_input("t", t)
+        if t_now is not None:
+            if self._t0 is None:
+                self._t0 = self._best_t = t_now
+            if _on(cfg.time_limit) and t_now - self._t0 > cfg.time_limit:
+                return self._stuck(
+                    P,
+                    PlanReason.TIME_LIMIT,
+                    f"time_limit = {cfg.time_limit:g} s exceeded at t = {t_now:.2f} s",
+                )
+        new_map = rec.version != self._ver
+        if new_map:
+            heights = rec.heights()
+            if (
+                self._route is None
+                or self._since_full >= self.FULL_EVERY
+                or not self._route_ok(P, heights)
+            ):
+                self.search.update(heights)
+                self._route = self.search.route(P)
+                self._since_full = 0
+            else:
+                self._since_full += 1
+            self._ver = rec.version
+        assert self._route is not None
+        if not self._route.found:
+            return self._stuck(
+                P,
+                PlanReason.NO_PATH,
+                f"no route to the goal on the recognised map: {self._route.reason}",
+            )
+        cur = self._step
+        replan = cur is None or (
+            cur.code == int(PlanReason.HOLDING) and (new_map or self._tick % self.LOOK_EVERY == 0)
+        )
+        extra = 0.0
+        look_due = (self._tick + 1) % self.LOOK_EVERY == 0
+        lazy: list[np.ndarray] = []
+
+        def guard() -> np.ndarray:
+            if not lazy:
+                lazy.append(self.guard_map(rec))
+            return lazy[0]
+
+        if cur is not None and not replan:
+            rest_len = float(np.linalg.norm(P - cur.np))
+            if rest_len < cfg.arrive_tol and v < cfg.settle_speed:
+                replan = True
+            elif new_map and not np.all(self.clearance_ok(self._way(P, cur.np), guard())):
+                replan = True  # a newly recognised obstacle crosses the way on
+            elif rest_len < cfg.lookahead and float(np.linalg.norm(cur.np - self.goal)) > 1e-9:
+                replan, extra = True, cfg.handover_margin
+        if replan:
+            Q, why = self._choose(P, guard(), extra)
+            if Q is None and extra > 0.0:
+                step = cur  # keep going to the current NP (stop-and-go)
+            elif Q is None:
+                step = PlanStep(
+                    P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING)
+                )
+                if self._held_since is None:
+                    self._held_since = t_now
+            else:
+                self._steps += 1
+                self._held_since = None
+                step = PlanStep(
+                    Q,
+                    PlanStatus.MOVING,
+                    float(np.linalg.norm(Q - P)),
+                    None,
+                    why,
+                    int(PlanReason.CONTINUOUS if extra else PlanReason.STEP),
+                )
+            self._step = step
+        # active sensing: the first unknown route point, else along the route
+        if replan or look_due:
+            look = self._unseen_point(P, guard())
+            self._look = look if look is not None else self._along(P, cfg.fan_lookahead)
+        self._tick += 1
+        # progress (the route length) and the time rules
+        cost = self._trim(self._route, P)[2][-1]
+        if t_now is not None:
+            if cost < self._best - cfg.stuck_progress:
+                self._best, self._best_t = cost, t_now
+            held = self._held_since
+            if held is not None and _on(cfg.unseen_time) and t_now - held > cfg.unseen_time:
+                return self._stuck(
+                    P,
+                    PlanReason.UNSEEN,
+                    "the way on leads through space the sensors have not seen "
+                    f"(held {t_now - held:.1f} s)",
+                )
+            if (
+                _on(cfg.stuck_time)
+                and self._best_t is not None
+                and t_now - self._best_t > cfg.stuck_time
+            ):
+                return self._stuck(
+                    P,
+                    PlanReason.NO_PROGRESS_TIME,
+                    f"no progress: route length {self._best:.3f} m not shortened by "
+                    f"{cfg.stuck_progress} m in {cfg.stuck_time:g} s",
+                )
+        assert self._step is not None
+        return self._step
+
+    def _vec(self, name: str, x: np.ndarray) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (3,) or not np.all(np.isfinite(a)):
+            raise InputError(name, x, "must be a finite 3-vector [m]")
+        if not self.workspace.contains(a, tol=0.05):
+            raise InputError(name, tuple(a), "more than 0.05 m outside the workspace [m]")
+        return a
+
+    def _stuck(self, P: np.ndarray, code: PlanReason, why: str) -> PlanStep:
+        return self._finish(PlanStep(P.copy(), PlanStatus.STUCK, 0.0, None, why, int(code)))
+
+    def _finish(self, step: PlanStep) -> PlanStep:
+        self._step = step
+        self._terminal = True
+        return step
