@@ -167,19 +167,15 @@ class OccupancyRecognizer:
     # ------------------------------------------------------------------ derived maps
     @property
     def occupied(self) -> np.ndarray:
-        """True where a fine cell counts as occupied, shape (nxf, nyf).
+        """True where a fine cell counts as occupied, shape (nxf, nyf): named by
+        ``hits_required`` echoes, with a surviving hypothesis above the floor."""
+        return (self.hits >= self.hits_required) & (self.need > self.floor_tol)
 
-        Occupied = named by ``hits_required`` echoes, with a surviving
-        hypothesis above the floor, and *confirmed*: a free cone came down to
-        within ``confirm_tol`` of that hypothesis (the surface was seen from
-        above). Hypotheses in space no cone has come down to are ambiguous
-        (the echo may have come from elsewhere on its cap): they stay unknown.
-        """
-        return (
-            (self.hits >= self.hits_required)
-            & (self.need > self.floor_tol)
-            & (self.ceiling <= self.need + self.confirm_tol)
-        )
+    @property
+    def confirmed(self) -> np.ndarray:
+        """Occupied cells a free cone came down to within ``confirm_tol`` of their
+        hypothesis: the surface was seen from above (else only the echo names it)."""
+        return self.occupied & (self.ceiling <= self.need + self.confirm_tol)
 
     def heights(self) -> np.ndarray:
         """Recognised top of each fine cell [m]: 0 where not occupied (optimistic map).
@@ -190,6 +186,12 @@ class OccupancyRecognizer:
         occ = self.occupied
         h = np.minimum(np.maximum(self.ceiling + self.refute_tol, self.need), self.Z)
         return np.where(occ, h, 0.0)
+
+    def route_heights(self) -> np.ndarray:
+        """:meth:`heights` of the :attr:`confirmed` cells only, 0 elsewhere [m]: the
+        optimistic map (a hypothesis no cone has come down to may lie elsewhere
+        on its echo's cap; the guard map, :meth:`bound`, still blocks it)."""
+        return np.where(self.confirmed, self.heights(), 0.0)
 
     def bound(self) -> np.ndarray:
         """Tallest obstacle each fine cell may hold [m] (the guard map).

@@ -112,6 +112,11 @@ class RouteSearch:
         ax = (self.xc >= lim - 1e-9) & (self.xc <= ws.x_size - lim + 1e-9)
         ay = (self.yc >= lim - 1e-9) & (self.yc <= ws.y_size - lim + 1e-9)
         self.allowed = ax[:, None] & ay[None, :]
+        #: X-Y box the load axis keeps inside (the wall margin) [m]
+        self.allowed_box = (
+            np.array([lim, lim]),
+            np.array([ws.x_size - lim, ws.y_size - lim]),
+        )
         # the lattice's edges (each once): right, up, and the two diagonals
         idx = np.arange(self.nx * self.ny).reshape(self.nx, self.ny)
         src, dst, w = [], [], []

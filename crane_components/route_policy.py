@@ -10,7 +10,11 @@ stays the default). Each planner period:
    *guard map*: unknown space is a column as tall as could hide there, never
    seen space is unbounded; in the start zone (around the load's start axis)
    the guarded policy's precondition holds: columns of at most
-   ``start_zone_height``, none in the load's pad.
+   ``start_zone_height``, none in the load's pad. Unknown cells that no echo
+   named, within ``shadow`` of a recognised column, are free in the guard map: a 15 degree
+   cone that contains an obstacle's edge echoes from the edge first, so the
+   band beside the edge can only be looked into by cones that just miss it;
+   the precondition is that obstacles stand farther apart than ``shadow``.
 2. **Route.** When the route map has changed (its version), the
    :class:`~crane_components.route.RouteSearch` recomputes the cost-to-go on
    the fine lattice (3-D: passing over low columns is allowed up to the top
@@ -42,6 +46,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.ndimage
 
 from ._checks import finite_input, nonnegative, positive
 from .errors import InputError, ParameterError
@@ -84,6 +89,20 @@ class RouteConfig:
         The steered fan looks this far along the route when all is known ahead [m].
     sense_range : float
         Unknown route points farther than this along the route are not looked for [m].
+    view_min : float
+        A next position keeps this horizontal distance from every route point
+        whose surroundings are not yet known; the load backs off to it [m]
+        (0.30: the cells within reach of such a point are then at least
+        ``view_near`` away).
+    shadow : float
+        Unknown cells within this of a recognised column count as free in the
+        guard map [m]: the beam-width shadow beside an obstacle's edge, which
+        no cone containing the edge can look into. Precondition: no obstacle
+        stands closer than this to another (0: off, every cell must be seen).
+    view_near : float
+        The fan cannot see down to 0.26 m (what the load needs at the top of
+        the workspace) closer than this to the trolley [m] (0.21, the steepest
+        ray); it looks at the first unseen route point beyond it.
     start_zone, start_zone_height : float
         Start-zone precondition (guarded policy): unseen cells within
         ``start_zone`` of the start axis hold at most ``start_zone_height`` [m];
@@ -110,6 +129,9 @@ class RouteConfig:
     settle_speed: float = 0.01
     fan_lookahead: float = 0.43
     sense_range: float = 1.0
+    view_min: float = 0.25
+    shadow: float = 0.05
+    view_near: float = 0.21
     start_zone: float = 0.25
     start_zone_height: float = 0.15
     unseen_time: float = 20.0
@@ -130,6 +152,9 @@ class RouteConfig:
             "start_zone_height",
             "stuck_progress",
             "sense_range",
+            "view_min",
+            "view_near",
+            "shadow",
         ):
             nonnegative(name, getattr(self, name))
         positive("climb_ratio", self.climb_ratio)
@@ -263,8 +288,22 @@ class RoutePlanner:
 
     # ------------------------------------------------------------------ maps
     def guard_map(self, rec: OccupancyRecognizer) -> np.ndarray:
-        """The recognizer's bound with the start-zone precondition applied [m]."""
+        """The recognizer's bound with the two preconditions applied [m].
+
+        Start zone: as in the guarded policy. Shadow: unknown cells that no
+        echo named, within ``shadow`` of a recognised column, count as free
+        (module docstring).
+        """
         b = rec.bound()
+        sh = self.config.shadow
+        if sh > 0.0:
+            occ = rec.occupied
+            if np.any(occ):
+                k = int(round(sh / self.fine))
+                ii, jj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+                disc = ii * ii + jj * jj <= k * k
+                near = scipy.ndimage.binary_dilation(occ, structure=disc)
+                b = np.where(near & (rec.hits == 0) & (b > 0.0), 0.0, b)
         if self._start is not None:
             if self._zone is None:
                 d = np.hypot(rec.xc[:, None] - self._start[0], rec.yc[None, :] - self._start[1])
@@ -341,23 +380,41 @@ class RoutePlanner:
     def _choose(
         self, P: np.ndarray, bound: np.ndarray, extra: float
     ) -> tuple[np.ndarray | None, str]:
-        """The next position from P, or None (held) with the reason."""
+        """The next position from P, or None (held) with the reason.
+
+        Candidates are route points within ``step`` at least ``view_min``
+        (horizontally) from every route point ahead whose surroundings are not
+        yet known at the planned height: from there the fan can still look at
+        them (closer, its blind zone hides the heights that matter). The
+        farthest candidate whose way is clear in the guard map wins.
+        """
         assert self._route is not None
         xy, z, s = self._trim(self._route, P)
         cfg = self.config
         last = len(xy) - 1
+        ahead = np.flatnonzero(s <= cfg.sense_range)
+        ok = self.clearance_ok(np.column_stack([xy[ahead], z[ahead]]), bound)
+        bad = ahead[~ok]
         cand = np.flatnonzero(s <= cfg.step + 1e-9)
-        if cand.size == 0:
-            cand = np.array([0])
-        # from the farthest: every 2nd point, then the rest
-        order = list(cand[::-1][::2]) + list(cand[::-1][1::2])
+        if s[last] <= cfg.step:
+            cand = np.append(cand[cand != last], last)
+        if bad.size:
+            cand = cand[cand < bad[0]]
+            if cand.size:
+                bx, by = xy[bad, 0], xy[bad, 1]
+                d = np.hypot(xy[cand, 0, None] - bx[None, :], xy[cand, 1, None] - by[None, :])
+                cand = cand[d.min(axis=1) >= cfg.view_min]
+        # from the farthest, at most 8 tries spread over the candidates
+        order = cand[::-1]
+        if order.size > 8:
+            order = order[np.unique(np.linspace(0, order.size - 1, 8).round().astype(int))]
         for k in order:
             Q = self.goal.copy() if k == last else np.array([xy[k, 0], xy[k, 1], z[k]])
             if np.hypot(*(Q[:2] - P[:2])) < 1e-3 and abs(Q[2] - P[2]) < 1e-3:
                 continue
+            if k < last and s[k] < 0.02 and Q[2] <= P[2] + 1e-3:
+                continue  # not worth a step
             if bool(np.all(self.clearance_ok(self._way(P, Q), bound, extra))):
-                if k < last and s[k] < 0.02 and Q[2] <= P[2] + 1e-3:
-                    continue  # not worth a step
                 return Q, "step along the route"
         # no horizontal progress: hoist where the load is, if height is what is missing
         ahead = np.flatnonzero(s <= 0.15)
@@ -376,6 +433,20 @@ class RoutePlanner:
                 Q = np.array([P[0], P[1], zt])
                 if bool(np.all(self.clearance_ok(Q[None, :], bound, extra))):
                     return Q, "hoist before the way on"
+        # the unseen route ahead is too close to be looked at: back off from it
+        U = self._unseen_point(P, bound, 0.0)
+        if U is not None and extra == 0.0:
+            dxy = P[:2] - U[:2]
+            dist = float(np.hypot(dxy[0], dxy[1]))
+            if dist < cfg.view_min:
+                u = dxy / dist if dist > 1e-9 else -np.array(self._route.xy[-1] - P[:2])
+                u = u / max(float(np.hypot(u[0], u[1])), 1e-12)
+                for back in (cfg.view_min + 0.05 - dist, 0.5 * (cfg.view_min - dist) + 0.02):
+                    Q = np.array([P[0] + back * u[0], P[1] + back * u[1], P[2]])
+                    lo, hi = self.search.allowed_box
+                    Q[:2] = np.clip(Q[:2], lo, hi)
+                    if bool(np.all(self.clearance_ok(self._way(P, Q), bound))):
+                        return Q, "backing off to look at the unseen route ahead"
         return None, "unseen or unsafe space ahead: holding while the fan looks"
 
     def _route_ok(self, P: np.ndarray, heights: np.ndarray) -> bool:
@@ -387,8 +458,11 @@ class RoutePlanner:
         pts = np.column_stack([xy, z])[::3]
         return bool(np.all(self.clearance_ok(pts, heights)))
 
-    def _unseen_point(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
-        """The first route point ahead whose surroundings are not known at its height."""
+    def _unseen_point(
+        self, P: np.ndarray, bound: np.ndarray, min_dist: float | None = None
+    ) -> np.ndarray | None:
+        """The first route point ahead whose surroundings are not known at its height,
+        at least ``min_dist`` horizontally from P (default ``view_near``; else the first)."""
         if self._route is None:
             return None
         xy, z, s = self._trim(self._route, P)
@@ -396,11 +470,12 @@ class RoutePlanner:
         if sel.size == 0:
             return None
         pts = np.column_stack([xy[sel], z[sel]])
-        ok = self.clearance_ok(pts, bound)
-        bad = np.flatnonzero(~ok)
+        bad = np.flatnonzero(~self.clearance_ok(pts, bound))
         if bad.size == 0:
             return None
-        return pts[bad[0]]
+        md = self.config.view_near if min_dist is None else min_dist
+        far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
+        return pts[far[0]] if far.size else pts[bad[0]]
 
     def _along(self, P: np.ndarray, dist: float) -> np.ndarray | None:
         if self._route is None:
@@ -486,7 +561,7 @@ class RoutePlanner:
                 )
         new_map = rec.version != self._ver
         if new_map:
-            heights = rec.heights()
+            heights = rec.route_heights()
             if (
                 self._route is None
                 or self._since_full >= self.FULL_EVERY

@@ -1,4 +1,4 @@
-"""PathPlanner.fmu: obstacle recognition + on-line Srinivas planner (cores: uss, planner)."""
+"""PathPlanner.fmu: obstacle recognition + on-line planner (cores: uss + planner, or occupancy + route_policy)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ from typing import Any
 import numpy as np
 
 from crane_components.errors import ParameterError
+from crane_components.occupancy import OccupancyRecognizer
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
+from crane_components.route_policy import RouteConfig, RoutePlanner
 from crane_components.uss import ObstacleRecognizer
 from fmus._common import crane_parameter_vars
 from fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
@@ -52,6 +54,23 @@ _CONFIG = (  # PlannerConfig fields exposed: name, vr, type, unit, description
     ("stuck_time", 429, "Real", "s", "STUCK (code 12) without progress for this long"),
     ("time_limit", 430, "Real", "s", "STUCK (code 13) when the goal is not reached by then"),
 )
+#: PlannerConfig fields that also tune the route mode (same meaning there)
+_ROUTE_SHARED = (
+    "swing_angle_max",
+    "tracking_margin",
+    "sensor_margin",
+    "goal_tol",
+    "arrive_tol",
+    "settle_speed",
+    "lookahead",
+    "fan_lookahead",
+    "start_zone",
+    "start_zone_height",
+    "stuck_time",
+    "time_limit",
+    "stuck_progress",
+)
+_RC = RouteConfig()
 _R = tuple(f"r[{k}]" for k in range(1, 8))
 _RI = tuple(enumerate(_R))
 _POSE = (
@@ -133,13 +152,53 @@ class PathPlanner(CraneSlave):
             "",
             "true: read r[k] at the input fan_heading and steer the fan (heading_cmd)",
         ),
+        Var(
+            "algorithm",
+            431,
+            "Integer",
+            "parameter",
+            0,
+            "",
+            "0 paper Srinivas planner (with mode/escape/guarded options), 1 route mode: "
+            "occupancy recognition, global 3-D route search, active sensing (docs/route_mode.md)",
+        ),
+        Var("route_step", 432, "Real", "parameter", _RC.step, "m", "route mode: longest step"),
+        Var(
+            "route_shadow",
+            433,
+            "Real",
+            "parameter",
+            _RC.shadow,
+            "m",
+            "route mode: unseen band beside a recognised column taken as free",
+        ),
         *crane_parameter_vars(500, ("L0", "load_radius", "load_height")),
         *sensor_vars(),
     )
 
-    def make_core(self, p: dict[str, Any]) -> SrinivasPlanner:
+    def make_core(self, p: dict[str, Any]) -> SrinivasPlanner | RoutePlanner:
         params = CraneParameters(**{n: p[n] for n in ("L0", "load_radius", "load_height")})
         ws = workspace(p)
+        if p["algorithm"] not in (0, 1):
+            raise ParameterError(
+                "algorithm", p["algorithm"], "must be 0 (paper Srinivas) or 1 (route mode)"
+            )
+        self.memo["steer"] = bool(p["fan_steering"])
+        self.memo["heading_cmd"] = float(p["heading"])
+        self.memo["step"] = None
+        self.memo["route"] = p["algorithm"] == 1
+        if p["algorithm"] == 1:
+            if p["known_map"]:
+                raise ParameterError("known_map", True, "is not supported with algorithm = 1")
+            rc = RouteConfig(
+                step=p["route_step"],
+                shadow=p["route_shadow"],
+                **{n: p[n] for n in _ROUTE_SHARED},
+            )
+            rec = OccupancyRecognizer(ws, p["cell"], sensor_config(p), params)
+            self.memo["recognizer"], self.memo["grid"] = rec, None
+            goal = np.array([p["x_g"], p["y_g"], p["z_g"]])
+            return RoutePlanner(goal, ws, rc, params, fine=rec.fine)
         if not 0 <= p["mode"] <= 1:
             raise ParameterError("mode", p["mode"], "must be 0 (stop-and-go) or 1 (continuous)")
         if not 0 <= p["unknown_policy"] <= 1:
@@ -162,6 +221,18 @@ class PathPlanner(CraneSlave):
     def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:
         rec = self.memo["recognizer"]
         steer = self.memo["steer"]
+        if self.memo["route"]:
+            h_fan = u["fan_heading"] if steer else None
+            rec.update(np.array([u[n] for n in _R]), u["x_t"], u["y_t"], h_fan)
+            T = np.array([u["x_load"], u["y_load"], u["z_load"]])
+            rest = np.array([u["x_t"], u["y_t"], u["z_load"]])
+            speed = math.hypot(u["vx_t"], u["vy_t"])
+            self.memo["step"] = self.core.update(T, speed, rec, rest, t)
+            if steer:
+                self.memo["heading_cmd"] = self.core.fan_heading(
+                    u["x_t"], u["y_t"], u["fan_heading"]
+                )
+            return
         if rec is not None:
             h_fan = u["fan_heading"] if steer else None
             r = np.array([u[n] for n in _R])
