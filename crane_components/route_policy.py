@@ -299,7 +299,7 @@ class RoutePlanner:
         if sh > 0.0:
             occ = rec.occupied
             if np.any(occ):
-                k = int(round(sh / self.fine))
+                k = round(sh / self.fine)
                 ii, jj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
                 disc = ii * ii + jj * jj <= k * k
                 near = scipy.ndimage.binary_dilation(occ, structure=disc)

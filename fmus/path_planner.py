@@ -1,4 +1,4 @@
-"""PathPlanner.fmu: obstacle recognition + on-line planner (cores: uss + planner, or occupancy + route_policy)."""
+"""PathPlanner.fmu: obstacle recognition + on-line planner (paper: uss + planner; route mode)."""
 
 from __future__ import annotations
 
