@@ -163,10 +163,7 @@ class RouteSearch:
         h = np.asarray(heights, dtype=float)
         if not np.any(h > 0.0):
             return np.zeros(h.shape)
-        out = np.zeros(h.shape)
-        for d, w in self._rects:
-            m = scipy.ndimage.maximum_filter(h, size=(2 * d + 1, 2 * w + 1), mode="constant")
-            np.maximum(out, m, out=out)
+        out = self.reach_max(h)
         return np.where(out > 0.0, out + self.margin, 0.0)
 
     def node_of(self, x: float, y: float) -> tuple[int, int]:
@@ -175,8 +172,27 @@ class RouteSearch:
         j = min(max(int(y / self.fine), 0), self.ny - 1)
         return i, j
 
-    def update(self, heights: np.ndarray) -> None:
-        """Recompute ``z_req``, the passable nodes and the cost-to-go for a new map."""
+    def reach_max(self, values: np.ndarray) -> np.ndarray:
+        """Largest of ``values`` (>= 0) over the cells within reach of each node."""
+        out = np.zeros(values.shape)
+        if not np.any(values > 0):
+            return out
+        for d, w in self._rects:
+            m = scipy.ndimage.maximum_filter(values, size=(2 * d + 1, 2 * w + 1), mode="constant")
+            np.maximum(out, m, out=out)
+        return out
+
+    def update(self, heights: np.ndarray, penalty: np.ndarray | None = None) -> None:
+        """Recompute ``z_req``, the passable nodes and the cost-to-go for a new map.
+
+        Parameters
+        ----------
+        heights : ndarray, shape (nx, ny)
+            Fine height map [m] (0: free).
+        penalty : ndarray, shape (nx, ny), optional
+            Extra cost factor per node (>= 0): an edge costs its length times
+            ``1 + (penalty at its ends) / 2``.
+        """
         self.z_req = self.required_height(heights)
         self.passable = self.allowed & (self.z_req <= self.z_cap + 1e-12)
         n = self.nx * self.ny
@@ -192,7 +208,11 @@ class RouteSearch:
             link = np.flatnonzero(ok_goal & (d_goal <= 0.04))
         rows = np.concatenate([self._src[keep], link])
         cols = np.concatenate([self._dst[keep], np.full(link.size, n)])
-        w = np.concatenate([self._w[keep], np.maximum(d_goal[link], 1e-9)])
+        w_e = self._w[keep]
+        if penalty is not None:
+            pen = np.asarray(penalty, dtype=float).ravel()
+            w_e = w_e * (1.0 + 0.5 * (pen[self._src[keep]] + pen[self._dst[keep]]))
+        w = np.concatenate([w_e, np.maximum(d_goal[link], 1e-9)])
         graph = scipy.sparse.csr_matrix((w, (rows, cols)), shape=(n + 1, n + 1))
         dist, pred = scipy.sparse.csgraph.dijkstra(
             graph, directed=False, indices=n, return_predecessors=True

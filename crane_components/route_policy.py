@@ -99,6 +99,13 @@ class RouteConfig:
         guard map [m]: the beam-width shadow beside an obstacle's edge, which
         no cone containing the edge can look into. Precondition: no obstacle
         stands closer than this to another (0: off, every cell must be seen).
+    hypothesis_cost : float
+        Route cost factor per echo naming an unconfirmed hypothesis within
+        reach of a node (such cells are free for the route, blocked for the
+        guard): the route avoids well-supported echoes (0: off).
+    unknown_cost : float
+        Route cost factor of nodes with unseen space within reach that would
+        block the load at the top height (0: off).
     view_near : float
         The fan cannot see down to 0.26 m (what the load needs at the top of
         the workspace) closer than this to the trolley [m] (0.21, the steepest
@@ -131,6 +138,8 @@ class RouteConfig:
     sense_range: float = 1.0
     view_min: float = 0.25
     shadow: float = 0.05
+    hypothesis_cost: float = 0.2
+    unknown_cost: float = 1.0
     view_near: float = 0.21
     start_zone: float = 0.25
     start_zone_height: float = 0.15
@@ -155,6 +164,8 @@ class RouteConfig:
             "view_min",
             "view_near",
             "shadow",
+            "hypothesis_cost",
+            "unknown_cost",
         ):
             nonnegative(name, getattr(self, name))
         positive("climb_ratio", self.climb_ratio)
@@ -259,6 +270,8 @@ class RoutePlanner:
         self._steps = 0
         self._since_full = 0
         self._tick = 0
+        self._shadow_at = -1
+        self._shadow = np.zeros((0, 0), dtype=bool)
 
     def get_state(self) -> dict[str, Any]:
         """A deep copy of the whole mutable state (FMU state saving)."""
@@ -297,13 +310,18 @@ class RoutePlanner:
         b = rec.bound()
         sh = self.config.shadow
         if sh > 0.0:
-            occ = rec.occupied
-            if np.any(occ):
+            if self._shadow_at != rec.version:
+                occ = rec.occupied
                 k = round(sh / self.fine)
                 ii, jj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
                 disc = ii * ii + jj * jj <= k * k
-                near = scipy.ndimage.binary_dilation(occ, structure=disc)
-                b = np.where(near & (rec.hits == 0) & (b > 0.0), 0.0, b)
+                self._shadow = (
+                    scipy.ndimage.binary_dilation(occ, structure=disc)
+                    if np.any(occ)
+                    else np.zeros(occ.shape, dtype=bool)
+                )
+                self._shadow_at = rec.version
+            b = np.where(self._shadow & (rec.hits == 0) & (b > 0.0), 0.0, b)
         if self._start is not None:
             if self._zone is None:
                 d = np.hypot(rec.xc[:, None] - self._start[0], rec.yc[None, :] - self._start[1])
@@ -335,7 +353,7 @@ class RoutePlanner:
         """Load positions along both shapes of the way P -> Q (straight, per-axis)."""
         d = Q[:2] - P[:2]
         L = float(np.hypot(d[0], d[1]))
-        n = max(2, math.ceil(L / (0.5 * self.fine)) + 1)
+        n = max(2, math.ceil(L / self.fine) + 1)
         u = np.linspace(0.0, 1.0, n)
         dz = float(Q[2] - P[2])
         if dz > 0.0:  # the hoist lags: no faster than climb_ratio x the trolley, nor the line
@@ -448,6 +466,25 @@ class RoutePlanner:
                     if bool(np.all(self.clearance_ok(self._way(P, Q), bound))):
                         return Q, "backing off to look at the unseen route ahead"
         return None, "unseen or unsafe space ahead: holding while the fan looks"
+
+    def _penalty(self, rec: OccupancyRecognizer) -> np.ndarray | None:
+        """Cost factor per node: ``hypothesis_cost`` per echo that named the
+        most-named unconfirmed hypothesis within reach (the route prefers what
+        fewer echoes contradict: a gap over a wall's face), plus ``unknown_cost``
+        where unseen space within reach would block the load."""
+        cfg = self.config
+        pen = np.zeros(rec.hits.shape)
+        if cfg.hypothesis_cost > 0.0:
+            unc = rec.occupied & ~rec.confirmed
+            if np.any(unc):
+                hits = np.where(unc, rec.hits, 0).astype(float)
+                pen += cfg.hypothesis_cost * self.search.reach_max(hits)
+        if cfg.unknown_cost > 0.0:
+            # unseen space that would block the load at the top height: a route
+            # through known space is preferred when there is one
+            blocked = self.guard_map(rec) + self.margin > self.search.z_cap
+            pen += cfg.unknown_cost * self.search.reach_max(blocked.astype(float))
+        return pen
 
     def _route_ok(self, P: np.ndarray, heights: np.ndarray) -> bool:
         """The current route still keeps the margin on the route map ``heights``."""
@@ -567,7 +604,7 @@ class RoutePlanner:
                 or self._since_full >= self.FULL_EVERY
                 or not self._route_ok(P, heights)
             ):
-                self.search.update(heights)
+                self.search.update(heights, self._penalty(rec))
                 self._route = self.search.route(P)
                 self._since_full = 0
             else:
@@ -582,7 +619,7 @@ class RoutePlanner:
             )
         cur = self._step
         replan = cur is None or (
-            cur.code == int(PlanReason.HOLDING) and (new_map or self._tick % self.LOOK_EVERY == 0)
+            cur.code == int(PlanReason.HOLDING) and self._tick % self.LOOK_EVERY == 0
         )
         extra = 0.0
         look_due = (self._tick + 1) % self.LOOK_EVERY == 0
