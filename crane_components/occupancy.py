@@ -22,6 +22,10 @@ vertical line through its centre:
   reflector. Cells whose ``ceiling`` is not below ``p_z - refute_tol`` are
   candidates: their ``need`` (the smallest ``p_z`` of the surviving
   hypotheses) and ``hits`` (how many echoes named them) are updated.
+* **Explaining away.** An echo whose cap meets an already occupied cell
+  whose column can reach the cap there (its hypothesis is not above the cap
+  point) is taken to come from such cells: only they are named. A surface
+  once established stops spreading its echoes over the rest of the caps.
 * **Refutation.** When a later free cone passes over a cell's centre lower
   than ``need - refute_tol``, no hypothesis of that cell can be the reflector:
   ``need`` and ``hits`` are cleared. Echoes the free evidence refutes entirely
@@ -83,6 +87,10 @@ class OccupancyRecognizer:
         Heights up to this are the floor [m]; default ``0.01 + resolution + 5 noise_std``.
     hits_required : int, optional
         Echoes that must name a cell before it counts as occupied (default 2).
+    explain : bool, optional
+        Explaining away (default True): an echo whose cap meets an occupied
+        cell whose column can reach the cap there adds its evidence to such
+        cells only, not to the rest of its cap.
     confirm_tol : float, optional
         A hypothesis counts once a free cone came down to within this of it [m];
         default ``0.01 + 2 free_margin + refute_tol``.
@@ -110,6 +118,7 @@ class OccupancyRecognizer:
         floor_tol: float | None = None,
         hits_required: int = 2,
         confirm_tol: float | None = None,
+        explain: bool = True,
     ) -> None:
         self.workspace = ws = workspace or Workspace()
         self.config = c = config or SensorConfig()
@@ -122,6 +131,7 @@ class OccupancyRecognizer:
         if hr != hits_required or hr < 1:
             raise ParameterError("hits_required", hits_required, "must be an integer >= 1")
         self.hits_required = hr
+        self.explain = bool(explain)
         self.fine = self.grid.cell / k
         self.k = k
         self.nxf, self.nyf = self.grid.nx * k, self.grid.ny * k
@@ -354,11 +364,17 @@ class OccupancyRecognizer:
             pz = oz + wc
             cand = cone & ev[:, None, None] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
             cand &= (pz <= Z) & (pz >= 0.0)
+            cand &= ceil_flat[flat] >= pz - tol
+            if self.explain and np.any(cand):
+                # explaining away: an echo whose cap meets an occupied cell that can
+                # reach the cap there (hypothesis not above it) names only those cells
+                occ_now = (hits_flat[flat] >= k_req) & (need_flat[flat] <= pz + tol)
+                expl = cand & occ_now
+                has = expl.reshape(expl.shape[0], -1).any(axis=1)
+                cand = np.where(has[:, None, None], expl, cand)
             if np.any(cand):
                 idx = flat[cand]
                 p = pz[cand]
-                ok = ceil_flat[idx] >= p - tol
-                idx, p = idx[ok], p[ok]
                 if idx.size:
                     before = hits_flat[idx] >= k_req
                     old_need = need_flat[idx]

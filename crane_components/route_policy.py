@@ -136,7 +136,7 @@ class RouteConfig:
     settle_speed: float = 0.01
     fan_lookahead: float = 0.43
     sense_range: float = 1.0
-    view_min: float = 0.25
+    view_min: float = 0.21
     shadow: float = 0.05
     hypothesis_cost: float = 0.2
     unknown_cost: float = 1.0
