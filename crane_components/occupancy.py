@@ -23,8 +23,8 @@ vertical line through its centre:
   candidates: their ``need`` (the smallest ``p_z`` of the surviving
   hypotheses) and ``hits`` (how many echoes named them) are updated.
 * **Explaining away.** An echo whose cap meets an already occupied cell
-  whose column can reach the cap there (its hypothesis is not above the cap
-  point) is taken to come from such cells: only they are named. A surface
+  whose hypothesis matches the cap point there (within 2 cm plus the range
+  error) is taken to come from such cells: only they are named. A surface
   once established stops spreading its echoes over the rest of the caps.
 * **Refutation.** When a later free cone passes over a cell's centre lower
   than ``need - refute_tol``, no hypothesis of that cell can be the reflector:
@@ -89,7 +89,8 @@ class OccupancyRecognizer:
         Echoes that must name a cell before it counts as occupied (default 2).
     explain : bool, optional
         Explaining away (default True): an echo whose cap meets an occupied
-        cell whose column can reach the cap there adds its evidence to such
+        cell whose hypothesis lies within ``[p_z - 0.02 - 2 refute_tol,
+        p_z + refute_tol]`` of the cap point there adds its evidence to such
         cells only, not to the rest of its cap.
     confirm_tol : float, optional
         A hypothesis counts once a free cone came down to within this of it [m];
@@ -132,6 +133,8 @@ class OccupancyRecognizer:
             raise ParameterError("hits_required", hits_required, "must be an integer >= 1")
         self.hits_required = hr
         self.explain = bool(explain)
+        #: an occupied cell explains a cap point at most this far above its hypothesis [m]
+        self.explain_tol = 0.0
         self.fine = self.grid.cell / k
         self.k = k
         self.nxf, self.nyf = self.grid.nx * k, self.grid.ny * k
@@ -149,6 +152,7 @@ class OccupancyRecognizer:
             "confirm_tol",
             0.01 + 2.0 * self.free_margin + self.refute_tol if confirm_tol is None else confirm_tol,
         )
+        self.explain_tol = 0.02 + 2.0 * self.refute_tol
         self.H = c.height(params)
         self.Z = ws.z_size
         self._cos = math.cos(c.half_angle)
@@ -368,7 +372,10 @@ class OccupancyRecognizer:
             if self.explain and np.any(cand):
                 # explaining away: an echo whose cap meets an occupied cell that can
                 # reach the cap there (hypothesis not above it) names only those cells
-                occ_now = (hits_flat[flat] >= k_req) & (need_flat[flat] <= pz + tol)
+                nd = need_flat[flat]
+                occ_now = (
+                    (hits_flat[flat] >= k_req) & (nd <= pz + tol) & (nd >= pz - self.explain_tol)
+                )
                 expl = cand & occ_now
                 has = expl.reshape(expl.shape[0], -1).any(axis=1)
                 cand = np.where(has[:, None, None], expl, cand)

@@ -103,6 +103,9 @@ class RouteConfig:
         Route cost factor per echo naming an unconfirmed hypothesis within
         reach of a node (such cells are free for the route, blocked for the
         guard): the route avoids well-supported echoes (0: off).
+    descent_slope : float
+        The load travels at the top limit and comes down to a lower goal over
+        the last stretch, this many metres down per metre along [-].
     unknown_cost : float
         Route cost factor of nodes with unseen space within reach that would
         block the load at the top height (0: off).
@@ -137,8 +140,9 @@ class RouteConfig:
     fan_lookahead: float = 0.43
     sense_range: float = 1.0
     view_min: float = 0.21
-    shadow: float = 0.05
+    shadow: float = 0.0
     hypothesis_cost: float = 0.2
+    descent_slope: float = 1.0
     unknown_cost: float = 1.0
     view_near: float = 0.21
     start_zone: float = 0.25
@@ -165,6 +169,7 @@ class RouteConfig:
             "view_near",
             "shadow",
             "hypothesis_cost",
+            "descent_slope",
             "unknown_cost",
         ):
             nonnegative(name, getattr(self, name))
@@ -377,10 +382,20 @@ class RoutePlanner:
 
     # ------------------------------------------------------------------ planning
     def _profile(self, route: Route) -> np.ndarray:
-        """Planned load height at each route point [m]."""
+        """Planned load height at each route point [m].
+
+        Travel at the top limit (the fan sees the heights that matter from
+        farther, and low obstacles are cleared), come down to the goal's
+        height over the last stretch (``descent_slope``), never below what a
+        point still ahead needs.
+        """
         zr = route.z_req
         suffix = np.maximum.accumulate(zr[::-1])[::-1]
-        z = np.minimum(np.maximum(suffix, self.goal[2]), self.search.z_cap)
+        seg = np.hypot(*np.diff(route.xy, axis=0).T) if len(zr) > 1 else np.zeros(0)
+        to_go = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+        cap = self.search.z_cap
+        z = np.minimum(self.goal[2] + self.config.descent_slope * to_go, cap)
+        z = np.minimum(np.maximum(z, suffix), cap)
         z = np.maximum(z, zr)  # never below what a point needs
         z[-1] = self.goal[2]
         return z
