@@ -529,6 +529,35 @@ class RoutePlanner:
         far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
         return pts[far[0]] if far.size else pts[bad[0]]
 
+    def blocking_cells(self, pt: np.ndarray, bound: np.ndarray) -> np.ndarray:
+        """Centres (x, y) [m] of the cells within reach of the load at ``pt`` whose
+        bound leaves less than the margin below it, shape (n, 2)."""
+        f = self.fine
+        nx, ny = bound.shape
+        bi = math.floor(pt[0] / f) + self._oi
+        bj = math.floor(pt[1] / f) + self._oj
+        ok = (bi >= 0) & (bi < nx) & (bj >= 0) & (bj < ny)
+        bi, bj = bi[ok], bj[ok]
+        cx, cy = (bi + 0.5) * f, (bj + 0.5) * f
+        near = (cx - pt[0]) ** 2 + (cy - pt[1]) ** 2 < self.reach**2
+        hb = bound[bi, bj]
+        blocks = near & (hb > 0.0) & (hb + self.margin > pt[2] + 1e-9)
+        return np.column_stack([cx[blocks], cy[blocks]])
+
+    def _look_target(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
+        """Where the fan should look: the cells that block the first unknown route
+        point (those at least ``view_near`` from P), else that point itself."""
+        U = self._unseen_point(P, bound)
+        if U is None:
+            return None
+        cells = self.blocking_cells(U, bound)
+        if cells.size:
+            far = np.hypot(cells[:, 0] - P[0], cells[:, 1] - P[1]) >= self.config.view_near
+            if np.any(far):
+                c = cells[far].mean(axis=0)
+                return np.array([c[0], c[1], U[2]])
+        return U
+
     def _along(self, P: np.ndarray, dist: float) -> np.ndarray | None:
         if self._route is None:
             return None
@@ -677,7 +706,7 @@ class RoutePlanner:
             self._step = step
         # active sensing: the first unknown route point, else along the route
         if replan or look_due:
-            look = self._unseen_point(P, guard())
+            look = self._look_target(P, guard())
             self._look = look if look is not None else self._along(P, cfg.fan_lookahead)
         self._tick += 1
         # progress (the route length) and the time rules

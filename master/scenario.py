@@ -250,11 +250,14 @@ PAPER_VARIANTS: dict[str, CraneScenario] = {
 }
 
 #: The best combination of the beyond-the-paper modes (docs/results.md, "Beyond
-#: the paper"): planning while moving with escape and guarded unknown cells, the
-#: steered sensor fan, a faster reference (0.2 m/s and 0.4 m/s2 in X-Y, the
-#: hoist at 0.1 m/s and 0.2 m/s2) and the ZVD shaper scheduled on the rope
-#: length, on the paper's layout, start and goal.
+#: the paper"): the route mode (``planner.algorithm = 1``, docs/route_mode.md:
+#: occupancy recognition, global 3-D route, active sensing; the Srinivas options
+#: below stay set for ``algorithm = 0``), the steered sensor fan, a faster
+#: reference (0.2 m/s and 0.4 m/s2 in X-Y, the hoist at 0.1 m/s and 0.2 m/s2)
+#: and the ZVD shaper scheduled on the rope length, on the paper's layout,
+#: start and goal.
 BEYOND_EXTRA: dict[str, ParameterValue] = {
+    "planner.algorithm": 1,
     "planner.mode": 1,
     "planner.escape": True,
     "planner.unknown_policy": 1,

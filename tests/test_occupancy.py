@@ -70,7 +70,21 @@ def test_a_box_is_recognised(noise: float) -> None:
     h = rec.heights()
     xs, ys = np.meshgrid(rec.xc, rec.yc, indexing="ij")
     top = (xs > 0.56) & (xs < 0.66) & (ys > 0.26) & (ys < 0.44)
-    assert occ[top].mean() > 0.8  # most of the top, seen from the approach
+    assert occ[top].mean() > 0.5  # much of the top, seen from the approach ...
+    # ... and, grown by the load's reach, all of it: no lattice node over the top
+    # lets the load pass below the box's height plus the margin
+    rs = RouteSearch(
+        rec.workspace,
+        rec.fine,
+        np.array([1.0, 0.35, 0.2]),
+        P.load_radius,
+        P.load_height,
+        MARGIN,
+        0.03,
+        0.01,
+    )
+    z_req = rs.required_height(rec.heights())
+    assert np.all(z_req[top] >= box.height + MARGIN - 0.005)
     # heights: upper bounds of the true top, within a few centimetres
     assert np.all(h[top & occ] >= box.height - 0.005)
     assert np.median(h[top & occ]) < box.height + 0.035

@@ -31,9 +31,10 @@ def test_fan_turns_toward_the_unknown_cells_on_the_route() -> None:
     assert step.status == PlanStatus.MOVING
     look = pl._look
     assert look is not None
-    assert _on_route(pl, look) < 0.011  # a point of the route ...
+    # the look point: the unseen cells that block the first unknown route point
+    assert _on_route(pl, look) < pl.reach + 0.011
     bound = pl.guard_map(rec)
-    assert not pl.clearance_ok(look[None, :], bound)[0]  # ... not yet known ...
+    assert not pl.clearance_ok(look[None, :], bound)[0]  # not yet known
     d = math.hypot(look[0] - START[0], look[1] - START[1])
     assert d >= pl.config.view_near - 1e-9  # ... and far enough to be seen
     heading = pl.fan_heading(START[0], START[1], 0.0)
@@ -52,6 +53,7 @@ def test_fan_turns_toward_the_unknown_cells_on_the_route() -> None:
     i1 = int(np.argmin(np.hypot(xy[:, 0] - look[0], xy[:, 1] - look[1])))
     i2 = int(np.argmin(np.hypot(xy[:, 0] - look2[0], xy[:, 1] - look2[1])))
     assert along[i2] > along[i1] + 0.02
+    assert not pl.clearance_ok(look2[None, :], pl.guard_map(rec))[0]
 
 
 def test_next_positions_stay_in_space_that_has_been_looked_at() -> None:
