@@ -15,6 +15,12 @@ the layout families of :mod:`master.families` instead, with and without
 noise, and reports per family on the feasible layouts:
 
     .venv/bin/python benchmarks/kinematic_layouts.py --route --family all --seeds 1000:1005
+
+``--cost`` measures the CPU time of recognition + planning per 50 ms period
+of both modes in the same process (paper recognizer + Srinivas continuous/
+escape/guarded with the steered fan, against the route mode):
+
+    .venv/bin/python benchmarks/kinematic_layouts.py --cost --family random --seeds 0:3
 """
 
 from __future__ import annotations
@@ -137,11 +143,39 @@ def main_route(argv: list[str]) -> int:
     return 0
 
 
+def main_cost(argv: list[str]) -> int:
+    """``--cost``: CPU time of recognition + planning per 50 ms period, both modes, same run."""
+    from crane_components.kinematic import kinematic_drive, kinematic_route_drive
+    from master.families import family_layout
+
+    ap = argparse.ArgumentParser(description="recognition + planning cost per period")
+    ap.add_argument("--cost", action="store_true")
+    ap.add_argument("--family", default="random")
+    ap.add_argument("--seeds", default="0:3")
+    a = ap.parse_args(argv)
+    s0, s1 = (int(v) for v in a.seeds.split(":"))
+    tot = {"paper": [0.0, 0], "route": [0.0, 0]}
+    for seed in range(s0, s1):
+        lay = family_layout(a.family, seed)
+        sensor = SensorConfig(noise_std=NOISE, seed=seed)
+        cfg = PlannerConfig(mode=1, escape=True, unknown_policy=1)
+        r0 = kinematic_drive(lay.boxes, lay.start, lay.goal, cfg, sensor, steer=True, t_max=60.0)
+        r1 = kinematic_route_drive(lay.boxes, lay.start, lay.goal, sensor=sensor, t_max=60.0)
+        for k, r in (("paper", r0), ("route", r1)):
+            tot[k][0] += r.cpu_s
+            tot[k][1] += r.steps
+    for k, (cpu, n) in tot.items():
+        print(f"{k}: {1e3 * cpu / max(n, 1):.2f} ms CPU per period over {n} periods")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: one summary line per fan setting (or ``--json`` rows); exit code 0."""
     args = sys.argv[1:] if argv is None else argv
     if "--route" in args:
         return main_route(args)
+    if "--cost" in args:
+        return main_cost(args)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--layouts", type=int, default=200, help="random layouts (seeds 0..N-1)")
     ap.add_argument("--fan", action="append", choices=list(FANS), help="fan setting(s)")
