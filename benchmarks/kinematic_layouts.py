@@ -20,6 +20,14 @@ are not driven; success is reported per family on the feasible ones, with and
 without noise:
 
     .venv/bin/python benchmarks/kinematic_layouts.py --family all --seeds 1000-1019
+
+``beyond_paper`` selects the route mode (``planner.algorithm = 1``,
+``docs/route_mode.md``); ``--srinivas`` drives the Srinivas planner with the
+scenario's other options instead (the planner before the route mode).
+``--cost`` prints the CPU time of recognition + planning per 50 ms period of
+both planners, measured in the same process:
+
+    .venv/bin/python benchmarks/kinematic_layouts.py --cost --family random --seeds 0-2
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from crane_components.kinematic import kinematic_drive  # noqa: E402
+from crane_components.kinematic import kinematic_drive, kinematic_route_drive  # noqa: E402
 from crane_components.planner import PlannerConfig  # noqa: E402
 from crane_components.uss import SensorConfig  # noqa: E402
 from master.families import (  # noqa: E402
@@ -98,23 +106,30 @@ BEYOND_SPEED = (
 )
 
 
+#: ``--srinivas``: drive the Srinivas planner with beyond_paper's options even
+#: where beyond_paper selects the route mode (``planner.algorithm = 1``).
+FORCE_SRINIVAS = False
+
+
 def drive_family(job: tuple[str, int, float]) -> dict[str, Any]:
-    """One family drive ``(family, seed, noise)`` with the beyond_paper planner -> a row."""
+    """One family drive ``(family, seed, noise)`` with the beyond_paper planner -> a row.
+
+    ``planner.algorithm = 1`` (the route mode, docs/route_mode.md) drives
+    :func:`~crane_components.kinematic.kinematic_route_drive`; otherwise the
+    Srinivas planner with the scenario's options.
+    """
     family, seed, noise = job
     lay = family_layout(family, seed)
     sensor = SensorConfig(noise_std=noise, seed=seed)
+    opts = {k: v for k, v in BEYOND_PLANNER.items() if k != "algorithm"}
+    speeds = {"speed": BEYOND_SPEED[0], "hoist_speed": BEYOND_SPEED[1], "t_max": 400.0}
     t0 = time.process_time()
-    r = kinematic_drive(
-        lay.boxes,
-        lay.start,
-        lay.goal,
-        PlannerConfig(**BEYOND_PLANNER),
-        sensor,
-        steer=True,
-        speed=BEYOND_SPEED[0],
-        hoist_speed=BEYOND_SPEED[1],
-        t_max=400.0,
-    )
+    if BEYOND_PLANNER.get("algorithm", 0) == 1 and not FORCE_SRINIVAS:
+        r = kinematic_route_drive(lay.boxes, lay.start, lay.goal, sensor=sensor, **speeds)
+    else:
+        r = kinematic_drive(
+            lay.boxes, lay.start, lay.goal, PlannerConfig(**opts), sensor, steer=True, **speeds
+        )
     return {
         "family": family,
         "seed": seed,
@@ -126,6 +141,7 @@ def drive_family(job: tuple[str, int, float]) -> dict[str, Any]:
         "min_clearance_mm": 1e3 * r.min_clearance if math.isfinite(r.min_clearance) else None,
         "reason": r.step.reason,
         "cpu_s": round(time.process_time() - t0, 2),
+        "cpu_ms_per_period": round(1e3 * r.cpu_s / max(r.steps, 1), 3),
     }
 
 
@@ -185,6 +201,7 @@ def _family_main(a: argparse.Namespace) -> int:
         doc = {
             "seeds": a.seeds,
             "planner": BEYOND_PLANNER,
+            "srinivas": FORCE_SRINIVAS,
             "speed_m_s": BEYOND_SPEED,
             "summary": summary,
             "infeasible": infeasible,
@@ -194,7 +211,8 @@ def _family_main(a: argparse.Namespace) -> int:
         }
         print(json.dumps(doc, indent=1))
         return 0
-    print(f"seeds {a.seeds}; beyond_paper planner {BEYOND_PLANNER}, steered fan")
+    which = "Srinivas options of" if FORCE_SRINIVAS else "planner of"
+    print(f"seeds {a.seeds}; {which} beyond_paper {BEYOND_PLANNER}, steered fan")
     print("| family | noise [mm] | feasible | success | collisions | timed out | stops | cpu [s] |")
     print("|---|---|---|---|---|---|---|---|")
     for r in summary:
@@ -208,6 +226,26 @@ def _family_main(a: argparse.Namespace) -> int:
     return 0
 
 
+def main_cost(seeds: str, family: str) -> int:
+    """``--cost``: CPU time of recognition + planning per 50 ms period, both planners,
+    same process, on ``family`` and ``seeds`` (3 mm noise)."""
+    tot = {"srinivas (beyond_paper options)": [0.0, 0], "route mode": [0.0, 0]}
+    opts = {k: v for k, v in BEYOND_PLANNER.items() if k != "algorithm"}
+    for seed in parse_seeds(seeds):
+        lay = family_layout(family, seed)
+        sensor = SensorConfig(noise_std=NOISE, seed=seed)
+        r0 = kinematic_drive(
+            lay.boxes, lay.start, lay.goal, PlannerConfig(**opts), sensor, steer=True, t_max=60.0
+        )
+        r1 = kinematic_route_drive(lay.boxes, lay.start, lay.goal, sensor=sensor, t_max=60.0)
+        for k, r in zip(tot, (r0, r1), strict=True):
+            tot[k][0] += r.cpu_s
+            tot[k][1] += r.steps
+    for k, (cpu, n) in tot.items():
+        print(f"{k}: {1e3 * cpu / max(n, 1):.2f} ms CPU per period over {n} periods")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: one summary line per fan setting (or ``--json`` rows); exit code 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -218,7 +256,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--family", help="layout family (master.families) or 'all'")
     ap.add_argument("--seeds", default="1000-1039", help="family seeds, e.g. 1000-1039 (default)")
     ap.add_argument("--journal", type=Path, help="family drives: append each to this JSONL file")
+    ap.add_argument(
+        "--srinivas",
+        action="store_true",
+        help="family drives: the Srinivas planner with beyond_paper's options (not the route mode)",
+    )
+    ap.add_argument(
+        "--cost",
+        action="store_true",
+        help="recognition + planning CPU per period of both planners (--family, --seeds)",
+    )
     a = ap.parse_args(argv)
+    global FORCE_SRINIVAS
+    FORCE_SRINIVAS = bool(a.srinivas)  # before the pool forks
+    if a.cost:
+        return main_cost(a.seeds, a.family or "random")
     if a.family is not None:
         try:
             return _family_main(a)
