@@ -228,8 +228,9 @@ def test_run_with_a_layout_of_more_than_8_boxes(tmp_path: Path, built_fmus: Path
     out = tmp_path / "out"
     args = ["run", str(ROOT / "scenarios" / "beyond_paper"), "--layout", str(path)]
     code = main([*args, "--stop-time", "0.1", "--out", str(out), "--quiet", "--no-plots"])
-    assert code == 0
+    assert code == 3  # EXIT_NO_SUCCESS: 0.1 s is not enough to arrive, and nothing failed
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["ended"] == "completed" and summary["outcome"] == "time limit"
     assert summary["layout"] == str(path)
     with (out / "results.csv").open() as f:
         rows = {round(float(r["time"]), 3): r for r in csv.DictReader(f)}
