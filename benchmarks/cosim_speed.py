@@ -406,6 +406,13 @@ def _render(report: dict[str, Any]) -> str:
             f"{m['rss_samples_mb'][0]:.1f} MB, at the end {m['rss_samples_mb'][-1]:.1f} MB; "
             f"results file {m['csv_mb']:.0f} MB ({m['rows']} rows)",
         ]
+    if "hooks" in report:
+        hk = report["hooks"]
+        lines += ["", "1 ms adapters from Python, per step [us] (best of 7 x 2000)", ""]
+        lines += ["| | adapter: set, do_step, get | core: step + outputs |", "|---|---:|---:|"]
+        for k in ("plant", "controller"):
+            a, c = hk.get(f"{k}_adapter_us", math.nan), hk.get(f"{k}_core_us", math.nan)
+            lines.append(f"| {k} | {a:.2f} | {c:.2f} |")
     if "shares" in report:
         s = report["shares"]
         lines += ["", f"Direct floor, {s['stop_time_s']:g} s: share of each block", ""]
@@ -434,6 +441,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--memory", action="store_true", help="1 h simulated: peak RSS")
     ap.add_argument("--memory-stop", type=float, default=3600.0, help="[s]")
     ap.add_argument("--shares", action="store_true", help="block shares of the direct floor")
+    ap.add_argument("--hooks", action="store_true", help="per-step cost of the 1 ms adapters")
     ap.add_argument("--fmu-dir", type=Path, default=None, help="use these crane FMUs")
     ap.add_argument("--timeout", type=float, default=3600.0, help="per run [s]")
     args = ap.parse_args(argv)
@@ -462,8 +470,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 work,
                 args.timeout,
             )
-        if args.shares or args.memory:
+        if args.shares or args.memory or args.hooks:
             ssp, sig = _build_crane(work, args.fmu_dir, args.stop_time)
+        if args.hooks:
+            report["hooks"] = _child(
+                {"case": "hooks", "contender": "adapters", "ssp": str(ssp)}, work, args.timeout
+            )
         if args.shares:
             report["shares"] = _child(
                 {"case": "shares", "contender": "direct", "ssp": str(ssp), **sig},
@@ -639,6 +651,60 @@ def _drive_adapters(job: dict[str, Any]) -> dict[str, Any]:
             rows += 1
     f.close()
     return {"rows": rows}
+
+
+def _drive_hooks(job: dict[str, Any]) -> dict[str, Any]:
+    """Per-step cost of the 1 ms adapters from Python (no FMI), next to their cores.
+
+    For the plant and the controller: one ``set_real`` of the connected inputs,
+    ``do_step`` and ``get_real`` of the Real outputs (what the engine calls every
+    tick, minus pythonfmu's crossing), and the core alone (``step`` + outputs),
+    in microseconds, best of 7 x 2000 calls after the paper run's first 5 s.
+    """
+    import timeit
+
+    sl, spec = _adapters(job["ssp"])
+    plant, ctrl = sl["plant"], sl["controller"]
+    h = spec.component("plant").step_size
+    for k in range(5000):  # move away from rest: the cores then do their usual work
+        ctrl.set_real([10, 11, 14], [plant.outputs["x_t"], plant.outputs["y_t"], 0.0])
+        ctrl.set_real([0, 1, 2], [0.3, 0.2, 0.3])
+        ctrl.do_step(k * h, h)
+        plant.set_real([0, 1, 2], ctrl.get_real([100, 101, 102]))
+        plant.do_step(k * h, h)
+    p_in = [0, 1, 2]
+    p_out = [v.vr for v in plant.VARIABLES if v.causality == "output"]
+    c_in = [v.vr for v in ctrl.VARIABLES if v.causality == "input"]
+    c_out = [v.vr for v in ctrl.VARIABLES if v.causality == "output"]
+    u3 = ctrl.get_real([100, 101, 102])
+    c_vals = ctrl.get_real(c_in)
+    pc, cc = plant.core, ctrl.core
+    meas = pc.outputs()
+    target = (0.3, 0.2, 0.3)
+
+    def best(fn: Any, n: int = 2000) -> float:
+        return min(timeit.repeat(fn, number=n, repeat=7)) / n * 1e6
+
+    def plant_adapter() -> None:
+        plant.set_real(p_in, u3)
+        plant.do_step(0.0, h)
+        plant.get_real(p_out)
+
+    def ctrl_adapter() -> None:
+        ctrl.set_real(c_in, c_vals)
+        ctrl.do_step(0.0, h)
+        ctrl.get_real(c_out)
+
+    plant_state, ctrl_state = plant._get_fmu_state(), ctrl._get_fmu_state()
+    out = {
+        "plant_adapter_us": best(plant_adapter),
+        "plant_core_us": best(lambda: (pc.step(h, *u3), pc.outputs())),
+        "controller_adapter_us": best(ctrl_adapter),
+        "controller_core_us": best(lambda: cc.step(target, meas)),
+    }
+    plant._set_fmu_state(plant_state)
+    ctrl._set_fmu_state(ctrl_state)
+    return out
 
 
 def _drive_direct(job: dict[str, Any], shares: bool = False) -> dict[str, Any]:
@@ -837,6 +903,8 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
         return _drive_calls(job)
     if case == "memory":
         return _drive_memory(job)
+    if case == "hooks":
+        return _drive_hooks(job)
     if case == "shares":
         job = {**job, "csv": os.devnull}
         t0 = time.perf_counter()

@@ -248,6 +248,7 @@ class CranePlant:
         self._H = p.suspension_height
         self._L_min = p.L_min
         self._L_max = self._H - 0.5 * p.load_height  # load bottom face at z = 0
+        self._half_height = 0.5 * p.load_height
         self._Ax, self._Bx = axis_state_space(p, "x")
         self._Ay, self._By = axis_state_space(p, "y")
         self._cache: dict[float, tuple] = {}
@@ -376,22 +377,29 @@ class CranePlant:
     # ------------------------------------------------------------------ outputs
     def outputs(self) -> PlantOutputs:
         """Return the current outputs (see :class:`PlantOutputs`)."""
-        L = self._L
-        sa, ca = math.sin(self._al), math.cos(self._al)
-        sb, cb = math.sin(self._be), math.cos(self._be)
-        return PlantOutputs(
-            x_t=self._x,
-            y_t=self._y,
-            vx_t=self._vx,
-            vy_t=self._vy,
-            alpha=self._al,
-            beta=self._be,
-            dalpha=self._dal,
-            dbeta=self._dbe,
-            L=L,
-            x_load=self._x - L * sa * cb,
-            y_load=self._y - L * sb,
-            z_load=self._H - L * ca * cb - 0.5 * self._params.load_height,
+        return PlantOutputs(*self.output_values())
+
+    def output_values(self) -> tuple[float, ...]:
+        """The current outputs as a plain tuple, in the field order of :class:`PlantOutputs`.
+
+        The same numbers as :meth:`outputs` without building the dataclass (the
+        FMU adapter reads them once per step).
+        """
+        L, al, be = self._L, self._al, self._be
+        sb, cb = math.sin(be), math.cos(be)
+        return (
+            self._x,
+            self._y,
+            self._vx,
+            self._vy,
+            al,
+            be,
+            self._dal,
+            self._dbe,
+            L,
+            self._x - L * math.sin(al) * cb,
+            self._y - L * sb,
+            self._H - L * math.cos(al) * cb - self._half_height,
         )
 
     # ------------------------------------------------------------------ stepping

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from types import SimpleNamespace
 from typing import Any
 
 from crane_components.controller import MODES, SHAPERS, ControllerConfig, LqrWeights
@@ -46,11 +45,16 @@ _OUTPUTS = (
     ("vx_r", 106, "m/s", "reference trolley velocity X"),
     ("vy_r", 107, "m/s", "reference trolley velocity Y"),
 )
+_OUT_NAMES = tuple(n for n, *_ in _OUTPUTS)
 _GAIN_UNITS = ("V/m", "V.s/m", "V/rad", "V.s/rad")
 _SHAPER_DOC = "feed-forward filter: 0 notch (paper), 1 none, 2 ZV, 3 ZVD, 4 EI"
 _SCHEDULE_DOC = "schedule notch/shaper, LQR gains and reference model on the input L"
 _DESIGN_L_DOC = "rope length of the fixed design (notch/shaper/gains); 0 = L0 (paper)"
 _L_SCALE_DOC = "factor on the input L used for scheduling (1 = exact)"
+
+
+class _Measurement:
+    """The controller core's measurement: attribute access to the adapter's input dict."""
 
 
 class AntiSwayController(CraneSlave):
@@ -118,6 +122,8 @@ class AntiSwayController(CraneSlave):
         params = CraneParameters(**{n: p[n] for n in _MODEL})
         self.memo["u"] = (0.0, 0.0, 0.0)
         self.memo["gains"] = None  # the calculated parameters, filled once from the new core
+        self._h_checked, self._n_ticks = None, 0  # the step-size check, per new core
+        self._meas = _Measurement()
         return ControllerCore(params, config, p["control_period"])
 
     def _build(self) -> bool:
@@ -126,21 +132,26 @@ class AntiSwayController(CraneSlave):
         return ok
 
     def step_core(self, t: float, h: float, u: dict[str, Any]) -> None:
-        n = round(h / self.core.h)
-        if n < 1 or abs(n * self.core.h - h) > 1e-9 * h:
-            raise ParameterError("step size", h, f"must be a multiple of {self.core.h} s")
-        target, meas = (u["x_n"], u["y_n"], u["z_n"]), SimpleNamespace(**u)
-        for _ in range(n):  # inputs held over the communication step
-            self.memo["u"] = self.core.step(target, meas)
+        if h != self._h_checked:  # checked once per distinct communication step
+            n = round(h / self.core.h)
+            if n < 1 or abs(n * self.core.h - h) > 1e-9 * h:
+                raise ParameterError("step size", h, f"must be a multiple of {self.core.h} s")
+            self._h_checked, self._n_ticks = h, n
+        meas = self._meas
+        if meas.__dict__ is not u:  # the live input dict, read as attributes (no copy)
+            meas.__dict__ = u
+        target, step, m = (u["x_n"], u["y_n"], u["z_n"]), self.core.step, self.memo
+        for _ in range(self._n_ticks):  # inputs held over the communication step
+            m["u"] = step(target, meas)
 
     def read_outputs(self) -> dict[str, Any]:
         c = self.core
-        out = dict(zip(("u_x", "u_y", "u_z"), self.memo["u"], strict=True))
-        ref = c.reference
         if c.time == 0.0:  # before the first step the reference rests at the measurement
             v = self.values
             ref = (v["x_t"], v["y_t"], v["z_load"], 0.0, 0.0)
-        out.update(zip(("x_r", "y_r", "z_r", "vx_r", "vy_r"), ref, strict=True))
+        else:
+            ref = c.reference
+        out = dict(zip(_OUT_NAMES, (*self.memo["u"], *ref), strict=True))
         gains = self.memo.get("gains")
         if gains is None:  # fixed after initialisation: built once, not every step
             gains = self.memo["gains"] = {

@@ -26,7 +26,7 @@ _OUTPUTS = (  # name, unit, description; value references 100.. in this order
     ("z_load", "m", "load z (bottom face above the floor)"),
 )
 
-_NAMES = tuple(n for n, _, _ in _OUTPUTS)
+_NAMES = tuple(n for n, _, _ in _OUTPUTS)  # = the field order of the core's PlantOutputs
 
 
 class CranePlant(CraneSlave):
@@ -53,5 +53,4 @@ class CranePlant(CraneSlave):
         self.core.step(h, u["u_x"], u["u_y"], u["u_z"])
 
     def read_outputs(self) -> dict[str, Any]:
-        o = self.core.outputs()
-        return {n: getattr(o, n) for n in _NAMES}
+        return dict(zip(_NAMES, self.core.output_values(), strict=True))
