@@ -485,6 +485,11 @@ class CranePlant:
         )
 
     def _step_nonlinear(self, u_x: float, u_y: float, u_z: float) -> None:
+        # One fused loop over floats: the right-hand side of the swing (the module
+        # docstring) is written out at each of the four RK4 stages instead of being
+        # called, each stage with the same operations in the same order, so the
+        # numbers are those of a per-stage function to the last bit
+        # (tests/test_plant.py keeps that form as the reference).
         p = self._params
         n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = self._coef
         Tx, Ty, Tz = p.T_x, p.T_y, p.T_z
@@ -497,46 +502,91 @@ class CranePlant:
         al, dal, be, dbe = self._al, self._dal, self._be, self._dbe
         L, vz = self._L, self._vz
         hs = 0.5 * s
+        s6 = s / 6.0
         sin, cos = math.sin, math.cos
-
-        def rhs(al, dal, be, dbe, ax, ay, L, Ld):
-            sa, ca = sin(al), cos(al)
-            sb, cb = sin(be), cos(be)
-            iL = 1.0 / L
-            icb = 1.0 / cb
-            dda = (
-                (ca * ax - g * sa) * iL * icb
-                - 2.0 * Ld * dal * iL
-                + 2.0 * sb * icb * dal * dbe
-                - dx * dal * iL * iL * icb * icb
-            )
-            ddb = (
-                (cb * ay - sb * (sa * ax + g * ca)) * iL
-                - 2.0 * Ld * dbe * iL
-                - sb * cb * dal * dal
-                - dy * dbe * iL * iL
-            )
-            return dda, ddb
-
+        hoist = _hoist_advance
         for _ in range(n):
             # closed-form servos at the stage times 0, s/2, s
             ex, ey = vx - cx, vy - cy
             ax0, axh, ax1 = -ex / Tx, -ex * Exh / Tx, -ex * Ex / Tx
             ay0, ayh, ay1 = -ey / Ty, -ey * Eyh / Ty, -ey * Ey / Ty
-            Lh, vzh = _hoist_advance(L, vz, cz, hs, Tz, L_min, L_max)
-            L1, vz1 = _hoist_advance(L, vz, cz, s, Tz, L_min, L_max)
-            # RK4 on (alpha, alpha', beta, beta')
-            k1a, k1b = rhs(al, dal, be, dbe, ax0, ay0, L, -vz)
+            if vz == 0.0 and cz == 0.0 and L_min < L < L_max:  # hoist at rest: stays
+                Lh, vzh, L1, vz1 = L, 0.0, L, 0.0
+            else:
+                Lh, vzh = hoist(L, vz, cz, hs, Tz, L_min, L_max)
+                L1, vz1 = hoist(L, vz, cz, s, Tz, L_min, L_max)
+            # RK4 on (alpha, alpha', beta, beta'); stage 1 at (al, dal, be, dbe), t
+            Ld = -vz
+            sa, ca, sb, cb = sin(al), cos(al), sin(be), cos(be)
+            iL = 1.0 / L
+            icb = 1.0 / cb
+            k1a = (
+                (ca * ax0 - g * sa) * iL * icb
+                - 2.0 * Ld * dal * iL
+                + 2.0 * sb * icb * dal * dbe
+                - dx * dal * iL * iL * icb * icb
+            )
+            k1b = (
+                (cb * ay0 - sb * (sa * ax0 + g * ca)) * iL
+                - 2.0 * Ld * dbe * iL
+                - sb * cb * dal * dal
+                - dy * dbe * iL * iL
+            )
+            # stage 2 at t + s/2
             a2, da2 = al + hs * dal, dal + hs * k1a
             b2, db2 = be + hs * dbe, dbe + hs * k1b
-            k2a, k2b = rhs(a2, da2, b2, db2, axh, ayh, Lh, -vzh)
+            Ld = -vzh
+            sa, ca, sb, cb = sin(a2), cos(a2), sin(b2), cos(b2)
+            iL = 1.0 / Lh
+            icb = 1.0 / cb
+            k2a = (
+                (ca * axh - g * sa) * iL * icb
+                - 2.0 * Ld * da2 * iL
+                + 2.0 * sb * icb * da2 * db2
+                - dx * da2 * iL * iL * icb * icb
+            )
+            k2b = (
+                (cb * ayh - sb * (sa * axh + g * ca)) * iL
+                - 2.0 * Ld * db2 * iL
+                - sb * cb * da2 * da2
+                - dy * db2 * iL * iL
+            )
+            # stage 3 at t + s/2 (same rope length and rate as stage 2)
             a3, da3 = al + hs * da2, dal + hs * k2a
             b3, db3 = be + hs * db2, dbe + hs * k2b
-            k3a, k3b = rhs(a3, da3, b3, db3, axh, ayh, Lh, -vzh)
+            sa, ca, sb, cb = sin(a3), cos(a3), sin(b3), cos(b3)
+            icb = 1.0 / cb
+            k3a = (
+                (ca * axh - g * sa) * iL * icb
+                - 2.0 * Ld * da3 * iL
+                + 2.0 * sb * icb * da3 * db3
+                - dx * da3 * iL * iL * icb * icb
+            )
+            k3b = (
+                (cb * ayh - sb * (sa * axh + g * ca)) * iL
+                - 2.0 * Ld * db3 * iL
+                - sb * cb * da3 * da3
+                - dy * db3 * iL * iL
+            )
+            # stage 4 at t + s
             a4, da4 = al + s * da3, dal + s * k3a
             b4, db4 = be + s * db3, dbe + s * k3b
-            k4a, k4b = rhs(a4, da4, b4, db4, ax1, ay1, L1, -vz1)
-            s6 = s / 6.0
+            Ld = -vz1
+            sa, ca, sb, cb = sin(a4), cos(a4), sin(b4), cos(b4)
+            iL = 1.0 / L1
+            icb = 1.0 / cb
+            k4a = (
+                (ca * ax1 - g * sa) * iL * icb
+                - 2.0 * Ld * da4 * iL
+                + 2.0 * sb * icb * da4 * db4
+                - dx * da4 * iL * iL * icb * icb
+            )
+            k4b = (
+                (cb * ay1 - sb * (sa * ax1 + g * ca)) * iL
+                - 2.0 * Ld * db4 * iL
+                - sb * cb * da4 * da4
+                - dy * db4 * iL * iL
+            )
             al += s6 * (dal + 2.0 * (da2 + da3) + da4)
             be += s6 * (dbe + 2.0 * (db2 + db3) + db4)
             dal += s6 * (k1a + 2.0 * (k2a + k3a) + k4a)

@@ -395,6 +395,10 @@ class UltrasonicArray:
         self.obstacles = boxes
         self._lo, self._hi = boxes_array(boxes)
         self._dirs_cache: dict[float, np.ndarray] = {}
+        # the last pose cast and its true ranges (read-only): :meth:`measure` reuses
+        # them while the trolley stands still; the noise is drawn anew at every reading
+        self._last_pose: tuple[float, float, float | None] | None = None
+        self._last_ranges = np.empty(0)
         self.reset()
 
     def reset(self) -> None:
@@ -456,7 +460,12 @@ class UltrasonicArray:
             Bearing of the middle sensor [rad]; defaults to ``config.heading``.
         """
         c = self.config
-        t = self.true_ranges(x_t, y_t, heading)
+        pose = (x_t, y_t, heading)
+        if pose == self._last_pose:  # the trolley has not moved: the same cone casts
+            t = self._last_ranges
+        else:
+            t = self.true_ranges(x_t, y_t, heading)
+            self._last_pose, self._last_ranges = pose, t
         noise = self._rng.standard_normal(c.count)
         drop = self._rng.random(c.count)
         echo = t <= c.r_max

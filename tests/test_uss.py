@@ -485,3 +485,31 @@ def test_the_sensor_samples_every_ray_the_recognizer_takes_as_free() -> None:
     assert set(FREE_RINGS) <= set(SENSOR_RINGS)
     a = UltrasonicArray([], config=exact())
     assert a.directions().shape == (7, sum(n for _, n in FREE_RINGS), 3)
+
+
+def test_readings_at_a_repeated_pose_reuse_the_casts_and_keep_the_noise_stream() -> None:
+    """measure() skips the ray casts at an unchanged pose: same readings, same noise draws.
+
+    Reference: a twin array whose reuse is defeated before every reading (it casts
+    every time), fed the same poses (still stretches, moves, a turned fan).
+    """
+    boxes = [Box(0.40, 0.55, 0.20, 0.35, 0.20), Box(0.75, 0.90, 0.45, 0.60, 0.12)]
+    cfg = SensorConfig(noise_std=0.003, dropout_prob=0.1, spurious_prob=0.05, seed=5)
+    fast, ref = UltrasonicArray(boxes, config=cfg), UltrasonicArray(boxes, config=cfg)
+    poses = [(0.1, 0.1, None)] * 5 + [(0.2, 0.15, None), (0.2, 0.15, None), (0.3, 0.2, 0.4)]
+    poses += [(0.3, 0.2, 0.4)] * 3 + [(0.3, 0.2, None), (0.5, 0.1, None)] * 2
+    casts = 0
+    cast = fast.true_ranges
+
+    def counting(*a: float | None) -> np.ndarray:
+        nonlocal casts
+        casts += 1
+        return cast(*a)
+
+    fast.true_ranges = counting  # type: ignore[method-assign]
+    for x, y, h in poses:
+        ref._last_pose = None  # defeat the reuse: the reference casts every time
+        a, b = fast.measure(x, y, h), ref.measure(x, y, h)
+        assert np.array_equal(a, b)
+        assert np.array_equal(fast.valid, ref.valid)
+    assert casts == 7  # one per change of pose (of 15 readings)
