@@ -13,6 +13,7 @@ import math
 import sys
 import time
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -138,12 +139,16 @@ def _isolated(spec: SystemSpec, opts: RunOptions) -> set[str]:
     return set(opts.isolate)
 
 
-def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
+def slave_factory(
+    spec: SystemSpec, opts: RunOptions, fmu_slave: Callable[[Component], Slave] | None = None
+) -> Any:
     """The ``factory(component) -> Slave`` that :func:`run_scenario` uses.
 
-    Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (in process)
-    or an :class:`~master.isolation.IsolatedSlave` (``opts.isolate`` /
-    ``opts.step_timeout``), wrapped in a :class:`~master.guards.NonFiniteGuard`.
+    Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (in process;
+    ``fmu_slave(component)`` instead when given, e.g. a warm worker's kept
+    instance, :mod:`master.warm`) or an :class:`~master.isolation.IsolatedSlave`
+    (``opts.isolate`` / ``opts.step_timeout``), wrapped in a
+    :class:`~master.guards.NonFiniteGuard`.
     """
     isolated = _isolated(spec, opts)
 
@@ -152,6 +157,8 @@ def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
             from .isolation import IsolatedSlave
 
             inner: Slave = IsolatedSlave(c.fmu, c.name, step_timeout=opts.step_timeout)
+        elif fmu_slave is not None:
+            inner = fmu_slave(c)
         else:
             from .engine.fmpy_slave import FmpySlave
 
@@ -238,7 +245,12 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
-def run_scenario(path: Path | None = None, options: RunOptions | None = None) -> RunReport:
+def run_scenario(
+    path: Path | None = None,
+    options: RunOptions | None = None,
+    *,
+    fmu_slave: Callable[[Component], Slave] | None = None,
+) -> RunReport:
     """Run a scenario and write ``results.csv``, ``summary.json`` and figures.
 
     Parameters
@@ -247,6 +259,10 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
         An ``.ssp`` archive, an ``.ssd`` file or a folder holding
         ``SystemStructure.ssd``; default: the paper's 2-DOF experiment.
     options : RunOptions, optional
+    fmu_slave : callable, optional
+        ``fmu_slave(component) -> Slave`` for the FMUs run in process, instead
+        of a new :class:`~master.engine.fmpy_slave.FmpySlave` each (see
+        :func:`slave_factory`).
 
     Returns
     -------
@@ -290,7 +306,7 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     slaves: dict[str, Slave] = {}
     with loaded:
         spec = loaded.spec
-        factory = slave_factory(spec, opts)
+        factory = slave_factory(spec, opts, fmu_slave)
         for stale in ("results.csv", "summary.json"):  # never leave an older run's files
             (out / stale).unlink(missing_ok=True)
         csv = CsvObserver(out / "results.csv", None, interval=opts.interval)

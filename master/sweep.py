@@ -12,11 +12,15 @@ How a run executes (:func:`execute_run`, on a Dask worker):
 1. build the :class:`~master.scenario.CraneScenario` of the point and its
    :class:`~master.system.SystemSpec` (:func:`~master.scenario.crane_system`),
    and write its SSD into the run folder ``DIR/runs/<run id>/``;
-2. run it with :func:`~master.run.run_scenario` in a FRESH subprocess
-   (``python -m master.sweep --run-one RUN_DIR``): pythonfmu FMUs run inside
-   the host interpreter, so a process must never host two runs (module names
-   would clash, a crash would kill the worker); the subprocess is killed at the
-   per-run time limit;
+2. run it with :func:`~master.run.run_scenario` in another process: by default
+   a *warm worker* of the Dask worker (:mod:`master.warm`: one long-lived
+   process per run in flight, each FMU extracted and instantiated once and
+   ``fmi2Reset`` between runs), else (``RunTask.warm = False`` or a custom
+   ``command``) a FRESH subprocess (``python -m master.sweep --run-one
+   RUN_DIR``). pythonfmu FMUs run inside the host interpreter, so a process
+   never hosts two runs at once (a crash would kill the worker; a worker asked
+   for a different FMU under a module name it has imported is replaced); the
+   process is killed at the per-run time limit;
 3. read the run's ``summary.json`` and return one table row.
 
 Failures are rows, not exceptions: a run that fails (``status = "failed"``,
@@ -658,6 +662,10 @@ class RunTask:
         default ``(<worker python>, "-m", "master.sweep", "--run-one")``.
     fmu_dir : str, optional
         Folder of the four FMUs on the worker (default ``fmus/build``).
+    warm : bool
+        Without ``command``: run in a warm worker of this process
+        (:func:`master.warm.shared_pool`: FMUs loaded once, reset between
+        runs) instead of a fresh ``--run-one`` subprocess. Same results.
     """
 
     point: RunPoint
@@ -670,6 +678,7 @@ class RunTask:
     plots: bool = False
     command: tuple[str, ...] | None = None
     fmu_dir: str | None = None
+    warm: bool = True
 
 
 def _ensure_fmus(fmu_dir: Path) -> None:
@@ -705,8 +714,36 @@ def _row(point: RunPoint, status: str, error: str = "", **values: Any) -> dict[s
     }
 
 
+def _run_fresh(task: RunTask, run_dir: Path) -> tuple[int | None, str]:
+    """Run a prepared run folder in a fresh subprocess: (exit code or None on timeout, stderr)."""
+    cmd = [*(task.command or (sys.executable, "-m", "master.sweep", "--run-one")), str(run_dir)]
+    tmp = run_dir / "tmp"
+    tmp.mkdir(exist_ok=True)
+    env = {
+        **os.environ,
+        "TMPDIR": str(tmp),
+        "CRANE_SWEEP_PARENT": str(os.getpid()),
+    }  # FMU extraction dies with the run folder
+    with subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    ) as proc:
+        try:
+            _, err = proc.communicate(timeout=task.timeout_s)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            return None, ""
+    return proc.returncode, err
+
+
 def execute_run(task: RunTask) -> dict[str, Any]:
-    """Execute one run in a fresh subprocess and return its table row.
+    """Execute one run in a warm worker or a fresh subprocess and return its table row.
 
     Never raises for a failing run: the row's ``status`` is ``"ok"``,
     ``"failed"`` (with ``error``) or ``"timeout"``.
@@ -757,34 +794,20 @@ def execute_run(task: RunTask) -> dict[str, Any]:
                 f"scenario: {type(exc).__name__}: {exc}",
                 wall_time_s=time.perf_counter() - t0,
             )
-        cmd = [*(task.command or (sys.executable, "-m", "master.sweep", "--run-one")), str(run_dir)]
-        tmp = run_dir / "tmp"
-        tmp.mkdir(exist_ok=True)
-        env = {
-            **os.environ,
-            "TMPDIR": str(tmp),
-            "CRANE_SWEEP_PARENT": str(os.getpid()),
-        }  # FMU extraction dies with the run folder
-        with subprocess.Popen(
-            cmd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env,
-            start_new_session=True,
-        ) as proc:
-            try:
-                _, err = proc.communicate(timeout=task.timeout_s)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(proc.pid, signal.SIGKILL)
-                proc.communicate()
-                return _row(
-                    point,
-                    "timeout",
-                    f"no result after {task.timeout_s:g} s (killed)",
-                    wall_time_s=time.perf_counter() - t0,
-                )
+        if task.command is None and task.warm:
+            from .warm import shared_pool
+
+            res = shared_pool().run(run_dir, task.timeout_s)
+            returncode, err = res.returncode, res.stderr
+        else:
+            returncode, err = _run_fresh(task, run_dir)
+        if returncode is None:
+            return _row(
+                point,
+                "timeout",
+                f"no result after {task.timeout_s:g} s (killed)",
+                wall_time_s=time.perf_counter() - t0,
+            )
         summary_path = run_dir / "summary.json"
         summary: dict[str, Any] = {}
         if summary_path.exists():
@@ -804,8 +827,8 @@ def execute_run(task: RunTask) -> dict[str, Any]:
             "wall_time_s": time.perf_counter() - t0,
             "run_wall_time_s": summary.get("wall_time_s"),
         }
-        if proc.returncode != 0 or not summary or summary.get("ended") == "error":
-            reason = summary.get("error") or _last_line(err) or f"exit code {proc.returncode}"
+        if returncode != 0 or not summary or summary.get("ended") == "error":
+            reason = summary.get("error") or _last_line(err) or f"exit code {returncode}"
             return _row(point, "failed", str(reason), **values)
         return _row(point, "ok", **values)
     finally:
@@ -828,8 +851,12 @@ def _die_with_parent() -> None:
         os._exit(3)
 
 
-def _run_one(run_dir: Path) -> int:
-    """``python -m master.sweep --run-one RUN_DIR``: run a prepared run folder."""
+def _run_one(run_dir: Path, fmu_slave: Any = None) -> int:
+    """``python -m master.sweep --run-one RUN_DIR``: run a prepared run folder.
+
+    ``fmu_slave``: see :func:`~master.run.run_scenario` (a warm worker's FMU
+    instances, :mod:`master.warm`).
+    """
     _die_with_parent()
     from .errors import MasterError
     from .run import RunOptions, run_scenario
@@ -843,7 +870,7 @@ def _run_one(run_dir: Path) -> int:
         interval=cfg.get("interval"),
     )
     try:
-        report = run_scenario(run_dir, opts)
+        report = run_scenario(run_dir, opts, fmu_slave=fmu_slave)
     except MasterError as exc:
         print(f"crane-cosim sweep --run-one: error: {exc}", file=sys.stderr)
         return 2
@@ -991,9 +1018,11 @@ class _Bar:
             return
         frac = self.done / self.total if self.total else 1.0
         counts = "  ".join(f"{k} {v}" for k, v in self.counts.items())
+        wall = time.perf_counter() - self.t0
+        rate = 60.0 * sum(self.counts.values()) / wall if wall > 0 else 0.0
         sys.stderr.write(
             f"\r[{'#' * int(30 * frac):<30}] {self.done}/{self.total} runs  {counts}  "
-            f"{time.perf_counter() - self.t0:6.0f} s"
+            f"{wall:6.0f} s  {rate:5.1f} runs/min"
         )
         sys.stderr.flush()
 
