@@ -16,7 +16,11 @@ Cases
       its TBB pool steps the instances on parallel threads);
     - ``direct``: the same ``crane_components`` cores, built by the adapters'
       own code, called in one Python loop with the same Jacobi semantics and
-      the same recording, no FMI at all (the floor).
+      the same recording, no FMI at all (the floor);
+    - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
+      ``AntiSwayControllerNative.fmu``, built by ``fmus.native``) swapped in;
+    - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
+      driven from Python without FMI.
 
     Every contender records every output every 50 ms to a CSV file, and is
     timed inside its process from before its FMUs are loaded to after the
@@ -69,7 +73,7 @@ if str(ROOT) not in sys.path:
 __all__ = ["CONTENDERS", "main"]
 
 #: Contenders of the paper case, in the order of the table.
-CONTENDERS = ("ours", "libcosim", "ecos", "ecos_pinned", "direct", "adapters")
+CONTENDERS = ("ours", "libcosim", "ecos", "ecos_pinned", "direct", "native", "adapters")
 _CHAIN_CONTENDERS = ("ours", "libcosim", "ecos_pinned", "direct")
 _JSON_KEYS = {c: f"{c}_s" for c in CONTENDERS}
 _CHAIN_SCRIPT = ROOT / "benchmarks" / "chain_fmus" / "crane_cosim_chain_link.py"
@@ -152,6 +156,21 @@ def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, d
     return ssp, {"signals": signals, "kinds": kinds, "interval_ticks": _SLOW}
 
 
+def _build_native(work: Path, ssp: Path) -> Path:
+    """The paper SSP with the native (C) plant and controller swapped in (``fmus.native``)."""
+    from dataclasses import replace
+
+    from fmus.native import build_native_controller, build_native_plant
+    from master.ssp import open_system, write_ssp
+
+    out = work / "native"
+    swap = {"plant": build_native_plant(out), "controller": build_native_controller(out)}
+    with open_system(ssp) as loaded:
+        spec = loaded.spec
+        comps = tuple(replace(c, fmu=swap.get(c.name, c.fmu)) for c in spec.components)
+        return write_ssp(replace(spec, components=comps), work / "paper_native.ssp")
+
+
 def _build_chain(work: Path, n: int, stop: float, tag: str = "") -> Path:
     from master.ssp import write_ssp
     from master.system import Component, Connection, SystemSpec
@@ -212,11 +231,12 @@ def _run_rounds(
 def _paper(args: argparse.Namespace, work: Path) -> dict[str, Any]:
     ssp, sig = _build_crane(work, args.fmu_dir, args.stop_time)
     load0 = os.getloadavg()
+    native = _build_native(work, ssp) if "native" in args.contenders else None
     jobs = {
         c: {
             "case": "paper",
             "contender": c,
-            "ssp": str(ssp),
+            "ssp": str(native if c == "native" else ssp),
             "csv": str(work / f"paper_{c}.csv"),
             **sig,
         }
@@ -242,10 +262,11 @@ def _paper(args: argparse.Namespace, work: Path) -> dict[str, Any]:
         out["ours_components_s"] = last["ours"].get("components")
         out["ours_loop_s"] = last["ours"].get("loop_s")
         out["ours_setup_s"] = last["ours"].get("setup_s")
-    if "ours" in last and "direct" in last:
-        out["direct_vs_ours_max_abs_dev"] = _compare_csv(
-            Path(jobs["ours"]["csv"]), Path(jobs["direct"]["csv"])
-        )
+    for other in ("direct", "native"):
+        if "ours" in last and other in last:
+            out[f"{other}_vs_ours_max_abs_dev"] = _compare_csv(
+                Path(jobs["ours"]["csv"]), Path(jobs[other]["csv"])
+            )
     return out
 
 
@@ -354,8 +375,9 @@ def _render(report: dict[str, Any]) -> str:
                 f"ours: setup {p['ours_setup_s']:.2f} s, loop {p['ours_loop_s']:.2f} s; "
                 f"fmi2DoStep per component: {comp}",
             ]
-        if p.get("direct_vs_ours_max_abs_dev"):
-            lines.append(f"direct vs ours, max |dev|: {p['direct_vs_ours_max_abs_dev']}")
+        for other in ("direct", "native"):
+            if p.get(f"{other}_vs_ours_max_abs_dev"):
+                lines.append(f"{other} vs ours, max |dev|: {p[f'{other}_vs_ours_max_abs_dev']}")
         for e in p["errors"]:
             lines.append(f"error: {e}")
     if "chain" in report:
@@ -430,7 +452,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3, help="runs per contender (default 3)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--stop-time", type=float, default=60.0, help="paper case stop time [s]")
-    ap.add_argument("--contenders", default=",".join(CONTENDERS[:5]), help="comma-separated")
+    ap.add_argument("--contenders", default=",".join(CONTENDERS[:6]), help="comma-separated")
     ap.add_argument("--no-paper", action="store_true", help="skip the paper case")
     ap.add_argument("--chain", action="store_true", help="run the chain-scaling case")
     ap.add_argument("--chain-sizes", default="2,4,8,16")
@@ -917,7 +939,7 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
         return _drive_direct(job)
     if c == "adapters":
         return _drive_adapters(job)
-    if c == "ours":
+    if c in ("ours", "native"):  # native: our master with the C plant and controller
         return _drive_ours_timed(job)
     from master import othertools
 

@@ -3,8 +3,9 @@
 For each combination the paper's experiment (§5, nonlinear plant, sensor noise)
 and ``--layouts N`` random obstacle layouts (:func:`master.layouts.random_layout`
 seeds ``0 .. N-1``, each with and without sensor noise) are run through the
-four FMUs and our master, every run in its own subprocess
-(:func:`master.sweep.execute_run`), several at a time. Each run stops
+four FMUs and our master, several at a time, each in a warm worker process
+(:func:`master.sweep.execute_run`, :mod:`master.warm`: the FMUs are loaded once
+per worker and reset between runs; progress on stderr in runs per minute). Each run stops
 ``settle_after_s`` after the planner reports reached / stuck / too close.
 
 Columns: transport time, peak swing, residual swing 2 s after arrival, final
@@ -25,6 +26,7 @@ import shutil
 import sys
 import tempfile
 import threading
+import time
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -148,6 +150,22 @@ _JOURNAL_KEYS = (
 )
 
 
+class _Progress:
+    """Runs done and runs per minute on stderr (the runs go to warm workers, master.warm)."""
+
+    def __init__(self, total: int, label: str) -> None:
+        self.total, self.label, self.n, self.t0 = total, label, 0, time.perf_counter()
+
+    def done(self) -> None:
+        self.n += 1
+        rate = 60.0 * self.n / max(time.perf_counter() - self.t0, 1e-9)
+        print(
+            f"  [{self.label}] {self.n}/{self.total} runs, {rate:.1f} runs/min",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def _ok(s: dict[str, Any]) -> bool:
     return bool(s.get("reached_goal")) and not s.get("collisions")
 
@@ -192,6 +210,7 @@ def run_combination(
                 )
             )
     lock = threading.Lock()
+    progress = _Progress(len(jobs), label)
 
     def one(job: tuple[dict[str, Any], float]) -> dict[str, Any]:
         s = _run(job[0], fmu_dir, timeout, job[1])
@@ -200,6 +219,8 @@ def run_combination(
             line = json.dumps({"mode": label, "params": job[0], **keep}, default=str)
             with lock, open(journal, "a", encoding="utf-8") as f:
                 f.write(line + "\n")
+        with lock:
+            progress.done()
         return s
 
     with ThreadPoolExecutor(max_workers=workers) as pool:

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import copy
 import math
+import operator
 import pickle
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -63,6 +64,22 @@ UNITS: dict[str, dict[str, int]] = {
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
 _NAN = math.nan
+_MAX_LISTS = 64  # value-reference lists remembered per direction (a master uses a few)
+
+
+def _NO_GETTER(o: dict[str, Any]) -> list[Any]:
+    """Marks a list of value references that is not all outputs (the general path)."""
+    raise KeyError
+
+
+def _names_getter(names: list[str] | None) -> Any:
+    """``o -> [o[n] for n in names]`` as one C call (``operator.itemgetter``)."""
+    if not names:
+        return _NO_GETTER
+    if len(names) == 1:
+        (name,) = names
+        return lambda o: (o[name],)
+    return operator.itemgetter(*names)
 
 
 class _PickledState:
@@ -165,6 +182,10 @@ class CraneSlave(Fmi2Slave):
             t: {v.vr: v.name for v in self.VARIABLES if v.type == t and v.causality == "input"}
             for t in _CAST
         }
+        # per list of value references, resolved at its first use: a getter of the output
+        # names (reads) and the input names (Real writes); see _read and _write_real
+        self._getters: dict[tuple, Any] = {}
+        self._setters: dict[tuple[int, ...], tuple[str, ...]] = {}
         self._sync_inputs()
         for v in sorted(self.VARIABLES, key=lambda v: v.vr):
             fv = _TYPES[v.type](
@@ -368,10 +389,21 @@ class CraneSlave(Fmi2Slave):
 
     def _read(self, typ: str, vrs: list[int]) -> list[Any]:
         cast, o = _CAST[typ], self.outputs
-        try:  # the common case: outputs only, all computed
-            return [cast(o[n]) for n in map(self._out_table[typ].__getitem__, vrs)]
-        except KeyError:
-            pass
+        key = (typ, *vrs)
+        get = self._getters.get(key)
+        if get is None:  # first read of this list: resolve the names once
+            if len(self._getters) >= _MAX_LISTS:
+                self._getters.clear()
+            try:
+                names = [self._out_table[typ][vr] for vr in vrs]
+            except KeyError:
+                names = None
+            get = self._getters[key] = _names_getter(names)
+        if get is not _NO_GETTER:
+            try:  # the common case: outputs only, all computed
+                return list(map(cast, get(o)))
+            except KeyError:
+                pass
         names, v = self._get_table[typ], self.values
         return [cast(v[n]) if n in v else cast(o.get(n, _NAN)) for n in map(names.__getitem__, vrs)]
 
@@ -392,6 +424,26 @@ class CraneSlave(Fmi2Slave):
                 v[n] = u[n] = cast(x)
 
     def _write_real(self, vrs: list[int], values: list[float]) -> None:
+        key = tuple(vrs)
+        names = self._setters.get(key)
+        if names is None:  # first write of this list: inputs only (else the general path)
+            if len(self._setters) >= _MAX_LISTS:
+                self._setters.clear()
+            table = self._set_table["Real"]
+            names = tuple(table.get(vr) for vr in vrs)
+            names = self._setters[key] = () if None in names or not names else names
+        if names and len(values) == len(names) and type(values) is list:
+            try:  # pythonfmu passes floats; a NaN or inf makes the sum non-finite
+                total = sum(values)
+            except TypeError:  # not numbers: the general path names the culprit
+                total = _NAN
+            if total - total == 0.0:  # all finite (an overflowing sum takes the general path)
+                new = dict(zip(names, map(float, values), strict=True))
+                self.values.update(new)
+                self._u.update(new)
+                if self._nonfinite:
+                    self._nonfinite.difference_update(names)
+                return
         fast, v, u, bad = self._set_table["Real"], self.values, self._u, self._nonfinite
         for vr, x in zip(vrs, values, strict=True):
             n = fast.get(vr)
