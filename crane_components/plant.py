@@ -108,6 +108,10 @@ class PlantOutputs:
     z_load: float
 
 
+_OUTPUT_FIELDS = tuple(PlantOutputs.__dataclass_fields__)
+_new_outputs = object.__new__
+
+
 def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[float, ...]:
     """Exact ZOH of one axis, packed as its 12 structurally non-zero coefficients.
 
@@ -377,7 +381,11 @@ class CranePlant:
     # ------------------------------------------------------------------ outputs
     def outputs(self) -> PlantOutputs:
         """Return the current outputs (see :class:`PlantOutputs`)."""
-        return PlantOutputs(*self.output_values())
+        # the frozen dataclass filled without its generated __init__ (twelve
+        # object.__setattr__ calls): the same instance, built in a fifth of the time
+        o = _new_outputs(PlantOutputs)
+        o.__dict__.update(zip(_OUTPUT_FIELDS, self.output_values(), strict=True))
+        return o
 
     def output_values(self) -> tuple[float, ...]:
         """The current outputs as a plain tuple, in the field order of :class:`PlantOutputs`.
