@@ -152,6 +152,7 @@ class CraneSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        self._init_kwargs = dict(kwargs)  # for reset()
         self.values: dict[str, Any] = {
             v.name: v.start for v in self.VARIABLES if v.causality in ("input", "parameter")
         }
@@ -349,6 +350,18 @@ class CraneSlave(Fmi2Slave):
 
     def terminate(self) -> None:
         self.phase = "terminated"
+
+    def reset(self) -> None:
+        """``fmi2Reset``: back to the state right after instantiation (default parameters).
+
+        pythonfmu 0.7.0 answers ``fmi2Reset`` by constructing a new instance of
+        the class and never calls this; hosts that call ``reset`` on the
+        instance get the same thing. The log queue the host reads stays the same
+        list object.
+        """
+        queue = self.log_queue
+        self.__init__(**self._init_kwargs)  # type: ignore[misc]
+        self.log_queue = queue
 
     # ---- whole-state save / restore (fmi2Get/SetFMUstate, serialisation) ---------
     def _get_fmu_state(self) -> _PickledState:

@@ -126,3 +126,30 @@ def test_a_bad_scenario_is_a_failed_row_and_the_worker_lives_on(
     assert "mode" in row["error"]
     ok = execute_run(_task(1, tmp_path, True))
     assert ok["status"] == "ok", ok["error"]
+
+
+def test_adapter_reset_returns_to_the_instantiated_state() -> None:
+    """CraneSlave.reset (for hosts that call it; pythonfmu 0.7.0 re-creates the instance):
+    after a run with other parameters, reset + the first run's calls = a fresh instance."""
+    import tempfile
+
+    from fmus.crane_plant import CranePlant
+
+    def run(s: CranePlant, L0: float, n: int) -> list[float]:
+        decl = {v.name: v for v in s.VARIABLES}
+        s._set(decl["L0"], L0)
+        s._set(decl["linear"], False)
+        s.enter_initialization_mode()
+        s.exit_initialization_mode()
+        for k in range(n):
+            s.set_real([0, 1, 2], [0.5, -0.3, 0.2])
+            assert s.do_step(k * 1e-3, 1e-3)
+        return s.get_real(list(range(100, 112)))
+
+    kw = {"instance_name": "plant", "resources": tempfile.gettempdir()}
+    used, fresh = CranePlant(**kw), CranePlant(**kw)
+    queue = used.log_queue
+    run(used, 0.3, 50)
+    used.reset()
+    assert used.phase == "instantiated" and used.log_queue is queue
+    assert run(used, 0.45, 200) == run(fresh, 0.45, 200)
