@@ -16,7 +16,11 @@ Cases
       its TBB pool steps the instances on parallel threads);
     - ``direct``: the same ``crane_components`` cores, built by the adapters'
       own code, called in one Python loop with the same Jacobi semantics and
-      the same recording, no FMI at all (the floor).
+      the same recording, no FMI at all (the floor);
+    - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
+      ``AntiSwayControllerNative.fmu``, built by ``fmus.native``) swapped in;
+    - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
+      driven from Python without FMI.
 
     Every contender records every output every 50 ms to a CSV file, and is
     timed inside its process from before its FMUs are loaded to after the
@@ -69,7 +73,7 @@ if str(ROOT) not in sys.path:
 __all__ = ["CONTENDERS", "main"]
 
 #: Contenders of the paper case, in the order of the table.
-CONTENDERS = ("ours", "libcosim", "ecos", "ecos_pinned", "direct", "adapters")
+CONTENDERS = ("ours", "libcosim", "ecos", "ecos_pinned", "direct", "native", "adapters")
 _CHAIN_CONTENDERS = ("ours", "libcosim", "ecos_pinned", "direct")
 _JSON_KEYS = {c: f"{c}_s" for c in CONTENDERS}
 _CHAIN_SCRIPT = ROOT / "benchmarks" / "chain_fmus" / "crane_cosim_chain_link.py"
@@ -152,6 +156,21 @@ def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, d
     return ssp, {"signals": signals, "kinds": kinds, "interval_ticks": _SLOW}
 
 
+def _build_native(work: Path, ssp: Path) -> Path:
+    """The paper SSP with the native (C) plant and controller swapped in (``fmus.native``)."""
+    from dataclasses import replace
+
+    from fmus.native import build_native_controller, build_native_plant
+    from master.ssp import open_system, write_ssp
+
+    out = work / "native"
+    swap = {"plant": build_native_plant(out), "controller": build_native_controller(out)}
+    with open_system(ssp) as loaded:
+        spec = loaded.spec
+        comps = tuple(replace(c, fmu=swap.get(c.name, c.fmu)) for c in spec.components)
+        return write_ssp(replace(spec, components=comps), work / "paper_native.ssp")
+
+
 def _build_chain(work: Path, n: int, stop: float, tag: str = "") -> Path:
     from master.ssp import write_ssp
     from master.system import Component, Connection, SystemSpec
@@ -212,11 +231,12 @@ def _run_rounds(
 def _paper(args: argparse.Namespace, work: Path) -> dict[str, Any]:
     ssp, sig = _build_crane(work, args.fmu_dir, args.stop_time)
     load0 = os.getloadavg()
+    native = _build_native(work, ssp) if "native" in args.contenders else None
     jobs = {
         c: {
             "case": "paper",
             "contender": c,
-            "ssp": str(ssp),
+            "ssp": str(native if c == "native" else ssp),
             "csv": str(work / f"paper_{c}.csv"),
             **sig,
         }
@@ -242,10 +262,11 @@ def _paper(args: argparse.Namespace, work: Path) -> dict[str, Any]:
         out["ours_components_s"] = last["ours"].get("components")
         out["ours_loop_s"] = last["ours"].get("loop_s")
         out["ours_setup_s"] = last["ours"].get("setup_s")
-    if "ours" in last and "direct" in last:
-        out["direct_vs_ours_max_abs_dev"] = _compare_csv(
-            Path(jobs["ours"]["csv"]), Path(jobs["direct"]["csv"])
-        )
+    for other in ("direct", "native"):
+        if "ours" in last and other in last:
+            out[f"{other}_vs_ours_max_abs_dev"] = _compare_csv(
+                Path(jobs["ours"]["csv"]), Path(jobs[other]["csv"])
+            )
     return out
 
 
@@ -354,8 +375,9 @@ def _render(report: dict[str, Any]) -> str:
                 f"ours: setup {p['ours_setup_s']:.2f} s, loop {p['ours_loop_s']:.2f} s; "
                 f"fmi2DoStep per component: {comp}",
             ]
-        if p.get("direct_vs_ours_max_abs_dev"):
-            lines.append(f"direct vs ours, max |dev|: {p['direct_vs_ours_max_abs_dev']}")
+        for other in ("direct", "native"):
+            if p.get(f"{other}_vs_ours_max_abs_dev"):
+                lines.append(f"{other} vs ours, max |dev|: {p[f'{other}_vs_ours_max_abs_dev']}")
         for e in p["errors"]:
             lines.append(f"error: {e}")
     if "chain" in report:
@@ -406,6 +428,13 @@ def _render(report: dict[str, Any]) -> str:
             f"{m['rss_samples_mb'][0]:.1f} MB, at the end {m['rss_samples_mb'][-1]:.1f} MB; "
             f"results file {m['csv_mb']:.0f} MB ({m['rows']} rows)",
         ]
+    if "hooks" in report:
+        hk = report["hooks"]
+        lines += ["", "1 ms adapters from Python, per step [us] (best of 7 x 2000)", ""]
+        lines += ["| | adapter: set, do_step, get | core: step + outputs |", "|---|---:|---:|"]
+        for k in ("plant", "controller"):
+            a, c = hk.get(f"{k}_adapter_us", math.nan), hk.get(f"{k}_core_us", math.nan)
+            lines.append(f"| {k} | {a:.2f} | {c:.2f} |")
     if "shares" in report:
         s = report["shares"]
         lines += ["", f"Direct floor, {s['stop_time_s']:g} s: share of each block", ""]
@@ -423,7 +452,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3, help="runs per contender (default 3)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--stop-time", type=float, default=60.0, help="paper case stop time [s]")
-    ap.add_argument("--contenders", default=",".join(CONTENDERS[:5]), help="comma-separated")
+    ap.add_argument("--contenders", default=",".join(CONTENDERS[:6]), help="comma-separated")
     ap.add_argument("--no-paper", action="store_true", help="skip the paper case")
     ap.add_argument("--chain", action="store_true", help="run the chain-scaling case")
     ap.add_argument("--chain-sizes", default="2,4,8,16")
@@ -434,6 +463,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--memory", action="store_true", help="1 h simulated: peak RSS")
     ap.add_argument("--memory-stop", type=float, default=3600.0, help="[s]")
     ap.add_argument("--shares", action="store_true", help="block shares of the direct floor")
+    ap.add_argument("--hooks", action="store_true", help="per-step cost of the 1 ms adapters")
     ap.add_argument("--fmu-dir", type=Path, default=None, help="use these crane FMUs")
     ap.add_argument("--timeout", type=float, default=3600.0, help="per run [s]")
     args = ap.parse_args(argv)
@@ -462,8 +492,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 work,
                 args.timeout,
             )
-        if args.shares or args.memory:
+        if args.shares or args.memory or args.hooks:
             ssp, sig = _build_crane(work, args.fmu_dir, args.stop_time)
+        if args.hooks:
+            report["hooks"] = _child(
+                {"case": "hooks", "contender": "adapters", "ssp": str(ssp)}, work, args.timeout
+            )
         if args.shares:
             report["shares"] = _child(
                 {"case": "shares", "contender": "direct", "ssp": str(ssp), **sig},
@@ -639,6 +673,60 @@ def _drive_adapters(job: dict[str, Any]) -> dict[str, Any]:
             rows += 1
     f.close()
     return {"rows": rows}
+
+
+def _drive_hooks(job: dict[str, Any]) -> dict[str, Any]:
+    """Per-step cost of the 1 ms adapters from Python (no FMI), next to their cores.
+
+    For the plant and the controller: one ``set_real`` of the connected inputs,
+    ``do_step`` and ``get_real`` of the Real outputs (what the engine calls every
+    tick, minus pythonfmu's crossing), and the core alone (``step`` + outputs),
+    in microseconds, best of 7 x 2000 calls after the paper run's first 5 s.
+    """
+    import timeit
+
+    sl, spec = _adapters(job["ssp"])
+    plant, ctrl = sl["plant"], sl["controller"]
+    h = spec.component("plant").step_size
+    for k in range(5000):  # move away from rest: the cores then do their usual work
+        ctrl.set_real([10, 11, 14], [plant.outputs["x_t"], plant.outputs["y_t"], 0.0])
+        ctrl.set_real([0, 1, 2], [0.3, 0.2, 0.3])
+        ctrl.do_step(k * h, h)
+        plant.set_real([0, 1, 2], ctrl.get_real([100, 101, 102]))
+        plant.do_step(k * h, h)
+    p_in = [0, 1, 2]
+    p_out = [v.vr for v in plant.VARIABLES if v.causality == "output"]
+    c_in = [v.vr for v in ctrl.VARIABLES if v.causality == "input"]
+    c_out = [v.vr for v in ctrl.VARIABLES if v.causality == "output"]
+    u3 = ctrl.get_real([100, 101, 102])
+    c_vals = ctrl.get_real(c_in)
+    pc, cc = plant.core, ctrl.core
+    meas = pc.outputs()
+    target = (0.3, 0.2, 0.3)
+
+    def best(fn: Any, n: int = 2000) -> float:
+        return min(timeit.repeat(fn, number=n, repeat=7)) / n * 1e6
+
+    def plant_adapter() -> None:
+        plant.set_real(p_in, u3)
+        plant.do_step(0.0, h)
+        plant.get_real(p_out)
+
+    def ctrl_adapter() -> None:
+        ctrl.set_real(c_in, c_vals)
+        ctrl.do_step(0.0, h)
+        ctrl.get_real(c_out)
+
+    plant_state, ctrl_state = plant._get_fmu_state(), ctrl._get_fmu_state()
+    out = {
+        "plant_adapter_us": best(plant_adapter),
+        "plant_core_us": best(lambda: (pc.step(h, *u3), pc.outputs())),
+        "controller_adapter_us": best(ctrl_adapter),
+        "controller_core_us": best(lambda: cc.step(target, meas)),
+    }
+    plant._set_fmu_state(plant_state)
+    ctrl._set_fmu_state(ctrl_state)
+    return out
 
 
 def _drive_direct(job: dict[str, Any], shares: bool = False) -> dict[str, Any]:
@@ -837,6 +925,8 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
         return _drive_calls(job)
     if case == "memory":
         return _drive_memory(job)
+    if case == "hooks":
+        return _drive_hooks(job)
     if case == "shares":
         job = {**job, "csv": os.devnull}
         t0 = time.perf_counter()
@@ -849,7 +939,7 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
         return _drive_direct(job)
     if c == "adapters":
         return _drive_adapters(job)
-    if c == "ours":
+    if c in ("ours", "native"):  # native: our master with the C plant and controller
         return _drive_ours_timed(job)
     from master import othertools
 

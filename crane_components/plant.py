@@ -108,6 +108,10 @@ class PlantOutputs:
     z_load: float
 
 
+_OUTPUT_FIELDS = tuple(PlantOutputs.__dataclass_fields__)
+_new_outputs = object.__new__
+
+
 def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[float, ...]:
     """Exact ZOH of one axis, packed as its 12 structurally non-zero coefficients.
 
@@ -248,6 +252,7 @@ class CranePlant:
         self._H = p.suspension_height
         self._L_min = p.L_min
         self._L_max = self._H - 0.5 * p.load_height  # load bottom face at z = 0
+        self._half_height = 0.5 * p.load_height
         self._Ax, self._Bx = axis_state_space(p, "x")
         self._Ay, self._By = axis_state_space(p, "y")
         self._cache: dict[float, tuple] = {}
@@ -376,22 +381,33 @@ class CranePlant:
     # ------------------------------------------------------------------ outputs
     def outputs(self) -> PlantOutputs:
         """Return the current outputs (see :class:`PlantOutputs`)."""
-        L = self._L
-        sa, ca = math.sin(self._al), math.cos(self._al)
-        sb, cb = math.sin(self._be), math.cos(self._be)
-        return PlantOutputs(
-            x_t=self._x,
-            y_t=self._y,
-            vx_t=self._vx,
-            vy_t=self._vy,
-            alpha=self._al,
-            beta=self._be,
-            dalpha=self._dal,
-            dbeta=self._dbe,
-            L=L,
-            x_load=self._x - L * sa * cb,
-            y_load=self._y - L * sb,
-            z_load=self._H - L * ca * cb - 0.5 * self._params.load_height,
+        # the frozen dataclass filled without its generated __init__ (twelve
+        # object.__setattr__ calls): the same instance, built in a fifth of the time
+        o = _new_outputs(PlantOutputs)
+        o.__dict__.update(zip(_OUTPUT_FIELDS, self.output_values(), strict=True))
+        return o
+
+    def output_values(self) -> tuple[float, ...]:
+        """The current outputs as a plain tuple, in the field order of :class:`PlantOutputs`.
+
+        The same numbers as :meth:`outputs` without building the dataclass (the
+        FMU adapter reads them once per step).
+        """
+        L, al, be = self._L, self._al, self._be
+        sb, cb = math.sin(be), math.cos(be)
+        return (
+            self._x,
+            self._y,
+            self._vx,
+            self._vy,
+            al,
+            be,
+            self._dal,
+            self._dbe,
+            L,
+            self._x - L * math.sin(al) * cb,
+            self._y - L * sb,
+            self._H - L * math.cos(al) * cb - self._half_height,
         )
 
     # ------------------------------------------------------------------ stepping
@@ -477,6 +493,11 @@ class CranePlant:
         )
 
     def _step_nonlinear(self, u_x: float, u_y: float, u_z: float) -> None:
+        # One fused loop over floats: the right-hand side of the swing (the module
+        # docstring) is written out at each of the four RK4 stages instead of being
+        # called, each stage with the same operations in the same order, so the
+        # numbers are those of a per-stage function to the last bit
+        # (tests/test_plant.py keeps that form as the reference).
         p = self._params
         n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = self._coef
         Tx, Ty, Tz = p.T_x, p.T_y, p.T_z
@@ -489,46 +510,91 @@ class CranePlant:
         al, dal, be, dbe = self._al, self._dal, self._be, self._dbe
         L, vz = self._L, self._vz
         hs = 0.5 * s
+        s6 = s / 6.0
         sin, cos = math.sin, math.cos
-
-        def rhs(al, dal, be, dbe, ax, ay, L, Ld):
-            sa, ca = sin(al), cos(al)
-            sb, cb = sin(be), cos(be)
-            iL = 1.0 / L
-            icb = 1.0 / cb
-            dda = (
-                (ca * ax - g * sa) * iL * icb
-                - 2.0 * Ld * dal * iL
-                + 2.0 * sb * icb * dal * dbe
-                - dx * dal * iL * iL * icb * icb
-            )
-            ddb = (
-                (cb * ay - sb * (sa * ax + g * ca)) * iL
-                - 2.0 * Ld * dbe * iL
-                - sb * cb * dal * dal
-                - dy * dbe * iL * iL
-            )
-            return dda, ddb
-
+        hoist = _hoist_advance
         for _ in range(n):
             # closed-form servos at the stage times 0, s/2, s
             ex, ey = vx - cx, vy - cy
             ax0, axh, ax1 = -ex / Tx, -ex * Exh / Tx, -ex * Ex / Tx
             ay0, ayh, ay1 = -ey / Ty, -ey * Eyh / Ty, -ey * Ey / Ty
-            Lh, vzh = _hoist_advance(L, vz, cz, hs, Tz, L_min, L_max)
-            L1, vz1 = _hoist_advance(L, vz, cz, s, Tz, L_min, L_max)
-            # RK4 on (alpha, alpha', beta, beta')
-            k1a, k1b = rhs(al, dal, be, dbe, ax0, ay0, L, -vz)
+            if vz == 0.0 and cz == 0.0 and L_min < L < L_max:  # hoist at rest: stays
+                Lh, vzh, L1, vz1 = L, 0.0, L, 0.0
+            else:
+                Lh, vzh = hoist(L, vz, cz, hs, Tz, L_min, L_max)
+                L1, vz1 = hoist(L, vz, cz, s, Tz, L_min, L_max)
+            # RK4 on (alpha, alpha', beta, beta'); stage 1 at (al, dal, be, dbe), t
+            Ld = -vz
+            sa, ca, sb, cb = sin(al), cos(al), sin(be), cos(be)
+            iL = 1.0 / L
+            icb = 1.0 / cb
+            k1a = (
+                (ca * ax0 - g * sa) * iL * icb
+                - 2.0 * Ld * dal * iL
+                + 2.0 * sb * icb * dal * dbe
+                - dx * dal * iL * iL * icb * icb
+            )
+            k1b = (
+                (cb * ay0 - sb * (sa * ax0 + g * ca)) * iL
+                - 2.0 * Ld * dbe * iL
+                - sb * cb * dal * dal
+                - dy * dbe * iL * iL
+            )
+            # stage 2 at t + s/2
             a2, da2 = al + hs * dal, dal + hs * k1a
             b2, db2 = be + hs * dbe, dbe + hs * k1b
-            k2a, k2b = rhs(a2, da2, b2, db2, axh, ayh, Lh, -vzh)
+            Ld = -vzh
+            sa, ca, sb, cb = sin(a2), cos(a2), sin(b2), cos(b2)
+            iL = 1.0 / Lh
+            icb = 1.0 / cb
+            k2a = (
+                (ca * axh - g * sa) * iL * icb
+                - 2.0 * Ld * da2 * iL
+                + 2.0 * sb * icb * da2 * db2
+                - dx * da2 * iL * iL * icb * icb
+            )
+            k2b = (
+                (cb * ayh - sb * (sa * axh + g * ca)) * iL
+                - 2.0 * Ld * db2 * iL
+                - sb * cb * da2 * da2
+                - dy * db2 * iL * iL
+            )
+            # stage 3 at t + s/2 (same rope length and rate as stage 2)
             a3, da3 = al + hs * da2, dal + hs * k2a
             b3, db3 = be + hs * db2, dbe + hs * k2b
-            k3a, k3b = rhs(a3, da3, b3, db3, axh, ayh, Lh, -vzh)
+            sa, ca, sb, cb = sin(a3), cos(a3), sin(b3), cos(b3)
+            icb = 1.0 / cb
+            k3a = (
+                (ca * axh - g * sa) * iL * icb
+                - 2.0 * Ld * da3 * iL
+                + 2.0 * sb * icb * da3 * db3
+                - dx * da3 * iL * iL * icb * icb
+            )
+            k3b = (
+                (cb * ayh - sb * (sa * axh + g * ca)) * iL
+                - 2.0 * Ld * db3 * iL
+                - sb * cb * da3 * da3
+                - dy * db3 * iL * iL
+            )
+            # stage 4 at t + s
             a4, da4 = al + s * da3, dal + s * k3a
             b4, db4 = be + s * db3, dbe + s * k3b
-            k4a, k4b = rhs(a4, da4, b4, db4, ax1, ay1, L1, -vz1)
-            s6 = s / 6.0
+            Ld = -vz1
+            sa, ca, sb, cb = sin(a4), cos(a4), sin(b4), cos(b4)
+            iL = 1.0 / L1
+            icb = 1.0 / cb
+            k4a = (
+                (ca * ax1 - g * sa) * iL * icb
+                - 2.0 * Ld * da4 * iL
+                + 2.0 * sb * icb * da4 * db4
+                - dx * da4 * iL * iL * icb * icb
+            )
+            k4b = (
+                (cb * ay1 - sb * (sa * ax1 + g * ca)) * iL
+                - 2.0 * Ld * db4 * iL
+                - sb * cb * da4 * da4
+                - dy * db4 * iL * iL
+            )
             al += s6 * (dal + 2.0 * (da2 + da3) + da4)
             be += s6 * (dbe + 2.0 * (db2 + db3) + db4)
             dal += s6 * (k1a + 2.0 * (k2a + k3a) + k4a)

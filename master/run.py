@@ -13,6 +13,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -175,13 +176,17 @@ def _isolated(spec: SystemSpec, opts: RunOptions) -> set[str]:
     return set(opts.isolate)
 
 
-def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
+def slave_factory(
+    spec: SystemSpec, opts: RunOptions, fmu_slave: Callable[[Component], Slave] | None = None
+) -> Any:
     """The ``factory(component) -> Slave`` that :func:`run_scenario` uses.
 
     Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (FMI 2.0) or an
     :class:`~master.engine.fmpy_slave3.Fmpy3Slave` (FMI 3.0) in process
-    or an :class:`~master.isolation.IsolatedSlave` (``opts.isolate`` /
-    ``opts.step_timeout``), wrapped in a :class:`~master.guards.NonFiniteGuard`.
+    (``fmu_slave(component)`` instead when given, e.g. a warm worker's kept
+    instance, :mod:`master.warm`) or an :class:`~master.isolation.IsolatedSlave`
+    (``opts.isolate`` / ``opts.step_timeout``), wrapped in a
+    :class:`~master.guards.NonFiniteGuard`.
     """
     isolated = _isolated(spec, opts)
 
@@ -190,6 +195,8 @@ def slave_factory(spec: SystemSpec, opts: RunOptions) -> Any:
             from .isolation import IsolatedSlave
 
             inner: Slave = IsolatedSlave(c.fmu, c.name, step_timeout=opts.step_timeout)
+        elif fmu_slave is not None:
+            inner = fmu_slave(c)
         else:
             from .engine.fmpy_slave3 import open_fmu_slave  # FMI 2.0 or 3.0
 
@@ -305,7 +312,12 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
-def run_scenario(path: Path | None = None, options: RunOptions | None = None) -> RunReport:
+def run_scenario(
+    path: Path | None = None,
+    options: RunOptions | None = None,
+    *,
+    fmu_slave: Callable[[Component], Slave] | None = None,
+) -> RunReport:
     """Run a scenario and write ``results.csv``, ``summary.json`` and figures.
 
     Parameters
@@ -314,6 +326,10 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
         An ``.ssp`` archive, an ``.ssd`` file or a folder holding
         ``SystemStructure.ssd``; default: the paper's 2-DOF experiment.
     options : RunOptions, optional
+    fmu_slave : callable, optional
+        ``fmu_slave(component) -> Slave`` for the FMUs run in process, instead
+        of a new :class:`~master.engine.fmpy_slave.FmpySlave` each (see
+        :func:`slave_factory`).
 
     Returns
     -------
@@ -340,11 +356,16 @@ def run_scenario(path: Path | None = None, options: RunOptions | None = None) ->
     out = _writable_dir(Path(opts.out_dir) if opts.out_dir else Path("results") / name)
     # one run at a time per folder, never two runs' files mixed; SIGTERM/SIGHUP as Ctrl-C
     with OutputFolder(out, "run", RUN_FILES) as folder, signals_interrupt():
-        return _run_in_folder(path, name, opts, out, folder)
+        return _run_in_folder(path, name, opts, out, folder, fmu_slave)
 
 
 def _run_in_folder(
-    path: Path, name: str, opts: RunOptions, out: Path, folder: OutputFolder
+    path: Path,
+    name: str,
+    opts: RunOptions,
+    out: Path,
+    folder: OutputFolder,
+    fmu_slave: Callable[[Component], Slave] | None = None,
 ) -> RunReport:
     """The body of :func:`run_scenario`, once ``out`` is locked and cleaned."""
     peek = _peek_spec(path)
@@ -385,7 +406,7 @@ def _run_in_folder(
     slaves: dict[str, Slave] = {}
     with loaded:
         spec = loaded.spec
-        factory = slave_factory(spec, opts)
+        factory = slave_factory(spec, opts, fmu_slave)
         ticks = opts.limits.check_spec(spec)  # resource bounds, before any FMU is loaded
         folder.add("results.csv.part", "results.csv", "summary.json")
         csv = CsvObserver(out / "results.csv", None, interval=opts.interval, partial=True)
