@@ -40,6 +40,8 @@ def _task(i: int, root: Path, warm: bool, stop: float = 0.6, timeout: float = 30
 
 def _summary(run_dir: str) -> dict:
     s = json.loads((Path(run_dir) / "summary.json").read_text())
+    for status in s.get("component_status", {}).values():  # per-FMU wall time: not a result
+        status.pop("wall_time_s", None)
     return {k: v for k, v in s.items() if k not in _WALL and k != "source"}
 
 
