@@ -204,6 +204,34 @@ def kinematic_route_drive(
     Same motion model and parameters; the planner is a
     :class:`~crane_components.route_policy.RoutePlanner` fed by an
     :class:`~crane_components.occupancy.OccupancyRecognizer`.
+
+    Parameters
+    ----------
+    boxes : sequence of Box
+        True obstacles [m].
+    start, goal : sequence of float
+        Load bottom-face centre at the start and the goal [m].
+    config : RouteConfig, optional
+        Route-mode configuration (default: ``RouteConfig()``).
+    sensor : SensorConfig, optional
+        Sensor configuration (default: the paper's fan, no noise).
+    steer : bool
+        Steer the fan toward the route's unknown cells through a
+        :class:`~crane_components.uss.FanTurret`.
+    fan_rate : float
+        Turret rate [rad/s].
+    speed, hoist_speed : float
+        Largest horizontal and vertical load speeds [m/s].
+    dt : float
+        Period of sensor, planner and motion [s].
+    t_max : float
+        Give up after this long [s] (``timed_out``).
+    params : CraneParameters
+        Load radius and height, rope length.
+
+    Returns
+    -------
+    DriveResult
     """
     scfg = sensor or SensorConfig()
     rec = OccupancyRecognizer(config=scfg, params=params)
