@@ -13,6 +13,7 @@ for variant in paper_2dof_case2 paper_feedforward paper_2dof_case1; do
   run "scenarios/${variant}" --out "results/${variant}"
 done
 .venv/bin/crane-cosim compare results/paper_feedforward results/paper_2dof_case1 results/paper_2dof_case2
-# beyond the paper (docs/results.md): the best combination of the new modes
-run scenarios/beyond_paper --out results/beyond_paper
+# beyond the paper (docs/results.md): the best combination of the new modes; it
+# must succeed (arrive at rest, no collision, inside the workspace): exit 3 here fails
+.venv/bin/crane-cosim run scenarios/beyond_paper --out results/beyond_paper
 echo "Results and figures: $(pwd)/results/<variant>/ (results.csv, summary.json, *.png)"
