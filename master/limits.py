@@ -29,7 +29,7 @@ from dataclasses import dataclass, fields, replace
 
 from .errors import ConfigError
 from .numbers import xs_double
-from .ssp import _ticks as ticks_of
+from .ssp.timing import _ticks as ticks_of
 from .system import SystemSpec
 
 __all__ = ["BYTES_PER_VALUE", "NO_LIMITS", "LimitError", "Limits"]

@@ -393,7 +393,7 @@ class EarlyPublication(Slave):
 
 
 def _signal_parts(signals: Sequence[str], instances: Sequence[str]) -> list[tuple[str, str]]:
-    from .ssp import _split_component
+    from .ssp.read import _split_component
 
     out = []
     for s in signals:

@@ -21,7 +21,8 @@ from hypothesis import strategies as st
 
 from master.errors import MasterError
 from master.fmucheck import fmu_problems
-from master.ssp import _read_md, load_system
+from master.ssp import load_system
+from master.ssp.validate import _read_md
 
 # the generator writes archives with duplicate names on purpose
 pytestmark = pytest.mark.filterwarnings("ignore:Duplicate name:UserWarning")
