@@ -236,9 +236,23 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from .crosscheck import crosscheck_command
+    """``crane-cosim crosscheck``: print the table; 0 if everything passed, else 1."""
+    from .crosscheck import crosscheck, format_table
 
-    return int(crosscheck_command(args))
+    tools = [t for t in str(args.tools or "ours").split(",") if t.strip()]
+    report = crosscheck(
+        args.scenario,
+        tools=tools,
+        swaps=tuple(args.swap or ()),
+        stop_time=args.stop_time,
+        out_dir=args.out,
+        interval=getattr(args, "interval", None),
+    )
+    print(format_table(report))
+    print(f"results: {report.out_dir}")
+    for f in report.failures:
+        print(f"crane-cosim crosscheck: {f}", file=sys.stderr)
+    return 0 if report.passed else 1
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:

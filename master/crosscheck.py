@@ -1,7 +1,8 @@
 """Cross-check: run one SSP system in our master, libcosim and Ecos and compare.
 
 ``crane-cosim crosscheck SCENARIO [--tools ours,libcosim,ecos] [--swap I=F.fmu]
-[--stop-time S] [--out DIR]``
+[--stop-time S] [--out DIR]`` (:mod:`master.cli`); the report is written by
+:mod:`master.crosscheck_table`.
 
 1. The scenario is read and checked (with the swaps and the stop time), the
    algorithm is Jacobi, and the system is packed into one self-contained
@@ -28,20 +29,18 @@ information.
 
 from __future__ import annotations
 
-import argparse
 import csv
-import json
 import math
 import shutil
-import sys
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .crosscheck_table import format_table, write_report
 from .errors import ConfigError
 
 __all__ = [
@@ -52,7 +51,6 @@ __all__ = [
     "compare_runs",
     "compare_signal",
     "crosscheck",
-    "crosscheck_command",
     "format_table",
     "read_trajectories",
 ]
@@ -499,7 +497,7 @@ def crosscheck(
                 f"{c.samples + c.missing} samples out of band (max |dev| {c.max_abs:.3g} at "
                 f"t = {c.t_max:.3f} s)"
             )
-    _write_report(report)
+    write_report(report)
     return report
 
 
@@ -529,102 +527,3 @@ def _cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
-
-
-def _fmt(x: float) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
-    return f"{x:.2e}"
-
-
-def format_table(report: CrosscheckReport, *, informational: bool = True) -> str:
-    """The report as Markdown: one row per tool and signal, then the verdict."""
-    tol = report.tolerance
-    head = [
-        "| tool | reference | signal | samples | out | max abs dev | max rel dev | verdict |",
-        "|---|---|---|---:|---:|---:|---:|---|",
-    ]
-    lines = [
-        f"Cross-check of {report.scenario}: {', '.join(report.tools)}; reference: ours; "
-        f"samples every {report.interval:g} s, stamped after the step",
-        f"band: |y - y_ref| <= {tol.rtol:g}*|y_ref| + {tol.atol_scale:g}*max|y_ref|; "
-        f"a signal fails if more than {100 * tol.max_share:g} % of samples are out of band",
-        "",
-        *head,
-    ]
-
-    def row(c: SignalComparison, verdict: str) -> str:
-        return (
-            f"| {c.tool} | {c.reference} | {c.signal} | {c.samples} | "
-            f"{c.out_of_band + c.missing} | {_fmt(c.max_abs)} | {_fmt(c.max_rel)} | {verdict} |"
-        )
-
-    for c in report.comparisons:
-        lines.append(row(c, "pass" if c.passed else "FAIL"))
-    if informational and report.informational:
-        lines += ["", "For information (not judged):", ""]
-        lines += head
-        for c in report.informational:
-            lines.append(row(c, "differs" if not c.passed else "agrees"))
-    lines.append("")
-    for note in report.notes:
-        lines.append(f"note: {note}")
-    for tool, why in report.skipped.items():
-        lines.append(f"{tool}: skipped: {why}")
-    for tool, r in report.runs.items():
-        state = "ok" if r["ok"] else f"FAILED ({r['error']})"
-        lines.append(f"run {tool}: {state}, {r['wall_time_s']:.1f} s wall")
-    judged = [t for t in report.tools if any(c.tool == t for c in report.comparisons)]
-    for tool in judged:
-        cs = [c for c in report.comparisons if c.tool == tool]
-        bad = sum(not c.passed for c in cs)
-        worst = max(cs, key=lambda c: -1 if math.isnan(c.max_rel) else c.max_rel)
-        lines.append(
-            f"{tool} vs {cs[0].reference}: {len(cs) - bad}/{len(cs)} signals pass; largest "
-            f"relative deviation {_fmt(worst.max_rel)} ({worst.signal})"
-        )
-    lines.append("verdict: PASS" if report.passed else f"verdict: FAIL ({len(report.failures)})")
-    return "\n".join(lines)
-
-
-def _write_report(report: CrosscheckReport) -> None:
-    def comp(c: SignalComparison) -> dict[str, Any]:
-        d = asdict(c)
-        return {
-            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()
-        }
-
-    doc = {
-        "scenario": report.scenario,
-        "tools": report.tools,
-        "passed": report.passed,
-        "interval_s": report.interval,
-        "tolerance": asdict(report.tolerance),
-        "step_factors": report.step_factors,
-        "notes": report.notes,
-        "skipped": report.skipped,
-        "failures": report.failures,
-        "runs": report.runs,
-        "comparisons": [comp(c) for c in report.comparisons],
-        "informational": [comp(c) for c in report.informational],
-    }
-    (report.out_dir / "crosscheck.json").write_text(json.dumps(doc, indent=1) + "\n")
-    (report.out_dir / "crosscheck.md").write_text(format_table(report) + "\n")
-
-
-def crosscheck_command(args: argparse.Namespace) -> int:
-    """``crane-cosim crosscheck``: print the table; 0 if everything passed, else 1."""
-    tools = [t for t in str(args.tools or "ours").split(",") if t.strip()]
-    report = crosscheck(
-        args.scenario,
-        tools=tools,
-        swaps=tuple(args.swap or ()),
-        stop_time=args.stop_time,
-        out_dir=args.out,
-        interval=getattr(args, "interval", None),
-    )
-    print(format_table(report))
-    print(f"results: {report.out_dir}")
-    for f in report.failures:
-        print(f"crane-cosim crosscheck: {f}", file=sys.stderr)
-    return 0 if report.passed else 1

@@ -23,7 +23,6 @@ from master.crosscheck import (
     compare_runs,
     compare_signal,
     crosscheck,
-    crosscheck_command,
     read_trajectories,
 )
 from master.engine import Execution
@@ -143,6 +142,7 @@ def test_compare_runs_flags_a_perturbed_and_a_missing_signal(tmp_path):
 
 def test_command_exit_code_follows_the_verdict(monkeypatch, capsys, tmp_path):
     import master.crosscheck as cc
+    from master.cli import _cmd_crosscheck
 
     bad = SignalComparison("libcosim", "ours", "a.x", 10, 0, 5, 1.0, 0.1, 0.5, False)
     reports = {
@@ -156,7 +156,7 @@ def test_command_exit_code_follows_the_verdict(monkeypatch, capsys, tmp_path):
     )
     for ok in (True, False):
         monkeypatch.setattr(cc, "crosscheck", lambda *a, _ok=ok, **k: reports[_ok])
-        assert crosscheck_command(args) == (0 if ok else 1)
+        assert _cmd_crosscheck(args) == (0 if ok else 1)
     out = capsys.readouterr().out
     assert "| libcosim | ours | a.x | 10 | 5 |" in out and "FAIL" in out
 
