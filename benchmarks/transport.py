@@ -5,7 +5,7 @@ and ``--layouts N`` random obstacle layouts (:func:`master.layouts.random_layout
 seeds ``0 .. N-1``, each with and without sensor noise) are run through the
 four FMUs and our master, several at a time, each in a warm worker process
 (:func:`master.sweep.execute_run`, :mod:`master.warm`: the FMUs are loaded once
-per worker and reset between runs; progress on stderr in runs per minute). Each run stops
+per worker and reset between runs; a progress bar on a terminal). Each run stops
 ``settle_after_s`` after the planner reports reached / stuck / too close.
 
 Columns: transport time, peak swing, residual swing 2 s after arrival, final
@@ -33,7 +33,6 @@ import argparse
 import json
 import math
 import shutil
-import sys
 import tempfile
 import threading
 import time
@@ -43,10 +42,9 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 from master.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
+from master.progress import progress_bar  # noqa: E402
 from master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 
 __all__ = ["COMBINATIONS", "main", "run_combination", "run_family"]
@@ -162,19 +160,15 @@ _JOURNAL_KEYS = (
 
 
 class _Progress:
-    """Runs done and runs per minute on stderr (the runs go to warm workers, master.warm)."""
+    """Runs done as the project's bar (:func:`master.progress.progress_bar`)."""
 
     def __init__(self, total: int, label: str) -> None:
-        self.total, self.label, self.n, self.t0 = total, label, 0, time.perf_counter()
+        self.bar = progress_bar(total, unit=" runs", desc=label, delay=0.0)
 
     def done(self) -> None:
-        self.n += 1
-        rate = 60.0 * self.n / max(time.perf_counter() - self.t0, 1e-9)
-        print(
-            f"  [{self.label}] {self.n}/{self.total} runs, {rate:.1f} runs/min",
-            file=sys.stderr,
-            flush=True,
-        )
+        self.bar.update(1)
+        if self.bar.n >= self.bar.total:
+            self.bar.close()
 
 
 def _ok(s: dict[str, Any]) -> bool:
@@ -302,7 +296,6 @@ def run_family(
     of the sweep parameters); the run stops 2.5 s after the planner's verdict,
     at ``stop_time`` at the latest.
     """
-    import time
 
     base = dict(COMBINATIONS[label])
     ok, infeasible = feasible_seeds(family, seeds)

@@ -264,26 +264,19 @@ def _peek_spec(path: Path) -> SystemSpec | None:
 
 
 class _Progress:
-    """A one-line progress bar on stderr, shown on a terminal after 1 s of wall time."""
+    """Simulated time as the project's bar (:func:`master.progress.progress_bar`)."""
 
     def __init__(self, t0: float, t1: float, enabled: bool) -> None:
-        self.t0, self.t1 = t0, t1
-        self.enabled = enabled and sys.stderr.isatty()
-        self.start = time.perf_counter()
-        self.shown = False
+        from .progress import progress_bar
+
+        self.t0 = t0
+        self.bar = progress_bar(max(t1 - t0, 0.0), unit=" s", desc="run", enabled=enabled)
 
     def update(self, t: float) -> None:
-        if not self.enabled or time.perf_counter() - self.start < 1.0:
-            return
-        frac = min(1.0, (t - self.t0) / (self.t1 - self.t0)) if self.t1 > self.t0 else 1.0
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:8.3f} s")
-        sys.stderr.flush()
-        self.shown = True
+        self.bar.update(min(t - self.t0, self.bar.total) - self.bar.n)
 
     def close(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
+        self.bar.close()
 
 
 def _pacer(opts: RunOptions) -> Any:

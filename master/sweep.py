@@ -1016,36 +1016,21 @@ def _write_parquet(path: Path, rows: list[dict[str, Any]], columns: list[str]) -
 
 
 class _Bar:
-    """Progress over runs on stderr (a terminal only)."""
+    """Runs done, with the count of each status, as the project's bar (master.progress)."""
 
     def __init__(self, total: int, done: int, enabled: bool) -> None:
-        self.total, self.done = total, done
+        from .progress import progress_bar
+
         self.counts = dict.fromkeys(STATUSES, 0)
-        self.enabled = enabled and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-        self.draw()
+        self.bar = progress_bar(total, unit=" runs", desc="sweep", initial=done, enabled=enabled)
 
     def add(self, status: str) -> None:
-        self.done += 1
         self.counts[status] = self.counts.get(status, 0) + 1
-        self.draw()
-
-    def draw(self) -> None:
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        counts = "  ".join(f"{k} {v}" for k, v in self.counts.items())
-        wall = time.perf_counter() - self.t0
-        rate = 60.0 * sum(self.counts.values()) / wall if wall > 0 else 0.0
-        sys.stderr.write(
-            f"\r[{'#' * int(30 * frac):<30}] {self.done}/{self.total} runs  {counts}  "
-            f"{wall:6.0f} s  {rate:5.1f} runs/min"
-        )
-        sys.stderr.flush()
+        self.bar.set_postfix_str("  ".join(f"{k} {v}" for k, v in self.counts.items()), False)
+        self.bar.update(1)
 
     def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
+        self.bar.close()
 
 
 @contextlib.contextmanager
