@@ -219,67 +219,17 @@ def variable_table(cls: type) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _inline(text: str) -> str:
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text, quote=False))
-
-
 def markdown_to_html(md: str, title: str) -> str:
-    """Render the small markdown subset used by the FMU pages (headings, lists, tables, code)."""
-    out: list[str] = []
-    block: list[str] = []  # paragraph lines, or list items
-    kind = ""  # "", "p", "ul", "table"
+    """The FMU page as a standalone HTML document (CommonMark plus tables, by markdown-it-py).
 
-    def flush() -> None:
-        nonlocal kind
-        if kind == "p":
-            out.append(f"<p>{_inline(' '.join(block))}</p>")
-        elif kind == "ul":
-            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in block) + "</ul>")
-        elif kind == "table":
-            out.append("<table border='1' cellspacing='0' cellpadding='3'>")
-            out.extend(block)
-            out.append("</table>")
-        block.clear()
-        kind = ""
+    Raw HTML in the Markdown is escaped, not passed through.
+    """
+    from markdown_it import MarkdownIt
 
-    in_code = False
-    for line in md.splitlines():
-        if line.startswith("```"):
-            flush()
-            out.append("</pre>" if in_code else "<pre>")
-            in_code = not in_code
-        elif in_code:
-            out.append(html.escape(line, quote=False))
-        elif m := re.match(r"(#{1,4}) (.*)", line):
-            flush()
-            n = len(m.group(1))
-            out.append(f"<h{n}>{_inline(m.group(2))}</h{n}>")
-        elif line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if kind != "table":
-                flush()
-                kind = "table"
-            if not all(set(c) <= set("-: ") for c in cells):
-                block.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
-        elif line.startswith(("- ", "* ")):
-            if kind != "ul":
-                flush()
-                kind = "ul"
-            block.append(line[2:].strip())
-        elif not line.strip():
-            flush()
-        elif kind == "ul" and line.startswith(" "):
-            block[-1] += " " + line.strip()
-        else:
-            if kind != "p":
-                flush()
-                kind = "p"
-            block.append(line.strip())
-    flush()
-    body = "\n".join(out)
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md)
     return (
         "<!DOCTYPE html>\n<html><head><meta charset='utf-8'>"
-        f"<title>{html.escape(title)}</title></head>\n<body>\n{body}\n</body></html>\n"
+        f"<title>{html.escape(title)}</title></head>\n<body>\n{body}</body></html>\n"
     )
 
 
