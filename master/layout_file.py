@@ -48,6 +48,7 @@ from crane_components.search import load_gap
 
 from .errors import ConfigError
 from .scenario import N_SLOTS, PAPER_GOAL, PAPER_START
+from .schema import schema_problems
 from .system import SystemSpec
 
 __all__ = [
@@ -61,36 +62,83 @@ __all__ = [
 
 #: Exit code of ``crane-cosim layout check`` when no route keeps the planner's margin.
 EXIT_INFEASIBLE = 4
-_TOP_KEYS = ("version", "name", "units", "start", "goal", "workspace", "box")
-_BOX_KEYS = ("name", "x", "y", "height")
 _UNITS = {"m": 1.0, "mm": 1e-3}
 
+_NUMBER = {"type": "number", "x-expect": "a number [{unit}]"}
+_STRING = {"type": "string", "x-expect": "a string"}
 
-def _is_num(v: object) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+
+def _vector(n: int) -> dict[str, Any]:
+    return {
+        "type": "array",
+        "items": _NUMBER,
+        "minItems": n,
+        "maxItems": n,
+        "x-expect": f"an array of {n} numbers [{{unit}}]",
+    }
+
+
+#: The shape of a layout file (JSON Schema, checked by master.schema); values are checked after.
+LAYOUT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "type": "object",
+    "properties": {
+        "version": {"const": 1, "x-messages": {"const": "{shown} is not supported (only 1)"}},
+        "name": _STRING,
+        "units": {"enum": list(_UNITS), "x-messages": {"enum": '{shown}: expected "m" or "mm"'}},
+        "start": _vector(3),
+        "goal": _vector(3),
+        "workspace": {
+            "type": "object",
+            "x-expect": "a table",
+            "properties": {"size": _vector(3)},
+            "additionalProperties": False,
+        },
+        "box": {
+            "type": "array",
+            "maxItems": N_SLOTS,
+            "x-messages": {
+                "type": "expected an array of tables ([[box]] sections)",
+                "maxItems": f"{{count}} boxes: at most {N_SLOTS} (the FMUs' obstacle slots)",
+            },
+            "items": {
+                "type": "object",
+                "x-messages": {"type": "expected an array of tables ([[box]] sections)"},
+                "properties": {
+                    "name": _STRING,
+                    "x": _vector(2),
+                    "y": _vector(2),
+                    "height": _NUMBER,
+                },
+                "required": ["x", "y", "height"],
+                "additionalProperties": False,
+            },
+        },
+    },
+    "additionalProperties": False,
+}
 
 
 class _Reader:
-    """One pass over the parsed TOML; collects one line per problem."""
+    """One pass over the parsed TOML after the schema check; collects one line per problem."""
 
-    def __init__(self, src: str) -> None:
+    def __init__(self, src: str, data: Mapping[str, Any]) -> None:
         self.src = src
-        self.problems: list[str] = []
-        self.unit = "m"
-        self.scale = 1.0
+        self.unit = data.get("units", "m") if data.get("units", "m") in _UNITS else "m"
+        self.scale = _UNITS[self.unit]
+        self.problems, self.failed = schema_problems(
+            data, LAYOUT_SCHEMA, src, context={"unit": self.unit}, one_based=("box",)
+        )
 
     def bad(self, field: str, reason: str) -> None:
         self.problems.append(f"{self.src}: {field}: {reason}")
 
-    def keys(self, field: str, table: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
-        for k in table:
-            if k not in allowed:
-                where = f"{field}.{k}" if field else k
-                self.bad(where, f"unknown key (known: {', '.join(allowed)})")
+    def skip(self, field: str) -> bool:
+        """True if the schema check already named ``field`` or a part of it."""
+        return any(f == field or f.startswith((f"{field}.", f"{field}[")) for f in self.failed)
 
     def length(self, field: str, v: object, *, nonneg: bool = False) -> float | None:
-        if not _is_num(v):
-            self.bad(field, f"expected a number [{self.unit}], got {_show(v)}")
+        if self.skip(field):
             return None
         x = float(v) * self.scale  # type: ignore[arg-type]
         if not math.isfinite(x):
@@ -102,16 +150,11 @@ class _Reader:
         return x
 
     def vector(self, field: str, v: object, n: int, **kw: bool) -> list[float] | None:
-        if not isinstance(v, list) or len(v) != n:
-            self.bad(field, f"expected an array of {n} numbers [{self.unit}], got {_show(v)}")
+        if self.skip(field):
             return None
+        assert isinstance(v, list)  # the schema says so
         out = [self.length(f"{field}[{k}]", c, **kw) for k, c in enumerate(v)]
         return None if any(c is None for c in out) else out  # type: ignore[return-value]
-
-
-def _show(v: object) -> str:
-    kind = {bool: "boolean", str: "string", list: "array", dict: "table"}.get(type(v))
-    return f"{kind} {v!r}" if kind else repr(v)
 
 
 def _m(v: float) -> str:
@@ -135,29 +178,16 @@ def parse_layout(data: Mapping[str, Any], source: str | os.PathLike[str] = "<lay
         the count).
     """
     src = str(source)
-    r = _Reader(src)
     if not isinstance(data, Mapping):
         raise ConfigError(f"{src}: expected a table at the top level")
-    r.keys("", data, _TOP_KEYS)
-    version = data.get("version", 1)
-    if version != 1 or isinstance(version, bool):
-        r.bad("version", f"{_show(version)} is not supported (only 1)")
+    r = _Reader(src, data)  # the schema check: keys, types, sizes, words
     name = data.get("name", Path(src).stem)
-    if not isinstance(name, str):
-        r.bad("name", f"expected a string, got {_show(name)}")
+    if r.skip("name"):
         name = Path(src).stem
-    units = data.get("units", "m")
-    if units not in _UNITS:
-        r.bad("units", f'{_show(units)}: expected "m" or "mm"')
-    else:
-        r.unit, r.scale = units, _UNITS[units]
     # workspace
     ws = Workspace()
     wst = data.get("workspace", {})
-    if not isinstance(wst, Mapping):
-        r.bad("workspace", f"expected a table, got {_show(wst)}")
-    else:
-        r.keys("workspace", wst, ("size",))
+    if not r.skip("workspace"):
         if "size" in wst:
             size = r.vector("workspace.size", wst["size"], 3)
             if size is not None:
@@ -189,10 +219,7 @@ def parse_layout(data: Mapping[str, Any], source: str | os.PathLike[str] = "<lay
     # boxes
     raw = data.get("box", [])
     if not isinstance(raw, list) or not all(isinstance(b, Mapping) for b in raw):
-        r.bad("box", "expected an array of tables ([[box]] sections)")
-        raw = []
-    if len(raw) > N_SLOTS:
-        r.bad("box", f"{len(raw)} boxes: at most {N_SLOTS} (the FMUs' obstacle slots)")
+        raw = []  # named by the schema check
     boxes: list[Box | None] = []
     for k, b in enumerate(raw, start=1):
         boxes.append(_box(r, f"box[{k}]", b, ws))
@@ -223,13 +250,7 @@ def parse_layout(data: Mapping[str, Any], source: str | os.PathLike[str] = "<lay
 
 
 def _box(r: _Reader, field: str, b: Mapping[str, Any], ws: Workspace) -> Box | None:
-    r.keys(field, b, _BOX_KEYS)  # reported, but the box is still well defined
-    if "name" in b and not isinstance(b["name"], str):
-        r.bad(f"{field}.name", f"expected a string, got {_show(b['name'])}")
     n0 = len(r.problems)
-    for key in ("x", "y", "height"):
-        if key not in b:
-            r.bad(f"{field}.{key}", "missing")
     ext: dict[str, tuple[float, float]] = {}
     for axis, size in (("x", ws.x_size), ("y", ws.y_size)):
         if axis not in b:
@@ -262,7 +283,7 @@ def _box(r: _Reader, field: str, b: Mapping[str, Any], ws: Workspace) -> Box | N
             f"[0, {_m(ws.z_size / r.scale)}] {r.unit})",
         )
         height = None
-    if len(r.problems) > n0 or height is None:
+    if len(r.problems) > n0 or height is None or len(ext) < 2:
         return None
     return Box(ext["x"][0], ext["x"][1], ext["y"][0], ext["y"][1], height)
 

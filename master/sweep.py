@@ -63,6 +63,7 @@ from .errors import ConfigError
 from .numbers import json_loads, number
 from .outdir import lock_folder
 from .scenario import FMU_FILES, VARIANTS, CraneScenario
+from .sweep_schema import check_sweep_shape
 
 __all__ = [
     "FIGURES",
@@ -117,24 +118,6 @@ _INSTANCES = tuple(FMU_FILES)
 _SPECIAL = ("variant", "obstacles", "start", "goal", "weights", "layout_seed", "rope_length_error")
 _WEIGHT_RE = re.compile(r"^weights\.(Q\[([1-4])\]|R)$")
 _DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
-_TOP_KEYS = {
-    "name",
-    "description",
-    "seed",
-    "base",
-    "grid",
-    "zip",
-    "case",
-    "random",
-    "layout",
-    "keep_runs",
-    "run_plots",
-    "timeout_s",
-    "settle_after_s",
-    "interval",
-    "retry_failed",
-    "plot",
-}
 
 
 # ---------------------------------------------------------------------------
@@ -330,9 +313,7 @@ def parse_sweep(data: Mapping[str, Any], source: Path | None = None) -> SweepSpe
         Unknown keys or parameters, malformed values or distributions.
     """
     src = source
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise ConfigError(f"{_where(src)}unknown keys {unknown}; allowed: {sorted(_TOP_KEYS)}")
+    check_sweep_shape(data, src)  # sections, keys and kinds (master.sweep_schema)
     base = dict(data.get("base", {}))
     if "extra" in base:  # [base.extra] "plant.L0" = ... is allowed for readability
         extra = base.pop("extra")
@@ -366,19 +347,7 @@ def parse_sweep(data: Mapping[str, Any], source: Path | None = None) -> SweepSpe
         for b in groups[i + 1 :]:
             if a & b:
                 raise ConfigError(f"{_where(src)}{sorted(a & b)} varied in two sections")
-    layout = dict(data.get("layout", {}))
-    allowed = {
-        "n_boxes",
-        "min_boxes",
-        "max_boxes",
-        "load_radius",
-        "margin",
-        "min_gap",
-        "size",
-        "path_spread",
-    }
-    if set(layout) - allowed:
-        raise ConfigError(f"{_where(src)}layout: unknown keys {sorted(set(layout) - allowed)}")
+    layout = dict(data.get("layout", {}))  # its keys: master.sweep_schema
     plots = []
     for p in data.get("plot", []):
         if not isinstance(p, dict) or set(p) - {"x", "y", "by"} or "x" not in p or "y" not in p:
