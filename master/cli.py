@@ -192,7 +192,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_layout(args: argparse.Namespace) -> int:
     from .layout_file import layout_command
 
-    return int(layout_command(args))
+    if args.layout_command == "family":
+        return int(layout_command("family", family=args.family, seed=args.seed))
+    return int(layout_command("check", file=Path(args.file), margin=args.margin))
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -258,7 +260,15 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import sweep_command
 
-    return int(sweep_command(args))
+    return int(
+        sweep_command(
+            Path(args.sweep_file),
+            Path(args.out) if args.out else None,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            keep_runs=bool(args.keep_runs),
+        )
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -447,31 +447,48 @@ def _mm3(p: tuple[float, ...] | None) -> str:
     return "-" if p is None else "(" + ", ".join(f"{1e3 * c:.0f}" for c in p) + ")"
 
 
-def layout_command(args: Any) -> int:
+def layout_command(
+    action: str,
+    *,
+    file: str | os.PathLike[str] | None = None,
+    margin: float | None = None,
+    family: str | None = None,
+    seed: int = 0,
+) -> int:
     """``crane-cosim layout check FILE`` and ``crane-cosim layout family NAME SEED``.
 
-    ``check`` prints the report of :func:`check_report` and exits 0 (feasible)
-    or :data:`EXIT_INFEASIBLE` (4); a file with mistakes prints one line per
-    mistake on stderr and exits 2. ``family`` prints a layout file.
+    Parameters
+    ----------
+    action : {"check", "family"}
+        ``check`` prints the report of :func:`check_report` of ``file`` and
+        returns 0 (feasible) or :data:`EXIT_INFEASIBLE` (4); a file with
+        mistakes prints one line per mistake on stderr and returns 2.
+        ``family`` prints the layout of ``family`` and ``seed`` as a layout file.
+    file : str or PathLike
+        The layout file (``check``).
+    margin : float, optional
+        Clearance needed beyond the load radius [m] (``check``; default: the
+        planner's margin).
+    family, seed : str, int
+        The layout family and its seed (``family``).
     """
     import sys
 
-    if args.layout_command == "family":
+    if action == "family":
         from .families import family_layout
 
         try:
-            lay = family_layout(args.family, args.seed)
+            lay = family_layout(str(family), seed)
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-        print(layout_toml(lay, f"layout family {args.family!r}, seed {args.seed}"), end="")
+        print(layout_toml(lay, f"layout family {family!r}, seed {seed}"), end="")
         return 0
     try:
-        lay = load_layout(args.file)
+        lay = load_layout(file)  # type: ignore[arg-type]
     except ConfigError as exc:
         for p in exc.problems or [str(exc)]:
             print(f"crane-cosim layout check: error: {p}", file=sys.stderr)
         return 2
-    margin = args.margin
     if margin is not None and not (math.isfinite(margin) and margin >= 0.0):
         raise ConfigError(f"--margin {margin!r}: must be a finite length >= 0 [m]")
     ok, lines = check_report(lay, margin)

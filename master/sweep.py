@@ -1275,22 +1275,35 @@ def _plots(spec: SweepSpec, rows: list[dict[str, Any]], folder: Path) -> list[Pa
 # Command line
 
 
-def sweep_command(args: argparse.Namespace) -> int:
+def sweep_command(
+    sweep_file: Path,
+    out: Path | None = None,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    keep_runs: bool = False,
+) -> int:
     """``crane-cosim sweep``: run a sweep file; exit code 0 if every run is ok, else 1.
 
     Parameters
     ----------
-    args : argparse.Namespace
-        ``sweep_file``, ``scheduler``, ``workers``, ``out`` (and optionally
-        ``keep_runs``).
+    sweep_file : Path
+        The sweep file (TOML or JSON).
+    out : Path, optional
+        Output folder (default: ``results/<sweep>``).
+    scheduler : str, optional
+        Address of a running Dask scheduler (default: a local cluster).
+    workers : int, optional
+        Local worker processes.
+    keep_runs : bool
+        Keep each run's folder (False: as the sweep file says).
     """
-    keep = getattr(args, "keep_runs", None)
     res = sweep(
-        Path(args.sweep_file),
-        Path(args.out) if args.out else None,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        keep_runs=True if keep else None,
+        Path(sweep_file),
+        Path(out) if out else None,
+        scheduler=scheduler,
+        workers=workers,
+        keep_runs=True if keep_runs else None,
     )
     n = len(res.rows)
     print(f"table: {res.table}")
@@ -1323,7 +1336,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.sweep_file:
         p.error("SWEEP_FILE or --run-one RUN_DIR is required")
     try:
-        return sweep_command(args)
+        return sweep_command(
+            Path(args.sweep_file),
+            Path(args.out) if args.out else None,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            keep_runs=args.keep_runs,
+        )
     except ConfigError as exc:
         print(f"crane-cosim sweep: error: {exc}", file=sys.stderr)
         return 2

@@ -45,3 +45,31 @@ def test_templates_get_the_context_and_the_value() -> None:
     }
     lines, fields = schema_problems({"h": "tall"}, schema, "f.toml", context={"unit": "mm"})
     assert lines == ["f.toml: h: expected a number [mm], got string 'tall'"] and fields == {"h"}
+
+
+def test_sweep_command_gets_typed_arguments_from_the_cli(monkeypatch, tmp_path, capsys) -> None:
+    import types
+
+    import master.sweep as sw
+    from master.cli import main
+
+    seen = {}
+
+    def fake(path, out, **kw):
+        seen.update(path=path, out=out, **kw)
+        rows = [{"status": "ok", "run": "a", "index": 0, "error": None}]
+        return types.SimpleNamespace(
+            rows=rows, table=tmp_path / "t.csv", parquet=None, plots=[], resumed=0,
+            count=lambda s: sum(r["status"] == s for r in rows),
+        )  # fmt: skip
+
+    monkeypatch.setattr(sw, "sweep", fake)
+    assert main(["sweep", str(tmp_path / "s.toml"), "--workers", "2", "--keep-runs"]) == 0
+    assert seen == {
+        "path": tmp_path / "s.toml",
+        "out": None,
+        "scheduler": None,
+        "workers": 2,
+        "keep_runs": True,
+    }
+    assert "1 runs: 1 ok, 0 failed, 0 timeout" in capsys.readouterr().out
