@@ -16,8 +16,10 @@ byte-for-byte reproducible and loads next to any other build in one process:
   ``unit=`` on every Real that has one, descriptions, exact (``repr``) start
   values, ``ModelStructure`` with ``Outputs`` and ``InitialUnknowns``,
   ``DefaultExperiment`` and the capability flags;
-* ``documentation/index.html`` (the FMI 2.0 entry point) is rendered from
-  ``fmus/doc/<Name>.md`` plus the variable table generated from the declarations.
+* ``documentation/index.html`` (the FMI 2.0 entry point, so the HTML is kept) is
+  rendered by markdown-it-py (CommonMark and tables; raw HTML escaped) from
+  ``fmus/doc/<Name>.md`` plus the variable table generated from the declarations;
+  the Markdown itself ships beside it.
 """
 
 from __future__ import annotations

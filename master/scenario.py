@@ -273,7 +273,8 @@ BEYOND_EXTRA: dict[str, ParameterValue] = {
     "controller.shaper": 3,
     "controller.schedule_L": True,
     # keep the load inside the workspace (the goal's top is on the workspace top,
-    # the route passes along the y = 0.75 m wall): docs/beyond_paper_control.md
+    # the route passes along the y = 0.75 m wall): docs/results.md, "Controller: swing
+    # control beyond the paper"
     "controller.keep_in": True,
 }
 BEYOND_VARIANTS: dict[str, CraneScenario] = {

@@ -393,7 +393,8 @@ def _transfer(cfg: ControllerConfig) -> float:
 
 
 def test_scheduled_and_robust_modes_leave_much_less_swing_than_the_fixed_notch() -> None:
-    # measured (docs/beyond_paper_control.md): paper notch 1.14 deg; scheduled notch
+    # measured (docs/results.md, "Controller: swing control beyond the paper"):
+    # paper notch 1.14 deg; scheduled notch
     # 0.03, scheduled ZVD 0.08, scheduled EI with L mis-estimated by -20 %: 0.07
     paper = _transfer(ControllerConfig(mode="feedforward"))
     assert 0.7 < paper < 1.6  # the notch tuned at 0.65 m, the rope at 0.33 m

@@ -99,7 +99,8 @@ def test_keep_in_moves_the_target_off_the_walls_by_the_margin() -> None:
     kept = _run(ControllerConfig(keep_in=box, hoist_lag_ff=True), target, 14.0)
     # the top: the lag inverted and 1 mm below it; the wall: the whole motion
     # shifted off it by the margin (an excursion past the target larger than the
-    # margin still leaves the workspace: docs/beyond_paper_control.md)
+    # margin still leaves the workspace: docs/results.md, "Controller: swing control
+    # beyond the paper")
     assert -0.001 - 1e-4 < kept["z"] < 0.0
     assert kept["y"] == pytest.approx(paper["y"] - margin, abs=5e-4)
 

@@ -26,7 +26,6 @@ from matplotlib.patches import Rectangle
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-sys.path.insert(0, str(ROOT))
 
 from master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
 
