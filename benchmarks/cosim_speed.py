@@ -44,10 +44,10 @@ Cases
 
 Usage::
 
-    .venv/bin/python benchmarks/cosim_speed.py                   # paper case, 3 runs
-    .venv/bin/python benchmarks/cosim_speed.py --runs 5 --json
-    .venv/bin/python benchmarks/cosim_speed.py --chain --calls --memory --shares
-    .venv/bin/python benchmarks/cosim_speed.py --contenders ours,direct --stop-time 10
+    .venv/bin/python -m benchmarks.cosim_speed                   # paper case, 3 runs
+    .venv/bin/python -m benchmarks.cosim_speed --runs 5 --json
+    .venv/bin/python -m benchmarks.cosim_speed --chain --calls --memory --shares
+    .venv/bin/python -m benchmarks.cosim_speed --contenders ours,direct --stop-time 10
 """
 
 from __future__ import annotations
@@ -67,8 +67,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 __all__ = ["CONTENDERS", "main"]
 
@@ -122,7 +120,8 @@ def _child(job: dict[str, Any], work: Path, timeout: float) -> dict[str, Any]:
     job_path.write_text(json.dumps(job))
     try:
         proc = subprocess.run(
-            [sys.executable, str(Path(__file__).resolve()), "--child", str(job_path)],
+            [sys.executable, "-m", "benchmarks.cosim_speed", "--child", str(job_path)],
+            cwd=ROOT,  # the checkout's packages first on the module path
             env=_env(job["contender"]),
             capture_output=True,
             text=True,

@@ -8,7 +8,7 @@ without 3 mm sensor noise, with the planner in continuous + escape + guarded
 mode, and prints success, collisions, the smallest true clearance and the
 stop codes.
 
-    .venv/bin/python benchmarks/kinematic_layouts.py --layouts 200 --fan fixed --fan steer
+    .venv/bin/python -m benchmarks.kinematic_layouts --layouts 200 --fan fixed --fan steer
 
 With ``--family NAME|all`` it drives the layout families of
 :mod:`master.families` instead, on the seeds of ``--seeds`` (default
@@ -19,7 +19,7 @@ bindings, trolley 0.2 m/s, hoist 0.1 m/s) and the steered fan. Layouts that
 are not driven; success is reported per family on the feasible ones, with and
 without noise:
 
-    .venv/bin/python benchmarks/kinematic_layouts.py --family all --seeds 1000-1019
+    .venv/bin/python -m benchmarks.kinematic_layouts --family all --seeds 1000-1019
 
 ``beyond_paper`` selects the route mode (``planner.algorithm = 1``,
 ``docs/route_mode.md``); ``--srinivas`` drives the Srinivas planner with the
@@ -27,7 +27,7 @@ scenario's other options instead (the planner before the route mode).
 ``--cost`` prints the CPU time of recognition + planning per 50 ms period of
 both planners, measured in the same process:
 
-    .venv/bin/python benchmarks/kinematic_layouts.py --cost --family random --seeds 0-2
+    .venv/bin/python -m benchmarks.kinematic_layouts --cost --family random --seeds 0-2
 """
 
 from __future__ import annotations
@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from collections import Counter
 from multiprocessing import Pool
@@ -43,8 +42,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 from crane_components.kinematic import kinematic_drive, kinematic_route_drive  # noqa: E402
 from crane_components.planner import PlannerConfig  # noqa: E402

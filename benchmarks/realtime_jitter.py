@@ -6,7 +6,7 @@ One :class:`~master.engine.slave.MockSlave` that does nothing, stepped every
 of the engine's loop and the sleep's wake-up error. Prints the pacer's report
 as JSON (the paper scenario's figures come from ``crane-cosim run --real-time``).
 
-    python benchmarks/realtime_jitter.py [--duration 10] [--step 0.001] [--factor 1]
+    python -m benchmarks.realtime_jitter [--duration 10] [--step 0.001] [--factor 1]
 """
 
 from __future__ import annotations

@@ -12,8 +12,8 @@ with 1 and with 2 local worker processes and prints, as a Markdown table:
 
 Usage::
 
-    .venv/bin/python benchmarks/sweep_throughput.py                 # 200 layouts, 2 s each
-    .venv/bin/python benchmarks/sweep_throughput.py --layouts 40 --stop-time 1
+    .venv/bin/python -m benchmarks.sweep_throughput                 # 200 layouts, 2 s each
+    .venv/bin/python -m benchmarks.sweep_throughput --layouts 40 --stop-time 1
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from master.sweep import SweepResult, parse_sweep, sweep  # noqa: E402
 

@@ -13,8 +13,8 @@ position error, minimum clearance and collisions of the paper experiment; the
 success rate (goal reached, no collision), collision count and the planner's
 stop reasons over the layouts.
 
-    .venv/bin/python benchmarks/transport.py                 # table, 200 layouts
-    .venv/bin/python benchmarks/transport.py --layouts 20 --json
+    .venv/bin/python -m benchmarks.transport                 # table, 200 layouts
+    .venv/bin/python -m benchmarks.transport --layouts 20 --json
 
 ``--family NAME|all`` runs the layout families of :mod:`master.families`
 instead (seeds ``--seeds``, default 1000-1039: reporting seeds; tune on seeds
@@ -24,7 +24,7 @@ map with the planner's margin) drops the layouts without a route; success
 (reached, no collision) is reported per family on the feasible ones, with and
 without noise, one row each:
 
-    .venv/bin/python benchmarks/transport.py --family wall --seeds 1000-1003 --json
+    .venv/bin/python -m benchmarks.transport --family wall --seeds 1000-1003 --json
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ with the fresh one, and ``summary.json`` apart from the wall times. Prints the
 throughput of both (runs per minute, wall and the workers' CPU) and what it
 makes of ``--estimate`` runs.
 
-    .venv/bin/python benchmarks/warm_workers.py                    # 20 runs, 60 s each
-    .venv/bin/python benchmarks/warm_workers.py --runs 20 --stop-time 2 --json
+    .venv/bin/python -m benchmarks.warm_workers                    # 20 runs, 60 s each
+    .venv/bin/python -m benchmarks.warm_workers --runs 20 --stop-time 2 --json
 """
 
 from __future__ import annotations
@@ -27,8 +27,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 from master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 from master.warm import shared_pool  # noqa: E402

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python native/run_tools.py {fmpy,libcosim,ecos} FMU {linear,nonlinear}
+    python -m native.run_tools {fmpy,libcosim,ecos} FMU {linear,nonlinear}
 
 Constant inputs ``u_x = 1 V``, ``u_y = -0.5 V``, ``u_z = 0.3 V`` for 1000 steps of
 1 ms; prints one JSON object ``{"tool", "scenario", "outputs", "reference",
@@ -20,10 +20,7 @@ import stat
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from crane_components.plant import CranePlant  # noqa: E402
+from crane_components.plant import CranePlant
 
 __all__ = ["INPUTS", "N_STEPS", "OUTPUTS", "STEP", "main"]
 

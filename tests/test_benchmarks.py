@@ -30,7 +30,8 @@ def _json(*args: str, timeout: float = 600.0) -> list[dict]:
 def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Path) -> None:
     journal = tmp_path / "runs.jsonl"
     rows = _json(
-        "benchmarks/transport.py",
+        "-m",
+        "benchmarks.transport",
         "--layouts",
         "1",
         "--only",
@@ -66,7 +67,7 @@ def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Pat
 
 def test_transport_rejects_an_unknown_combination() -> None:
     r = subprocess.run(
-        [sys.executable, "benchmarks/transport.py", "--only", "nope"],
+        [sys.executable, "-m", "benchmarks.transport", "--only", "nope"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -76,7 +77,7 @@ def test_transport_rejects_an_unknown_combination() -> None:
 
 
 def test_kinematic_layouts_json(tmp_path: Path) -> None:
-    rows = _json("benchmarks/kinematic_layouts.py", "--layouts", "1", "--workers", "1")
+    rows = _json("-m", "benchmarks.kinematic_layouts", "--layouts", "1", "--workers", "1")
     assert [(r["fan"], r["noise"]) for r in rows] == [
         ("fixed", 0.0),
         ("fixed", 0.003),
@@ -94,7 +95,8 @@ def test_kinematic_layouts_family_json() -> None:
     r = subprocess.run(
         [
             sys.executable,
-            "benchmarks/kinematic_layouts.py",
+            "-m",
+            "benchmarks.kinematic_layouts",
             "--family",
             "low",
             "--seeds",
@@ -119,7 +121,6 @@ def test_kinematic_layouts_family_json() -> None:
 
 
 def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> None:
-    sys.path.insert(0, str(ROOT))
     from benchmarks.transport import BEYOND, run_family
     from master.families import feasible_seeds, parse_seeds
 
@@ -135,7 +136,7 @@ def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> No
         ("kinematic_layouts.py", ["--family", "all", "--seeds", "x"], "--seeds"),
     ):
         r = subprocess.run(
-            [sys.executable, f"benchmarks/{script}", *bad_args],
+            [sys.executable, "-m", f"benchmarks.{script.removesuffix('.py')}", *bad_args],
             cwd=ROOT,
             capture_output=True,
             text=True,

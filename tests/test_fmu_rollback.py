@@ -14,11 +14,17 @@ import subprocess
 import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).with_name("scripts") / "rollback_check.py"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_failed_steps_roll_back_exactly(built_fmus: Path) -> None:
-    r = subprocess.run([sys.executable, str(SCRIPT)], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "tests.scripts.rollback_check"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     for name in ("plant", "sensor", "planner", "controller"):
         assert f"{name}: 7 injected failures, 200 steps identical to the twin" in r.stdout

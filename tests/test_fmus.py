@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -27,7 +28,7 @@ from crane_components.model import axis_state_space
 from crane_components.params import DEFAULT_PARAMETERS
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNNER = ROOT / "tests" / "fmu_helpers" / "runner.py"
+RUNNER = "tests.fmu_helpers.runner"  # run as python -m from ROOT
 NAMES = ("CranePlant", "UltrasonicSensor", "PathPlanner", "AntiSwayController")
 
 #: Pinned value references: changing one breaks every SSP file and master that uses it.
@@ -127,7 +128,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _scenario(name: str, built: Path) -> dict:
-    p = _run(str(RUNNER), name, str(built))
+    p = _run("-m", RUNNER, name, str(built))
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     return json.loads(p.stdout)
@@ -330,12 +331,13 @@ def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_pat
     assert "K_x: float = 0.2242" in text
     params.write_text(text.replace("K_x: float = 0.2242", "K_x: float = 0.3"))
     code = (
-        "import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
-        "from fmus.build import build_fmu; build_fmu('CranePlant', Path(sys.argv[2]))"
+        "import sys; from pathlib import Path;"
+        "from fmus.build import build_fmu; build_fmu('CranePlant', Path(sys.argv[1]))"
     )
-    p = subprocess.run(
-        [sys.executable, "-c", code, str(src), str(tmp_path / "new")],
+    p = subprocess.run(  # the copy first on the module path (cwd and PYTHONPATH)
+        [sys.executable, "-c", code, str(tmp_path / "new")],
         cwd=src,
+        env={**os.environ, "PYTHONPATH": str(src)},
         capture_output=True,
         text=True,
     )
@@ -343,15 +345,14 @@ def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_pat
     old, new = built / "CranePlant.fmu", tmp_path / "new" / "CranePlant.fmu"
     assert read_model_description(str(old)).guid != read_model_description(str(new)).guid
     code = (
-        "import sys, json; sys.path.insert(0, sys.argv[1] + '/tests/fmu_helpers');"
-        "from runner import Fmu; out = [];\n"
-        "for i, path in enumerate(sys.argv[2:]):\n"
+        "import sys, json; from tests.fmu_helpers.runner import Fmu; out = [];\n"
+        "for i, path in enumerate(sys.argv[1:]):\n"
         "    f = Fmu(path, f'p{i}'); f.init(); f.set(u_x=1.0)\n"
         "    [f.step(0.1 * k, 0.1) for k in range(10)]\n"
         "    out.append(f.get('vx_t')[0])\n"
         "print(json.dumps(out))"
     )
-    p = _run("-c", code, str(ROOT), str(old), str(new))
+    p = _run("-c", code, str(old), str(new))
     assert p.returncode == 0, p.stderr
     vx_old, vx_new = json.loads(p.stdout)
     decay = 1.0 - math.exp(-1.0 / DEFAULT_PARAMETERS.T_x)

@@ -437,7 +437,8 @@ def test_runs_in_other_masters(native, tool):
     res = {}
     for scenario in ("linear", "nonlinear"):
         r = subprocess.run(
-            [sys.executable, str(ROOT / "native" / "run_tools.py"), tool, str(native[0]), scenario],
+            [sys.executable, "-m", "native.run_tools", tool, str(native[0]), scenario],
+            cwd=ROOT,
             capture_output=True,
             text=True,
             timeout=120,

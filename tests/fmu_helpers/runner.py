@@ -1,8 +1,8 @@
 """Drive the built FMUs through FMPy in THIS (fresh) process; print one JSON result.
 
-Usage: ``python tests/fmu_helpers/runner.py SCENARIO FMU_DIR``. Each scenario
-also runs the plain cores directly, in the same process, so the test can compare
-the two exactly. Used by ``tests/test_fmus.py`` only.
+Usage (from the repository root): ``python -m tests.fmu_helpers.runner SCENARIO
+FMU_DIR``. Each scenario also runs the plain cores directly, in the same process,
+so the test can compare the two exactly. Used by ``tests/test_fmus.py`` only.
 """
 
 from __future__ import annotations
@@ -13,13 +13,10 @@ import sys
 from pathlib import Path
 from typing import ClassVar
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-
-import fmpy  # noqa: E402
-import numpy as np  # noqa: E402
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import (  # noqa: E402
+import fmpy
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -27,12 +24,12 @@ from fmpy.fmi2 import (  # noqa: E402
     fmi2CallbackLoggerTYPE,
 )
 
-from crane_components.controller import AntiSwayController as CtrlCore  # noqa: E402
-from crane_components.geometry import Box, Workspace  # noqa: E402
-from crane_components.params import DEFAULT_PARAMETERS  # noqa: E402
-from crane_components.planner import SrinivasPlanner  # noqa: E402
-from crane_components.plant import CranePlant as PlantCore  # noqa: E402
-from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray  # noqa: E402
+from crane_components.controller import AntiSwayController as CtrlCore
+from crane_components.geometry import Box, Workspace
+from crane_components.params import DEFAULT_PARAMETERS
+from crane_components.planner import SrinivasPlanner
+from crane_components.plant import CranePlant as PlantCore
+from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
 
 LOG: list[tuple[str, int, str, str]] = []
 BOXES = [Box(0.35, 0.55, 0.0, 0.45, 0.15), Box(0.70, 0.90, 0.30, 0.75, 0.25)]

@@ -11,14 +11,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
 FAIL_AT = {0, 1, 63, 64, 65, 130, 131}
 INPUT = {"plant": "u_x", "sensor": "x_t", "planner": "x_t", "controller": "x_n"}
 
 
 def main() -> None:
     """Check every adapter; print one line per adapter."""
-    sys.path.insert(0, str(ROOT))
     sys.argv = ["x"]
     from benchmarks.cosim_speed import _adapters
     from master.scenario import CraneScenario, crane_system
