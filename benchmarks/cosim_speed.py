@@ -3,22 +3,22 @@
 Cases
 -----
 ``paper`` (default)
-    The paper's 2-DOF experiment (``master.scenario.CraneScenario()``: Case 2,
+    The paper's 2-DOF experiment (``crane_cosim.master.scenario.CraneScenario()``: Case 2,
     60 s, plant and controller at 1 ms, sensor and planner at 50 ms), packed
     once as an SSP, run in one fresh process per contender and run, the
     contenders in alternation (round robin), ``--runs`` times each:
 
-    - ``ours``: our engine through FMPy (what ``master.othertools`` does for
+    - ``ours``: our engine through FMPy (what ``crane_cosim.master.othertools`` does for
       ``ours``, plus the per-component wall times);
-    - ``libcosim``: ``master.othertools._drive_libcosim`` (libcosimpy);
-    - ``ecos_pinned``: ``master.othertools._drive_ecos`` (pinned to one core);
+    - ``libcosim``: ``crane_cosim.master.othertools._drive_libcosim`` (libcosimpy);
+    - ``ecos_pinned``: ``crane_cosim.master.othertools._drive_ecos`` (pinned to one core);
     - ``ecos``: the same driver with the pinning disabled (Ecos as installed:
       its TBB pool steps the instances on parallel threads);
     - ``direct``: the same ``crane_components`` cores, built by the adapters'
       own code, called in one Python loop with the same Jacobi semantics and
       the same recording, no FMI at all (the floor);
     - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
-      ``AntiSwayControllerNative.fmu``, built by ``fmus.native``) swapped in;
+      ``AntiSwayControllerNative.fmu``, built by ``crane_cosim.fmus.native``) swapped in;
     - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
       driven from Python without FMI.
 
@@ -109,7 +109,7 @@ def _versions() -> dict[str, str | None]:
 
 
 def _env(contender: str) -> dict[str, str]:
-    from master.othertools import tool_environment
+    from crane_cosim.master.othertools import tool_environment
 
     return tool_environment("ecos" if contender.startswith("ecos") else "ours")
 
@@ -141,12 +141,12 @@ def _child(job: dict[str, Any], work: Path, timeout: float) -> dict[str, Any]:
 
 
 def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, dict]:
-    from master.crosscheck import _outputs
-    from master.scenario import CraneScenario, crane_system
-    from master.ssp import write_ssp
+    from crane_cosim.master.crosscheck import _outputs
+    from crane_cosim.master.scenario import CraneScenario, crane_system
+    from crane_cosim.master.ssp import write_ssp
 
     if fmu_dir is None:  # build from the current sources: the FMUs measured are the code read
-        from fmus.build import build_all
+        from crane_cosim.fmus.build import build_all
 
         fmu_dir = work / "fmus"
         build_all(fmu_dir)
@@ -160,8 +160,8 @@ def _build_native(work: Path, ssp: Path) -> Path:
     """The paper SSP with the native (C) plant and controller swapped in (``fmus.native``)."""
     from dataclasses import replace
 
-    from fmus.native import build_native_controller, build_native_plant
-    from master.ssp import open_system, write_ssp
+    from crane_cosim.fmus.native import build_native_controller, build_native_plant
+    from crane_cosim.master.ssp import open_system, write_ssp
 
     out = work / "native"
     swap = {"plant": build_native_plant(out), "controller": build_native_controller(out)}
@@ -172,8 +172,8 @@ def _build_native(work: Path, ssp: Path) -> Path:
 
 
 def _build_chain(work: Path, n: int, stop: float, tag: str = "") -> Path:
-    from master.ssp import write_ssp
-    from master.system import Component, Connection, SystemSpec
+    from crane_cosim.master.ssp import write_ssp
+    from crane_cosim.master.system import Component, Connection, SystemSpec
 
     fmu = work / "chain" / "ChainLink.fmu"
     if not fmu.exists():
@@ -530,7 +530,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _repack(ssp: Path, out: Path, stop: float) -> None:
-    from master.ssp import open_system, write_ssp
+    from crane_cosim.master.ssp import open_system, write_ssp
 
     with open_system(ssp, stop_time=stop) as loaded:
         write_ssp(loaded.spec, out)
@@ -546,11 +546,11 @@ def _preload() -> None:
 
 
 def _drive_ours_timed(job: dict[str, Any]) -> dict[str, Any]:
-    """``master.othertools._drive_ours``, plus loop and per-component wall times."""
-    from master.engine import Execution
-    from master.engine.fmpy_slave import FmpySlave
-    from master.observers import CsvObserver
-    from master.othertools import _load
+    """``crane_cosim.master.othertools._drive_ours``, plus loop and per-component wall times."""
+    from crane_cosim.master.engine import Execution
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.observers import CsvObserver
+    from crane_cosim.master.othertools import _load
 
     t0 = time.perf_counter()
     with _load(job["ssp"]) as loaded:
@@ -574,11 +574,11 @@ def _drive_ours_timed(job: dict[str, Any]) -> dict[str, Any]:
 
 def _adapters(ssp: str) -> tuple[dict[str, Any], Any]:
     """The four adapters of the SSP's system, initialised as the engine would (no FMI)."""
-    from fmus.anti_sway_controller import AntiSwayController
-    from fmus.crane_plant import CranePlant
-    from fmus.path_planner import PathPlanner
-    from fmus.ultrasonic_sensor import UltrasonicSensor
-    from master.othertools import _load
+    from crane_cosim.fmus.anti_sway_controller import AntiSwayController
+    from crane_cosim.fmus.crane_plant import CranePlant
+    from crane_cosim.fmus.path_planner import PathPlanner
+    from crane_cosim.fmus.ultrasonic_sensor import UltrasonicSensor
+    from crane_cosim.master.othertools import _load
 
     classes = {
         "plant": CranePlant,
@@ -614,7 +614,7 @@ def _adapters(ssp: str) -> tuple[dict[str, Any], Any]:
 def _drive_adapters(job: dict[str, Any]) -> dict[str, Any]:
     """The four adapters (``fmus/*.py``) driven from Python, no FMI: the engine's schedule
     and batched get/set by value reference, called as plain methods."""
-    from master.engine.schedule import Clock
+    from crane_cosim.master.engine.schedule import Clock
 
     sl, spec = _adapters(job["ssp"])
     clock = Clock(spec.start_time, spec.base_step)
@@ -733,8 +733,7 @@ def _drive_direct(job: dict[str, Any], shares: bool = False) -> dict[str, Any]:
     """The cores in one Python loop: Jacobi, plant and controller every tick, sensor and
     planner every ``k`` ticks (their outputs published at the end of their step)."""
     import numpy as np
-
-    from master.engine.schedule import Clock
+    from crane_cosim.master.engine.schedule import Clock
 
     sl, spec = _adapters(job["ssp"])
     plant = sl["plant"].core
@@ -831,9 +830,8 @@ def _drive_calls(job: dict[str, Any]) -> dict[str, Any]:
     import timeit
 
     import numpy as np
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
     from fmpy.fmi2 import fmi2Real, fmi2ValueReference
-
-    from master.engine.fmpy_slave import FmpySlave
 
     s = FmpySlave(job["fmu"], "link")
     try:
@@ -887,9 +885,9 @@ def _drive_memory(job: dict[str, Any]) -> dict[str, Any]:
     """Our master on a long run, all outputs streamed every ``interval``: peak RSS."""
     import resource
 
-    from master.engine import Execution
-    from master.observers import CallbackObserver, CsvObserver
-    from master.othertools import _load
+    from crane_cosim.master.engine import Execution
+    from crane_cosim.master.observers import CallbackObserver, CsvObserver
+    from crane_cosim.master.othertools import _load
 
     page = os.sysconf("SC_PAGE_SIZE")
     samples: list[float] = []
@@ -941,7 +939,7 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
         return _drive_adapters(job)
     if c in ("ours", "native"):  # native: our master with the C plant and controller
         return _drive_ours_timed(job)
-    from master import othertools
+    from crane_cosim.master import othertools
 
     if c == "libcosim":
         return othertools._drive_libcosim(job)
@@ -961,8 +959,8 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
 
 def _drive_chain_direct(job: dict[str, Any]) -> dict[str, Any]:
     """The chain's arithmetic in one Python loop (Jacobi: every link reads the old y)."""
-    from master.engine.schedule import Clock
-    from master.othertools import _load
+    from crane_cosim.master.engine.schedule import Clock
+    from crane_cosim.master.othertools import _load
 
     with _load(job["ssp"]) as loaded:
         spec = loaded.spec

@@ -1,9 +1,9 @@
 """Kinematic drives on the random layouts: planner + sensing without the plant (issues 5, 8).
 
 A quick stand-in for ``benchmarks/transport.py`` when only planning and
-sensing matter (:func:`crane_components.kinematic.kinematic_drive`: ideal
+sensing matter (:func:`crane_cosim.crane_components.kinematic.kinematic_drive`: ideal
 trolley at 0.1 m/s, hoist 0.05 m/s, no swing). For each fan setting it drives
-:func:`master.layouts.random_layout` seeds ``0 .. N-1``, each with and
+:func:`crane_cosim.master.layouts.random_layout` seeds ``0 .. N-1``, each with and
 without 3 mm sensor noise, with the planner in continuous + escape + guarded
 mode, and prints success, collisions, the smallest true clearance and the
 stop codes.
@@ -11,11 +11,11 @@ stop codes.
     .venv/bin/python benchmarks/kinematic_layouts.py --layouts 200 --fan fixed --fan steer
 
 With ``--family NAME|all`` it drives the layout families of
-:mod:`master.families` instead, on the seeds of ``--seeds`` (default
+:mod:`crane_cosim.master.families` instead, on the seeds of ``--seeds`` (default
 1000-1039: reporting seeds; tune on seeds below 1000 only), with the planner
 and reference speeds of the ``beyond_paper`` scenario (its ``planner.*``
 bindings, trolley 0.2 m/s, hoist 0.1 m/s) and the steered fan. Layouts that
-:func:`crane_components.layout.feasibility` finds infeasible on the true map
+:func:`crane_cosim.crane_components.layout.feasibility` finds infeasible on the true map
 are not driven; success is reported per family on the feasible ones, with and
 without noise:
 
@@ -46,17 +46,17 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from crane_components.kinematic import kinematic_drive, kinematic_route_drive  # noqa: E402
-from crane_components.planner import PlannerConfig  # noqa: E402
-from crane_components.uss import SensorConfig  # noqa: E402
-from master.families import (  # noqa: E402
+from crane_cosim.crane_components.kinematic import kinematic_drive, kinematic_route_drive  # noqa: E402
+from crane_cosim.crane_components.planner import PlannerConfig  # noqa: E402
+from crane_cosim.crane_components.uss import SensorConfig  # noqa: E402
+from crane_cosim.master.families import (  # noqa: E402
     family_layout,
     family_names,
     feasible_seeds,
     parse_seeds,
 )
-from master.layouts import random_layout  # noqa: E402
-from master.scenario import BEYOND_EXTRA, PAPER_GOAL, PAPER_START  # noqa: E402
+from crane_cosim.master.layouts import random_layout  # noqa: E402
+from crane_cosim.master.scenario import BEYOND_EXTRA, PAPER_GOAL, PAPER_START  # noqa: E402
 
 __all__ = ["BEYOND_PLANNER", "FANS", "drive_family", "drive_one", "main"]
 
@@ -115,7 +115,7 @@ def drive_family(job: tuple[str, int, float]) -> dict[str, Any]:
     """One family drive ``(family, seed, noise)`` with the beyond_paper planner -> a row.
 
     ``planner.algorithm = 1`` (the route mode, docs/route_mode.md) drives
-    :func:`~crane_components.kinematic.kinematic_route_drive`; otherwise the
+    :func:`~crane_cosim.crane_components.kinematic.kinematic_route_drive`; otherwise the
     Srinivas planner with the scenario's options.
     """
     family, seed, noise = job
@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fan", action="append", choices=list(FANS), help="fan setting(s)")
     ap.add_argument("--workers", type=int, default=2, help="drives at a time")
     ap.add_argument("--json", action="store_true", help="print every drive as JSON")
-    ap.add_argument("--family", help="layout family (master.families) or 'all'")
+    ap.add_argument("--family", help="layout family (crane_cosim.master.families) or 'all'")
     ap.add_argument("--seeds", default="1000-1039", help="family seeds, e.g. 1000-1039 (default)")
     ap.add_argument("--journal", type=Path, help="family drives: append each to this JSONL file")
     ap.add_argument(

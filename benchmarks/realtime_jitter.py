@@ -1,8 +1,8 @@
 """Jitter of the real-time pacer on this machine, without any simulation work (run by hand).
 
-One :class:`~master.engine.slave.MockSlave` that does nothing, stepped every
+One :class:`~crane_cosim.master.engine.slave.MockSlave` that does nothing, stepped every
 ``--step`` seconds for ``--duration`` simulated seconds, paced by
-:class:`~master.engine.pacing.Pacer` at ``--factor``: what is left is the cost
+:class:`~crane_cosim.master.engine.pacing.Pacer` at ``--factor``: what is left is the cost
 of the engine's loop and the sleep's wake-up error. Prints the pacer's report
 as JSON (the paper scenario's figures come from ``crane-cosim run --real-time``).
 
@@ -16,9 +16,9 @@ import json
 import os
 import sys
 
-from master.engine import Execution
-from master.engine.pacing import Pacer
-from master.engine.slave import MockSlave
+from crane_cosim.master.engine import Execution
+from crane_cosim.master.engine.pacing import Pacer
+from crane_cosim.master.engine.slave import MockSlave
 
 
 def main(argv: list[str] | None = None) -> int:

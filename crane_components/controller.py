@@ -12,7 +12,7 @@ tick ``t_k = k h``::
     u      = clip(u, -u_max, u_max)
 
 where ``(p_r, v_r)`` is the reference state: the design model (eq. (12),
-:mod:`crane_components.model`) driven by the held feed-forward ``u_ff``,
+:mod:`crane_cosim.crane_components.model`) driven by the held feed-forward ``u_ff``,
 propagated exactly (zero-order hold) from tick to tick. ``F_d`` comes from
 ``control.lqr`` on that model with ``Q = diag(Q1..Q4)`` and ``R``
 (eqs. (13)-(14)). The hoist Z has no swing control (§4.3): a proportional
@@ -128,7 +128,7 @@ def lqr_gains(
     """LQR state-feedback gain of one horizontal axis (eqs. (13)-(14)).
 
     Solves the continuous-time LQR of the design model eq. (12)
-    (:func:`crane_components.model.axis_state_space`) with ``control.lqr``.
+    (:func:`crane_cosim.crane_components.model.axis_state_space`) with ``control.lqr``.
 
     Parameters
     ----------
@@ -571,7 +571,7 @@ class ControllerConfig:
     shaper : {"notch", "none", "zv", "zvd", "ei"}
         Feed-forward filter of the speed reference (default ``"notch"``, the
         paper's eq. (11); ``"notch"`` with ``notch=False`` is ``"none"``). ZV,
-        ZVD and EI are input shapers (:mod:`crane_components.shapers`) applied
+        ZVD and EI are input shapers (:mod:`crane_cosim.crane_components.shapers`) applied
         to the trapezoidal position with fractional delays.
     schedule_L : bool
         False (paper): notch/shaper, LQR gains and reference model designed once
@@ -1053,7 +1053,7 @@ class AntiSwayController:
         meas : object
             Measurement with the attributes ``x_t, y_t`` [m], ``vx_t, vy_t`` [m/s],
             ``alpha, beta`` [rad], ``dalpha, dbeta`` [rad/s] and ``z_load`` [m]
-            (e.g. :class:`crane_components.plant.PlantOutputs`).
+            (e.g. :class:`crane_cosim.crane_components.plant.PlantOutputs`).
 
         Returns
         -------

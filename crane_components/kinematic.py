@@ -91,7 +91,7 @@ def kinematic_drive(
         Sensor configuration (default: the paper's fixed fan, no noise).
     steer : bool
         Steer the fan with :meth:`SrinivasPlanner.fan_heading` through a
-        :class:`~crane_components.uss.FanTurret`.
+        :class:`~crane_cosim.crane_components.uss.FanTurret`.
     fan_rate : float
         Turret rate [rad/s].
     speed, hoist_speed : float
@@ -202,8 +202,8 @@ def kinematic_route_drive(
     """:func:`kinematic_drive` with the route mode (occupancy recognition, route search).
 
     Same motion model and parameters; the planner is a
-    :class:`~crane_components.route_policy.RoutePlanner` fed by an
-    :class:`~crane_components.occupancy.OccupancyRecognizer`.
+    :class:`~crane_cosim.crane_components.route_policy.RoutePlanner` fed by an
+    :class:`~crane_cosim.crane_components.occupancy.OccupancyRecognizer`.
 
     Parameters
     ----------
@@ -217,7 +217,7 @@ def kinematic_route_drive(
         Sensor configuration (default: the paper's fan, no noise).
     steer : bool
         Steer the fan toward the route's unknown cells through a
-        :class:`~crane_components.uss.FanTurret`.
+        :class:`~crane_cosim.crane_components.uss.FanTurret`.
     fan_rate : float
         Turret rate [rad/s].
     speed, hoist_speed : float

@@ -8,8 +8,8 @@ narrow its narrowest passage is.
 
 Why the check is two-dimensional
 --------------------------------
-The planner (:class:`~crane_components.planner.SrinivasPlanner`, and the
-coarse search of :mod:`crane_components.search`) measures clearance as the
+The planner (:class:`~crane_cosim.crane_components.planner.SrinivasPlanner`, and the
+coarse search of :mod:`crane_cosim.crane_components.search`) measures clearance as the
 gap between the load column (a vertical cylinder of radius ``R`` and height
 ``h``) and each box, and moves the load inside its reachable box
 ``[R, X - R] x [R, Y - R] x [0, z_top]`` (the workspace walls bound the load
@@ -85,7 +85,7 @@ class Layout:
     ParameterError
         A box outside the workspace, or the load column at the start or the goal
         overlapping a box (the load column: radius and height of
-        :data:`~crane_components.params.DEFAULT_PARAMETERS`).
+        :data:`~crane_cosim.crane_components.params.DEFAULT_PARAMETERS`).
     """
 
     boxes: tuple[Box, ...]

@@ -11,7 +11,7 @@ velocity [m/s], swing angle [rad], swing rate [rad/s]) and input ``u`` [V]::
 i.e. ``omega' = a / L - g/L theta`` with the trolley acceleration ``a``: the
 swing angle is positive when the load trails the trolley (the load hangs at
 ``p - L sin theta``). These are the matrices of eq. (12) with K_d in both rows
-of B; with the defaults of :mod:`crane_components.params` they reproduce the
+of B; with the defaults of :mod:`crane_cosim.crane_components.params` they reproduce the
 printed LQR gains. The paper writes the state as reference minus trolley,
 ``[p_r - p, v_r - v, theta, omega]``; the same (A, B) govern the deviation
 ``[p - p_r, v - v_r, theta, omega]`` used by the controller.

@@ -1,6 +1,6 @@
 """Occupancy recognition that keeps gaps open (issue 13, beyond the paper).
 
-The paper's recognizer (:class:`crane_components.uss.ObstacleRecognizer`)
+The paper's recognizer (:class:`crane_cosim.crane_components.uss.ObstacleRecognizer`)
 marks a whole 0.05 m cell occupied when any part of an echo's cap may lie in
 it, and keeps echoes that the free evidence contradicts: gaps between
 obstacles close. :class:`OccupancyRecognizer` keeps the evidence on fine cells
@@ -38,7 +38,7 @@ vertical line through its centre:
 
 No dilation happens here: a cell is occupied only where its own centre may
 hold the reflector. The configuration-space growth by the load radius and the
-margins is the route planner's job (:mod:`crane_components.route`). A gap
+margins is the route planner's job (:mod:`crane_cosim.crane_components.route`). A gap
 wider than the load plus its margins therefore stays open once the fan has
 looked through it (tests/test_occupancy.py).
 

@@ -14,7 +14,7 @@ Two models share one interface (:class:`CranePlant`):
 
 linear (``linear=True``, paper-faithful)
     Eq. (12) per axis, exactly the design model
-    :func:`crane_components.model.axis_state_space` with the constant rope length
+    :func:`crane_cosim.crane_components.model.axis_state_space` with the constant rope length
     ``L0``, discretised by an exact zero-order hold (``expm`` of the augmented
     matrix, cached per step size). The hoist moves the load and the reported
     rope length ``L``, but the swing dynamics keep ``L0``.

@@ -1,10 +1,10 @@
 """Route mode: occupancy recognition + global 3-D route search + active sensing (issue 13).
 
 :class:`RoutePlanner` is the planner of the route mode (the planner FMU's
-``algorithm = 1``; the paper's :class:`~crane_components.planner.SrinivasPlanner`
+``algorithm = 1``; the paper's :class:`~crane_cosim.crane_components.planner.SrinivasPlanner`
 stays the default). Each planner period:
 
-1. **Map.** The :class:`~crane_components.occupancy.OccupancyRecognizer` has
+1. **Map.** The :class:`~crane_cosim.crane_components.occupancy.OccupancyRecognizer` has
    fused the reading. Its occupied fine cells (height: an upper bound) are the
    *route map*: unknown space counts as free (optimistic). Its ``bound`` is the
    *guard map*: unknown space is a column as tall as could hide there, never
@@ -16,7 +16,7 @@ stays the default). Each planner period:
    band beside the edge can only be looked into by cones that just miss it;
    the precondition is that obstacles stand farther apart than ``shadow``.
 2. **Route.** When the route map has changed (its version), the
-   :class:`~crane_components.route.RouteSearch` recomputes the cost-to-go on
+   :class:`~crane_cosim.crane_components.route.RouteSearch` recomputes the cost-to-go on
    the fine lattice (3-D: passing over low columns is allowed up to the top
    limit). No route: STUCK with ``PlanReason.NO_PATH`` and the reason.
 3. **Next position.** NP is the farthest route point within ``step`` whose
@@ -66,7 +66,7 @@ class RouteConfig:
     Parameters
     ----------
     swing_angle_max, tracking_margin, sensor_margin : float
-        The margin as in :class:`~crane_components.planner.PlannerConfig`:
+        The margin as in :class:`~crane_cosim.crane_components.planner.PlannerConfig`:
         swing chord ``2 L0 sin(swing/2)`` + tracking + sensor [rad, m, m].
     wall_margin : float or None
         Clearance of the load's edge to the side walls [m]; None: swing chord + tracking.

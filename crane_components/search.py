@@ -47,7 +47,7 @@ def load_gap(
 ) -> np.ndarray:
     """Smallest gap between the load column at each point and the floor-standing boxes [m].
 
-    The same geometry as :func:`crane_components.planner.load_clearance` (exact
+    The same geometry as :func:`crane_cosim.crane_components.planner.load_clearance` (exact
     where apart, some value <= 0 where overlapping), vectorised over points.
 
     Parameters

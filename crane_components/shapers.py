@@ -340,7 +340,7 @@ class ScheduledNotch:
     (s² + 2 d omega s + omega²)``. It is integrated with the trapezoidal rule of
     step ``2 / c``, ``c = omega / tan(omega h / 2)``, which *is* the bilinear map
     pre-warped at ``omega``: for a fixed ``omega`` the filter equals
-    :class:`crane_components.controller.NotchFilter` (in real arithmetic). The
+    :class:`crane_cosim.crane_components.controller.NotchFilter` (in real arithmetic). The
     state ``(q, r, u_prev)`` is the same physical quantity for every ``omega``,
     so a new frequency changes only how it evolves: no jump of the state and
     (for small changes of ``omega``) a proportionally small change of the output.

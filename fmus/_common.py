@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 
 from ._slave import Var
 

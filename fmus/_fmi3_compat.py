@@ -1,6 +1,6 @@
 """The pythonfmu (FMI 2.0) names the adapters use, provided on top of pythonfmu3 (FMI 3.0).
 
-Only the FMI 3.0 FMUs bundle this module (``fmus.build3``): there, every
+Only the FMI 3.0 FMUs bundle this module (``crane_cosim.fmus.build3``): there, every
 ``from pythonfmu... import`` of the bundled ``_slave.py`` is rewritten to import
 from here, so that the SAME adapter classes, variable declarations and cores
 run under pythonfmu3's native wrapper. What differs between the two runtimes is

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from crane_components.errors import ParameterError
-from crane_components.geometry import Box, Workspace
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.uss import SensorConfig
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import Box, Workspace
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.uss import SensorConfig
 
 from ._slave import Var
 

@@ -5,18 +5,18 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from crane_components.controller import (
+from crane_cosim.crane_components.controller import (
     MODES,
     SHAPERS,
     ControllerConfig,
     LqrWeights,
     keep_in_box,
 )
-from crane_components.controller import AntiSwayController as ControllerCore
-from crane_components.errors import ParameterError
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from fmus._common import crane_parameter_vars
-from fmus._slave import CraneSlave, Var
+from crane_cosim.crane_components.controller import AntiSwayController as ControllerCore
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.fmus._common import crane_parameter_vars
+from crane_cosim.fmus._slave import CraneSlave, Var
 
 __all__ = ["EXTENSION_PARAMETERS", "AntiSwayController"]
 
@@ -105,7 +105,7 @@ class _Measurement:
 
 
 class AntiSwayController(CraneSlave):
-    """FMI adapter of :class:`crane_components.controller.AntiSwayController`."""
+    """FMI adapter of :class:`crane_cosim.crane_components.controller.AntiSwayController`."""
 
     DESCRIPTION = "2-DOF anti-sway controller: trapezoidal reference, notch filter, LQR"
     STEP_SIZE = 1e-3

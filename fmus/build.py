@@ -38,8 +38,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pythonfmu
-
-from fmus._slave import UNITS
+from crane_cosim.fmus._slave import UNITS
 
 __all__ = [
     "ADAPTERS",
@@ -60,6 +59,8 @@ ADAPTERS: dict[str, str] = {
     "PathPlanner": "path_planner",
     "AntiSwayController": "anti_sway_controller",
 }
+#: The distribution's import namespace (``crane_cosim.fmus`` is the folder ``fmus/``).
+NAMESPACE = "crane_cosim"
 _FORMAT = "crane-cosim-fmu-1"  # bump when the layout produced here changes
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 _PYFMU = Path(pythonfmu.__file__).resolve().parent
@@ -79,6 +80,7 @@ def _imports(path: Path, package: str) -> set[str]:
                 base = ".".join([package, *filter(None, [base])]) if base else package
             out.add(base)
             out.update(f"{base}.{a.name}" for a in node.names)
+    out = {m.removeprefix(f"{NAMESPACE}.") for m in out}
     return {m for m in out if m.split(".")[0] in ("crane_components", "fmus")}
 
 
@@ -100,8 +102,9 @@ def _closure(adapter: str) -> dict[str, Path]:
 
 
 def _rewrite(text: str, names: dict[str, str]) -> str:
-    for old, new in names.items():
-        text = re.sub(rf"^(\s*(?:from|import)\s+){old}\b", rf"\g<1>{new}", text, flags=re.M)
+    for old, new in names.items():  # ``crane_cosim.<pkg>`` and ``<pkg>`` alike
+        pattern = rf"^(\s*(?:from|import)\s+)(?:{NAMESPACE}\.)?{old}\b"
+        text = re.sub(pattern, rf"\g<1>{new}", text, flags=re.M)
     return text
 
 
@@ -339,7 +342,7 @@ def build_fmu(name: str, out_dir: Path) -> Path:
     return write_archive(files, Path(out_dir), name)
 
 
-# ---- helpers shared with the FMI 3.0 build (fmus.build3) ---------------------------
+# ---- helpers shared with the FMI 3.0 build (crane_cosim.fmus.build3) ---------------------------
 def _digest(prefix: str, name: str, sources: dict[str, Path]) -> str:
     """sha256 (hex) of ``prefix``, the bundled sources and the FMU page ``fmus/doc/<name>.md``."""
     digest = hashlib.sha256(prefix.encode())
@@ -427,7 +430,7 @@ def build_all(
         Default ``fmus/build`` (FMI 2.0) or ``fmus/build/fmi3`` (FMI 3.0).
     names : list of str, optional
     fmi : {2, 3}
-        FMI version: 2 through pythonfmu, 3 through pythonfmu3 (:mod:`fmus.build3`).
+        FMI version: 2 through pythonfmu, 3 through pythonfmu3 (:mod:`crane_cosim.fmus.build3`).
 
     Returns
     -------
@@ -435,7 +438,7 @@ def build_all(
         The FMU files, in the order of ``names``.
     """
     if fmi == 3:
-        from fmus.build3 import DEFAULT_OUT3, build_fmu3
+        from crane_cosim.fmus.build3 import DEFAULT_OUT3, build_fmu3
 
         build, default = build_fmu3, DEFAULT_OUT3
     elif fmi == 2:
@@ -446,6 +449,6 @@ def build_all(
     return [build(n, out) for n in (names or list(ADAPTERS))]
 
 
-if __name__ == "__main__":  # python -m fmus.build [OUT_DIR]
+if __name__ == "__main__":  # python -m crane_cosim.fmus.build [OUT_DIR]
     for p in build_all(Path(sys.argv[1]) if len(sys.argv) > 1 else None):
         print(p)

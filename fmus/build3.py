@@ -7,7 +7,7 @@ bundled copy of ``fmus/_slave.py`` imports the pythonfmu names from
 like the package names), and the slave script is a three-line entry class that
 pythonfmu3's native wrapper finds (``class <Name>(<adapter>, Fmi3Slave)``).
 
-As with :mod:`fmus.build`, the archive is reproducible and its module names are
+As with :mod:`crane_cosim.fmus.build`, the archive is reproducible and its module names are
 unique to the model, the FMI version and the hash of the bundled sources
 (``crane_components_<model>3_<hash8>``, ``fmus_<model>3_<hash8>``, slave module
 ``<model>3_<hash8>``): an FMI 3.0 and an FMI 2.0 build of the same block load
@@ -20,7 +20,7 @@ of the FMI 2.0 build, explicit causality / variability / initial, exact start
 values, units and ``UnitDefinitions``, ``DefaultExperiment``, and a
 ``ModelStructure`` listing every ``Output`` (no direct feed-through,
 ``dependencies=""``) and every ``InitialUnknown``. The independent variable is
-``time`` (s, value reference :data:`~fmus._fmi3_compat.TIME_VR`).
+``time`` (s, value reference :data:`~crane_cosim.fmus._fmi3_compat.TIME_VR`).
 """
 
 from __future__ import annotations
@@ -32,9 +32,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pythonfmu3
-
-from fmus._fmi3_compat import TIME_VR
-from fmus.build import (
+from crane_cosim.fmus._fmi3_compat import TIME_VR
+from crane_cosim.fmus.build import (
     ADAPTERS,
     HERE,
     REQUIREMENTS,
@@ -173,7 +172,7 @@ def build_fmu3(name: str, out_dir: Path) -> Path:
     Parameters
     ----------
     name : str
-        One of :data:`fmus.build.ADAPTERS` (``"CranePlant"``, ...).
+        One of :data:`crane_cosim.fmus.build.ADAPTERS` (``"CranePlant"``, ...).
     out_dir : Path
         Destination folder (created if needed); the file is ``out_dir / f"{name}.fmu"``.
     """
@@ -217,6 +216,6 @@ def build_fmu3(name: str, out_dir: Path) -> Path:
     return write_archive(files, Path(out_dir), name)
 
 
-if __name__ == "__main__":  # python -m fmus.build3 [OUT_DIR]
+if __name__ == "__main__":  # python -m crane_cosim.fmus.build3 [OUT_DIR]
     for p in build_all(Path(sys.argv[1]) if len(sys.argv) > 1 else None, fmi=3):
         print(p)

@@ -2,9 +2,9 @@
 
 Generated from the same declarations (``VARIABLES`` of the adapters) that produce
 the FMUs' ``modelDescription.xml`` and ``docs/interfaces.md``. Run
-``python -m fmus.contracts`` after changing a declaration or the required sets
+``python -m crane_cosim.fmus.contracts`` after changing a declaration or the required sets
 below; a test checks that the committed files are up to date. The checker is
-``master.contracts`` (``crane-cosim validate FMU --against BLOCK``, ``--swap``).
+``crane_cosim.master.contracts`` (``crane-cosim validate FMU --against BLOCK``, ``--swap``).
 
 Required or optional (the choice, stated in ``docs/interfaces.md``):
 
@@ -30,8 +30,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fmus._slave import UNITS
-from fmus.build import ADAPTERS, HERE
+from crane_cosim.fmus._slave import UNITS
+from crane_cosim.fmus.build import ADAPTERS, HERE
 
 __all__ = ["CONTRACT_DIR", "FORMAT", "OPTIONAL_EFFECT", "REQUIRED", "contract", "main", "render"]
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from crane_components.params import CraneParameters
-from crane_components.plant import CranePlant as PlantCore
-from fmus._common import crane_parameter_vars
-from fmus._slave import CraneSlave, Var
+from crane_cosim.crane_components.params import CraneParameters
+from crane_cosim.crane_components.plant import CranePlant as PlantCore
+from crane_cosim.fmus._common import crane_parameter_vars
+from crane_cosim.fmus._slave import CraneSlave, Var
 
 __all__ = ["CranePlant"]
 
@@ -30,7 +30,7 @@ _NAMES = tuple(n for n, _, _ in _OUTPUTS)  # = the field order of the core's Pla
 
 
 class CranePlant(CraneSlave):
-    """FMI adapter of :class:`crane_components.plant.CranePlant` (no physics here)."""
+    """FMI adapter of :class:`crane_cosim.crane_components.plant.CranePlant` (no physics here)."""
 
     DESCRIPTION = "Overhead crane: X/Y/Z velocity servos with a swinging load (eq. 12)"
     STEP_SIZE = 1e-3

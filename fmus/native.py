@@ -16,7 +16,7 @@ are the two calls.
 to qfmu (an optional tool with old pinned dependencies, run in its own
 interpreter: see ``docs/native.md``).
 
-Usage: ``python -m fmus.native [OUT_DIR]`` (default ``fmus/build``).
+Usage: ``python -m crane_cosim.fmus.native [OUT_DIR]`` (default ``fmus/build``).
 """
 
 from __future__ import annotations
@@ -36,11 +36,10 @@ from types import ModuleType
 
 import numpy as np
 import scipy.linalg
-
-from crane_components.errors import ParameterError
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from fmus.build import DEFAULT_OUT, markdown_to_html, variable_table
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.fmus.build import DEFAULT_OUT, markdown_to_html, variable_table
 
 __all__ = [
     "CONTROLLER_IDENTIFIER",
@@ -191,7 +190,7 @@ def build_native(identifier: str, out_dir: Path) -> Path:
         model,
         guid,
         source_files=model.c_sources,
-        generation_tool="crane-cosim fmus.native (native/generate.py, gcc)",
+        generation_tool="crane-cosim crane_cosim.fmus.native (native/generate.py, gcc)",
     )
     lib = f"{identifier}.so"
     with tempfile.TemporaryDirectory(prefix="crane_native_") as tmp:
@@ -305,7 +304,7 @@ def qfmu_matrices(
         M = np.zeros((5, 5))
         M[:4, :4] = Ac
         M[:4, 4] = Bc[:, 0]
-        E = scipy.linalg.expm(M * h)  # exact ZOH, as crane_components.plant does
+        E = scipy.linalg.expm(M * h)  # exact ZOH, as crane_cosim.crane_components.plant does
         sl = slice(4 * k, 4 * k + 4)
         A[sl, sl] = (E[:4, :4] - np.eye(4)) / h
         B[sl, k] = E[:4, 4] / h
@@ -363,7 +362,7 @@ def build_qfmu_plant(
     return target
 
 
-if __name__ == "__main__":  # python -m fmus.native [OUT_DIR]
+if __name__ == "__main__":  # python -m crane_cosim.fmus.native [OUT_DIR]
     _out = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_OUT
     print(build_native_plant(_out))
     print(build_native_controller(_out))

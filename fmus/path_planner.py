@@ -6,17 +6,21 @@ import math
 from typing import Any
 
 import numpy as np
-
-from crane_components.errors import ParameterError
-from crane_components.grid import MAX_GRID_CELLS, check_grid_size
-from crane_components.occupancy import OccupancyRecognizer
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
-from crane_components.route_policy import RouteConfig, RoutePlanner
-from crane_components.uss import ObstacleRecognizer
-from fmus._common import crane_parameter_vars
-from fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
-from fmus._slave import CraneSlave, Var
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.grid import MAX_GRID_CELLS, check_grid_size
+from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.crane_components.planner import (
+    PlannerConfig,
+    PlanStatus,
+    SrinivasPlanner,
+    grid_from_boxes,
+)
+from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
+from crane_cosim.crane_components.uss import ObstacleRecognizer
+from crane_cosim.fmus._common import crane_parameter_vars
+from crane_cosim.fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
+from crane_cosim.fmus._slave import CraneSlave, Var
 
 __all__ = ["PathPlanner"]
 

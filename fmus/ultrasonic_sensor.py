@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from crane_components._checks import positive
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.uss import UltrasonicArray, turn_toward, wrap_angle
-from fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
-from fmus._slave import CraneSlave, Var
+from crane_cosim.crane_components._checks import positive
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.uss import UltrasonicArray, turn_toward, wrap_angle
+from crane_cosim.fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
+from crane_cosim.fmus._slave import CraneSlave, Var
 
 __all__ = ["UltrasonicSensor"]
 

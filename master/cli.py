@@ -39,7 +39,7 @@ PAPER_TABLES = {
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from fmus.build import build_all
+    from crane_cosim.fmus.build import build_all
 
     from .resources import build_dir, is_source_checkout
 
@@ -157,7 +157,7 @@ def generic_line(summary: dict[str, object]) -> str:
 def outcome_line(summary: dict[str, object]) -> str:
     """The last line ``crane-cosim run`` prints: ``outcome: <outcome>[: <reason>]``.
 
-    The outcome is one of ``master.outcome.OUTCOMES`` (reached, stuck, time
+    The outcome is one of ``crane_cosim.master.outcome.OUTCOMES`` (reached, stuck, time
     limit, collision, out of bounds) for a crane run; ``completed`` for a run
     without transport figures; ``fault`` or ``interrupted`` otherwise.
     """

@@ -1,14 +1,14 @@
 """Conformance kits: run one replacement FMU alone against a reference trajectory.
 
 ``crane-cosim conformance BLOCK FMU`` first checks the FMU against the block's
-contract (:mod:`master.contracts`), then drives it through FMI (FMPy) with every
+contract (:mod:`crane_cosim.master.contracts`), then drives it through FMI (FMPy) with every
 parameter it has set to the contract's start value, and compares its outputs with
 a reference computed in Python, step by step, with the tolerances of
 :data:`TOLERANCES`:
 
 * **CranePlant**: a step case and a sine case of the three servo voltages
   (4 s each at the contract step 1 ms) against the reference plant core
-  :class:`crane_components.plant.CranePlant`; all twelve outputs compared.
+  :class:`crane_cosim.crane_components.plant.CranePlant`; all twelve outputs compared.
 * **AntiSwayController**: a swing probe (20 ms at rest on the target with
   ``alpha = beta = +0.02 rad``: the voltages that answer a swing) and a closed
   loop on the reference plant core (Jacobi exchange every 1 ms, 8 s, a move of
@@ -17,7 +17,7 @@ a reference computed in Python, step by step, with the tolerances of
   length and the controller's voltages are compared.
 * **UltrasonicSensor**: the seven ranges at 48 trolley positions over the
   paper's two boxes and a third one, against the cone first-echo ray cast of
-  :class:`crane_components.uss.UltrasonicArray` (no noise).
+  :class:`crane_cosim.crane_components.uss.UltrasonicArray` (no noise).
 * **PathPlanner**: a known map (``known_map`` true, the paper's boxes) with an
   ideal trolley that puts the load on every next position NP at once; the
   route (the NP after each planner step) against the route of our planner
@@ -191,7 +191,7 @@ class _AdapterDriver(_Driver):
     def __init__(self, block: str, parameters: Mapping[str, Any]) -> None:
         import importlib
 
-        from fmus.build import ADAPTERS
+        from crane_cosim.fmus.build import ADAPTERS
 
         cls = getattr(importlib.import_module(f"fmus.{ADAPTERS[block]}"), block)
         self.slave = cls(instance_name="reference")
@@ -271,8 +271,8 @@ def _plant_inputs(case: str, t: float) -> tuple[float, float, float]:
 
 
 def _kit_plant(fmu: Path, contract: Mapping[str, Any]) -> list[Check]:
-    from crane_components.params import DEFAULT_PARAMETERS
-    from crane_components.plant import CranePlant as PlantCore
+    from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+    from crane_cosim.crane_components.plant import CranePlant as PlantCore
 
     names = list(TOLERANCES["CranePlant"])
     h, n = 1e-3, 4000
@@ -305,8 +305,8 @@ _PLANT_TO_CONTROLLER = tuple("x_t y_t vx_t vy_t alpha beta dalpha dbeta L z_load
 
 def _closed_loop(ctrl: Any, target: Sequence[float], h: float, n: int) -> dict[str, np.ndarray]:
     """Jacobi closed loop of a controller driver on the reference plant core."""
-    from crane_components.params import DEFAULT_PARAMETERS
-    from crane_components.plant import CranePlant as PlantCore
+    from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+    from crane_cosim.crane_components.plant import CranePlant as PlantCore
 
     plant = PlantCore(DEFAULT_PARAMETERS, linear=True, max_substep=1e-3)
     keys = list(TOLERANCES["AntiSwayController"])
@@ -327,7 +327,7 @@ def _closed_loop(ctrl: Any, target: Sequence[float], h: float, n: int) -> dict[s
 
 def _swing_probe(ctrl: Any, h: float, n: int) -> dict[str, np.ndarray]:
     """Voltages of a controller at rest on its target while the load swings +0.02 rad."""
-    from crane_components.params import DEFAULT_PARAMETERS
+    from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 
     from .scenario import PAPER_START
 
@@ -371,7 +371,7 @@ def _kit_controller(fmu: Path, contract: Mapping[str, Any]) -> list[Check]:
 
 
 def _sensor_boxes() -> tuple[Any, ...]:
-    from crane_components.geometry import Box
+    from crane_cosim.crane_components.geometry import Box
 
     from .scenario import PAPER_LAYOUT
 
@@ -379,9 +379,9 @@ def _sensor_boxes() -> tuple[Any, ...]:
 
 
 def _kit_sensor(fmu: Path, contract: Mapping[str, Any]) -> list[Check]:
-    from crane_components.params import DEFAULT_PARAMETERS
-    from crane_components.uss import UltrasonicArray
-    from fmus._sensing import obstacles, sensor_config, workspace
+    from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+    from crane_cosim.crane_components.uss import UltrasonicArray
+    from crane_cosim.fmus._sensing import obstacles, sensor_config, workspace
 
     params = {**_defaults(contract), **_box_parameters(_sensor_boxes())}
     truth = UltrasonicArray(

@@ -2,7 +2,7 @@
 
 A contract lists per variable: required or optional, causality, variability,
 type, unit (base-unit exponents, factor, offset), start, range and meaning
-(written by ``python -m fmus.contracts`` from the adapters' declarations).
+(written by ``python -m crane_cosim.fmus.contracts`` from the adapters' declarations).
 :func:`check_model_description` compares an FMU's model description with it and
 returns every deviation, each ``refused`` (the FMU cannot replace the block) or
 ``reported`` (it can, and the line says what is left out):

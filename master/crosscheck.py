@@ -7,7 +7,7 @@
    algorithm is Jacobi, and the system is packed into one self-contained
    ``system.ssp`` (FMUs in ``resources/``, one parameter set ``default`` per
    component). Every tool runs *that file*, each in its own subprocess
-   (:mod:`master.othertools`).
+   (:mod:`crane_cosim.master.othertools`).
 2. Every tool records every output of every component on the same grid: every
    ``interval`` (default: the least common multiple of the component steps, so
    the slow components are at a communication point in every sample), rows
@@ -290,7 +290,7 @@ class CrosscheckReport:
     interval : float
         Recording interval [s].
     step_factors : dict
-        From :func:`master.ssp.step_factors`.
+        From :func:`crane_cosim.master.ssp.step_factors`.
     tolerance : Tolerance
     """
 

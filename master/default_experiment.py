@@ -6,7 +6,7 @@ An SSD without our ``org.crane-cosim`` or the OSP annotation has no base step
 ``stepSize`` and ``stopTime`` in its ``modelDescription.xml``. The rule
 (``docs/master.md``, "Where the steps come from"):
 
-1. ``--step`` (``base_step=`` of :func:`master.ssp.open_system`) sets the base
+1. ``--step`` (``base_step=`` of :func:`crane_cosim.master.ssp.open_system`) sets the base
    step; components without a step annotation step at it.
 2. Otherwise the SSD annotation (ours or OSP's) gives the base step and the
    component steps.
@@ -47,7 +47,7 @@ def fmu_default_experiment(fmu: Path) -> tuple[float | None, float | None]:
     """``(stepSize, stopTime)`` of an FMU's ``DefaultExperiment`` [s], None where not stated.
 
     Never raises: an FMU that cannot be read states nothing (its problems are
-    reported by :func:`master.ssp.validate_system`).
+    reported by :func:`crane_cosim.master.ssp.validate_system`).
     """
     try:
         if not zipfile.is_zipfile(fmu):

@@ -4,7 +4,7 @@ The archive holds ``SystemStructure.ssd`` at its root and every FMU under
 ``resources/`` (sources relative to the SSD), the parameters as ``.ssv``
 files beside them, and the steps in our annotation and in the OSP one, so
 that ``crane-cosim run OUT.ssp``, libcosim and Ecos run it from any folder
-(:func:`master.ssp.write_ssp`, ``docs/ssp.md``). Our FMUs are built first if
+(:func:`crane_cosim.master.ssp.write_ssp`, ``docs/ssp.md``). Our FMUs are built first if
 the scenario needs them and they are missing.
 """
 

@@ -1,12 +1,12 @@
 """Layout families drawn from seeds: worlds unlike the paper's, to measure generalisation.
 
-Each family is a function ``seed -> Layout`` (:class:`crane_components.layout.Layout`)
+Each family is a function ``seed -> Layout`` (:class:`crane_cosim.crane_components.layout.Layout`)
 on the paper's workspace (1.2 x 0.75 x 0.35 m) with the paper's start
 (0.05, 0.10, 0.0) m and goal (1.05, 0.65, 0.32) m, except ``pocket``, which
 draws its own goal inside the pocket. The families (:data:`FAMILIES`):
 
 ``random``
-    Today's :func:`master.layouts.random_layout`: 1-4 small boxes near the line.
+    Today's :func:`crane_cosim.master.layouts.random_layout`: 1-4 small boxes near the line.
 ``wall``
     One or two tall walls across the workspace (x = const, full y span), each
     with one gap 0.22-0.32 m wide at a random place.
@@ -34,11 +34,11 @@ Rules that every family keeps (``tests/test_families.py`` checks them):
 - the load column at start and goal overlaps no box, and no footprint comes
   within ``load radius + planner margin`` (93 mm) of the start or the goal;
 - the start zone of the guarded planner policy is left empty as in
-  :func:`~master.layouts.random_layout` (no footprint within 0.17 m of the
+  :func:`~crane_cosim.master.layouts.random_layout` (no footprint within 0.17 m of the
   start, nothing taller than 0.15 m within 0.29 m);
 - gaps are drawn wider than the 185 mm the load and the planner's margin
   need (most seeds have 20-70 mm to spare), but whether a route exists is
-  decided by :func:`crane_components.layout.feasibility` on the true map,
+  decided by :func:`crane_cosim.crane_components.layout.feasibility` on the true map,
   not promised here.
 """
 
@@ -48,8 +48,8 @@ import math
 import random
 from collections.abc import Callable
 
-from crane_components.geometry import Box, Workspace
-from crane_components.layout import Layout, feasibility
+from crane_cosim.crane_components.geometry import Box, Workspace
+from crane_cosim.crane_components.layout import Layout, feasibility
 
 from .layouts import footprint_distance, random_layout
 from .scenario import PAPER_GOAL, PAPER_START
@@ -63,7 +63,7 @@ WALL_HEIGHT = (0.33, 0.35)
 #: Clearance every footprint keeps from start and goal in X-Y [m]: load radius
 #: + the planner's margin (42.7 mm), rounded up.
 END_CLEAR = 0.095
-#: The guarded policy's start rules (see master.layouts): pad, zone, zone height [m].
+#: The guarded policy's start rules (see crane_cosim.master.layouts): pad, zone, zone height [m].
 START_PAD, START_ZONE, START_ZONE_HEIGHT = 0.17, 0.29, 0.15
 _TRIES = 200
 
@@ -116,7 +116,7 @@ def _wall_with_gap(
 
 
 def random_family(seed: int) -> Layout:
-    """Today's random layouts (:func:`master.layouts.random_layout`)."""
+    """Today's random layouts (:func:`crane_cosim.master.layouts.random_layout`)."""
     return Layout(random_layout(seed), PAPER_START, PAPER_GOAL, WS, f"random:{seed}")
 
 

@@ -1,6 +1,6 @@
 """The checks of one FMU file, shared by ``crane-cosim validate X.fmu`` and ``--swap``.
 
-:func:`fmu_problems` applies the zip policy of :mod:`master.safezip` and then
+:func:`fmu_problems` applies the zip policy of :mod:`crane_cosim.master.safezip` and then
 FMPy's validation (:func:`fmpy.validation.validate_fmu`: the FMI 2.0 XML
 schema of ``modelDescription.xml``, variable names, model structure, start
 values, units). ``run --swap INSTANCE=FILE.fmu`` refuses a file with any

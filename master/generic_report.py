@@ -1,9 +1,9 @@
 """The summary and figures of any system: end state, per-FMU status, step counts, timing.
 
 Nothing here knows what the system models. ``crane-cosim run`` writes these
-for every run; the crane application (:mod:`master.summary`,
-:mod:`master.plots`) adds its transport figures only when it recognises the
-system (:func:`master.summary.is_crane_system`).
+for every run; the crane application (:mod:`crane_cosim.master.summary`,
+:mod:`crane_cosim.master.plots`) adds its transport figures only when it recognises the
+system (:func:`crane_cosim.master.summary.is_crane_system`).
 
 Times in seconds [s]; values in the units of the FMUs' variables.
 """
@@ -49,7 +49,7 @@ def generic_summary(
         The system that ran.
     cols : mapping of str to array, optional
         ``results.csv`` as ``{column: values}`` (``time`` included).
-    result : master.engine.RunResult, optional
+    result : crane_cosim.master.engine.RunResult, optional
         The engine's result (None if the run never started).
 
     Returns

@@ -1,13 +1,13 @@
 """Run guards: slaves that wrap another slave and check what it reports.
 
-The engine's loop is not touched: a guard is a :class:`~master.engine.slave.Slave`
+The engine's loop is not touched: a guard is a :class:`~crane_cosim.master.engine.slave.Slave`
 that delegates every call to the slave it wraps and adds a check.
 
 - :class:`SlaveWrapper`: plain delegation (the base of the guards here and of
-  :class:`~master.isolation.IsolatedSlave`'s users).
+  :class:`~crane_cosim.master.isolation.IsolatedSlave`'s users).
 - :class:`NonFiniteGuard`: after every batched read of Real values, one
   vectorised ``np.isfinite(buffer).all()``; a NaN or infinite output stops the
-  run with a :class:`~master.errors.NonFiniteError` naming the component, the
+  run with a :class:`~crane_cosim.master.errors.NonFiniteError` naming the component, the
   variable and the time, or (``on_nonfinite="continue"``) is logged once per
   variable and counted.
 
@@ -21,13 +21,12 @@ import logging
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
-
-from master.engine.slave import Slave, Variable
-from master.errors import ConfigError, NonFiniteError
+from crane_cosim.master.engine.slave import Slave, Variable
+from crane_cosim.master.errors import ConfigError, NonFiniteError
 
 __all__ = ["NONFINITE_ACTIONS", "NonFiniteGuard", "SlaveWrapper"]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
 #: What :class:`NonFiniteGuard` does with a non-finite output.
 NONFINITE_ACTIONS = ("stop", "continue")
@@ -106,7 +105,7 @@ class NonFiniteGuard(SlaveWrapper):
     inner : Slave
         The wrapped slave.
     on_nonfinite : {"stop", "continue"}
-        ``"stop"``: raise :class:`~master.errors.NonFiniteError` at the first
+        ``"stop"``: raise :class:`~crane_cosim.master.errors.NonFiniteError` at the first
         non-finite value (the engine then stops the run cleanly: rows up to
         the last finite tick are kept). ``"continue"``: log a warning the
         first time each variable is non-finite, count every read that found

@@ -1,8 +1,8 @@
 """Run an FMU out of process, so that a crash or a hang cannot take the master down.
 
-:class:`IsolatedSlave` is a :class:`~master.engine.slave.Slave` whose FMU lives
-in a child Python process (``python -m master.isolation FD``), hosted there by
-an ordinary :class:`~master.engine.fmpy_slave.FmpySlave`. The two talk over a
+:class:`IsolatedSlave` is a :class:`~crane_cosim.master.engine.slave.Slave` whose FMU lives
+in a child Python process (``python -m crane_cosim.master.isolation FD``), hosted there by
+an ordinary :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave`. The two talk over a
 Unix socket pair with :class:`multiprocessing.connection.Connection`
 (pickled tuples); no ``multiprocessing`` start method is involved, so the
 user's main module is never re-imported.
@@ -23,12 +23,12 @@ after a write (initialisation rounds) costs one more.
 Failure handling:
 
 - an FMI status worse than warning in the child: the same
-  :class:`~master.errors.FmuError` as in process;
+  :class:`~crane_cosim.master.errors.FmuError` as in process;
 - the child dies (``os.abort()``, a segmentation fault, ``os._exit``):
-  :class:`~master.errors.SlaveCrashError` naming the signal and the last line
+  :class:`~crane_cosim.master.errors.SlaveCrashError` naming the signal and the last line
   the child wrote (its stdout/stderr go to a file; ``faulthandler`` is on);
 - a ``do_step`` longer than ``step_timeout`` [s] of wall time: the child is
-  killed and :class:`~master.errors.StepTimeoutError` raised.
+  killed and :class:`~crane_cosim.master.errors.StepTimeoutError` raised.
 
 The child extracts the FMU into a private temporary folder (``TMPDIR`` of the
 child) that the parent removes in :meth:`IsolatedSlave.free`, also when the
@@ -57,9 +57,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from master.engine.slave import BUFFER_DTYPES, Slave, Variable
-from master.errors import (
+from crane_cosim.master.engine.slave import BUFFER_DTYPES, Slave, Variable
+from crane_cosim.master.errors import (
     ConfigError,
     FmuError,
     MasterError,
@@ -118,7 +117,7 @@ class IsolatedSlave(Slave):
         The file is not an FMI 2.0 co-simulation FMU, or a limit is not > 0.
     FmuError
         Instantiation failed, or the child could not start
-        (:class:`~master.errors.SlaveCrashError`).
+        (:class:`~crane_cosim.master.errors.SlaveCrashError`).
     """
 
     def __init__(
@@ -170,7 +169,7 @@ class IsolatedSlave(Slave):
             )
             with open(self._host_log, "wb") as log:
                 self._proc = subprocess.Popen(
-                    [python, "-m", "master.isolation", str(child.fileno())],
+                    [python, "-m", "crane_cosim.master.isolation", str(child.fileno())],
                     pass_fds=(child.fileno(),),
                     stdin=subprocess.DEVNULL,
                     stdout=log,
@@ -445,7 +444,7 @@ def _child_main(fd: int) -> None:  # pragma: no cover - runs in the child proces
             break
         try:
             if op == "open":
-                from master.engine.fmpy_slave3 import open_fmu_slave
+                from crane_cosim.master.engine.fmpy_slave3 import open_fmu_slave
 
                 slave = open_fmu_slave(msg[1], msg[2])  # FMI 2.0 or 3.0
                 variables = [

@@ -25,7 +25,7 @@ the file once, on reading.
 Every mistake is one line ``FILE: FIELD: what is wrong``, for instance
 ``wall.toml: box[3].x: [1.1, 1.3] m reaches outside the workspace (x in
 [0, 1.2] m)``. :func:`load_layout` collects all of them and raises one
-:class:`~master.errors.ConfigError` whose ``problems`` lists each (the CLI's
+:class:`~crane_cosim.master.errors.ConfigError` whose ``problems`` lists each (the CLI's
 exit code 2).
 """
 
@@ -40,11 +40,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from crane_components.errors import ParameterError
-from crane_components.geometry import Box, Workspace, boxes_array
-from crane_components.layout import Layout
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.search import load_gap
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import Box, Workspace, boxes_array
+from crane_cosim.crane_components.layout import Layout
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.search import load_gap
 
 from .errors import ConfigError
 from .scenario import N_SLOTS, PAPER_GOAL, PAPER_START
@@ -351,7 +351,7 @@ def apply_layout(spec: SystemSpec, layout: Layout) -> SystemSpec:
 
     Every obstacle slot binding of the sensor and the planner is replaced (slots
     the layout does not use are dropped), so the sensor sees, the planner aims
-    for and the rating (:func:`master.summary.layout_from_parameters`) uses one
+    for and the rating (:func:`crane_cosim.master.summary.layout_from_parameters`) uses one
     and the same world.
 
     Raises
@@ -395,7 +395,7 @@ def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, lis
     (bool, list of str)
         Feasible, and the report lines (lengths in mm).
     """
-    from crane_components.layout import feasibility
+    from crane_cosim.crane_components.layout import feasibility
 
     f = feasibility(layout, needed)
     R = DEFAULT_PARAMETERS.load_radius

@@ -38,8 +38,8 @@ import math
 import random
 from collections.abc import Sequence
 
-from crane_components.errors import ParameterError
-from crane_components.geometry import Box, Workspace
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import Box, Workspace
 
 from .scenario import PAPER_GOAL, PAPER_START
 

@@ -116,7 +116,7 @@ def number(value: Any, what: str, *, integer: bool = False) -> int | float:
         A string (``"1_0"``, ``"10"``), a boolean, or a float where an
         integer is required.
     """
-    from .errors import ConfigError  # here: master.errors imports this module
+    from .errors import ConfigError  # here: crane_cosim.master.errors imports this module
 
     if isinstance(value, bool) or not isinstance(value, int | float):
         kind = "an integer" if integer else "a number"

@@ -1,4 +1,4 @@
-"""Observers: who records what an :class:`~master.engine.Execution` computes.
+"""Observers: who records what an :class:`~crane_cosim.master.engine.Execution` computes.
 
 Call order, made by the execution::
 
@@ -10,7 +10,7 @@ Call order, made by the execution::
 ``time`` is the time *after* the tick [s] (tick 0: the start time). An
 observer lists the ``"instance.variable"`` names it needs in ``variables``
 (None: every output) so that the execution publishes them; it reads them
-through :meth:`~master.engine.Execution.probe`, which copies values into a
+through :meth:`~crane_cosim.master.engine.Execution.probe`, which copies values into a
 preallocated row without allocating.
 
 Recording interval: ``interval`` [s] (a whole number of base steps) or
@@ -28,11 +28,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from master.errors import ConfigError, OutputError
+from crane_cosim.master.errors import ConfigError, OutputError
 
 if TYPE_CHECKING:
-    from master.engine import Execution, Probe
+    from crane_cosim.master.engine import Execution, Probe
 
 __all__ = [
     "CallbackObserver",
@@ -106,7 +105,7 @@ class CsvObserver(Observer):
         file; a process killed outright leaves only the ``.part`` file.
 
     An ``OSError`` while writing (disk full, read-only) is raised as
-    :class:`~master.errors.OutputError` naming the file.
+    :class:`~crane_cosim.master.errors.OutputError` naming the file.
     """
 
     def __init__(

@@ -4,13 +4,13 @@ pythonfmu FMUs run inside the host's Python interpreter and their scripts are
 imported under fixed module names, so two masters that load the same FMUs in
 one process collide (see ``docs/crosscheck.md``). Every run therefore gets a
 fresh interpreter: :func:`run_tool` writes a small JSON job, starts
-``python -m master.othertools JOB`` and waits for it; the child writes the
+``python -m crane_cosim.master.othertools JOB`` and waits for it; the child writes the
 trajectories (CSV) and a ``<tool>.json`` with the run's metadata.
 
 Tools
 -----
 ``ours``
-    Our engine (:class:`master.engine.Execution`), Jacobi as in the SSD.
+    Our engine (:class:`crane_cosim.master.engine.Execution`), Jacobi as in the SSD.
 ``ours-early``
     Our engine with the multi-rate publication rule of Ecos 0.7.2 emulated:
     a component slower than the base step publishes the outputs of its step
@@ -29,7 +29,7 @@ Tools
 
 Every tool records the same signals on the same grid: every ``interval_ticks``
 base ticks, each row stamped with the time *after* the step, computed with our
-integer clock (``master.engine.schedule.Clock``) so that the time columns are
+integer clock (``crane_cosim.master.engine.schedule.Clock``) so that the time columns are
 identical floats in every file. libcosim has no row at the start time (its C
 API initialises inside the first step).
 """
@@ -176,7 +176,7 @@ def run_tool(
     tool : str
         One of :data:`TOOLS`.
     ssp : Path
-        A self-contained ``.ssp`` (as written by :func:`master.ssp.write_ssp`),
+        A self-contained ``.ssp`` (as written by :func:`crane_cosim.master.ssp.write_ssp`),
         whose stop time is the end of the run.
     out_csv : Path
         Where the trajectories go; ``<out_csv stem>.json`` gets the metadata.
@@ -220,7 +220,7 @@ def run_tool(
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(
-            [sys.executable, "-m", "master.othertools", str(job_path)],
+            [sys.executable, "-m", "crane_cosim.master.othertools", str(job_path)],
             env=tool_environment(tool),
             capture_output=True,
             text=True,
@@ -549,7 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Child entry point: ``python -m master.othertools JOB.json``; returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     if len(args) != 1:
-        print("usage: python -m master.othertools JOB.json", file=sys.stderr)
+        print("usage: python -m crane_cosim.master.othertools JOB.json", file=sys.stderr)
         return 2
     job = json.loads(Path(args[0]).read_text())
     meta: dict[str, Any] = {"tool": job["tool"], "ok": False}

@@ -13,7 +13,7 @@
 - :func:`atomic_write` and :func:`atomic_target` write a file through a
   temporary name in the same folder and ``os.replace`` it into place: a
   reader sees the old file or the complete new one, never a truncated one.
-- An ``OSError`` while writing becomes :class:`~master.errors.OutputError`
+- An ``OSError`` while writing becomes :class:`~crane_cosim.master.errors.OutputError`
   (the path, the reason, exit code 1).
 """
 
@@ -56,7 +56,7 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``.
 
     On an exception the temporary file is removed and ``path`` is untouched;
-    an ``OSError`` is raised as :class:`~master.errors.OutputError` naming ``path``.
+    an ``OSError`` is raised as :class:`~crane_cosim.master.errors.OutputError` naming ``path``.
     """
     final = Path(path)
     tmp = _tmp_name(final)
@@ -230,7 +230,7 @@ _STOP = _StopRequest()
 
 
 def check_stop() -> None:
-    """Raise :class:`~master.errors.RunInterrupted` if a stop signal has arrived.
+    """Raise :class:`~crane_cosim.master.errors.RunInterrupted` if a stop signal has arrived.
 
     A run loop calls this between steps: the signal handler itself only
     records the signal, because raising inside an FMU's own code (a
@@ -247,7 +247,7 @@ def signals_interrupt() -> Iterator[None]:
     """While inside, SIGINT, SIGTERM and SIGHUP stop a run the way Ctrl-C does.
 
     The first signal is recorded and raised as
-    :class:`~master.errors.RunInterrupted` by the next :func:`check_stop`
+    :class:`~crane_cosim.master.errors.RunInterrupted` by the next :func:`check_stop`
     (or when the block ends); a second one raises at once (a run stuck in a
     long FMU call); later ones are ignored, so that the clean-up (finishing
     observers, freeing FMUs, removing temporary folders, writing the summary)

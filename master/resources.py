@@ -53,7 +53,7 @@ def is_source_checkout() -> bool:
 
 
 def _packaged() -> Traversable:
-    return importlib.resources.files("master") / PACKAGED
+    return importlib.resources.files("crane_cosim.master") / PACKAGED
 
 
 @cache

@@ -51,7 +51,7 @@ DEFAULT_SCENARIO = SCENARIO_DIR / "paper_2dof_case2"
 BUILD_DIR = ROOT / "fmus" / "build"
 OUR_FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
 PLANNER_STATUS = {0: "moving", 1: "reached", 2: "stuck", 3: "too_close"}
-#: Files a run writes into its folder (a rerun removes them first; see master.outdir).
+#: Files a run writes into its folder (a rerun removes them first; see crane_cosim.master.outdir).
 RUN_FILES = (
     "results.csv",
     "results.csv.part",
@@ -93,7 +93,7 @@ class RunOptions:
         run (an error naming component, variable and time) or log it once per
         variable and go on.
     isolate : bool or tuple of str
-        Run FMUs out of process (:class:`~master.isolation.IsolatedSlave`):
+        Run FMUs out of process (:class:`~crane_cosim.master.isolation.IsolatedSlave`):
         True for all components, or the instance names to isolate. A crash
         of an isolated FMU is reported instead of killing the master.
     step_timeout : float, optional
@@ -102,15 +102,15 @@ class RunOptions:
     strict_order : bool
         Gauss-Seidel: refuse an algebraic loop instead of cutting it.
     layout : Path, optional
-        A layout file (:mod:`master.layout_file`): its boxes replace the
+        A layout file (:mod:`crane_cosim.master.layout_file`): its boxes replace the
         obstacle slots of ``sensor`` and ``planner``, its goal the planner's,
         its start the plant's.
     limits : Limits
-        Resource bounds checked before the run (:class:`~master.limits.Limits`;
-        ``master.limits.NO_LIMITS`` lifts them all).
+        Resource bounds checked before the run (:class:`~crane_cosim.master.limits.Limits`;
+        ``crane_cosim.master.limits.NO_LIMITS`` lifts them all).
     real_time : float, optional
         Pace the run to the wall clock, ``real_time`` simulated seconds per
-        wall-clock second (1 = real time; :class:`~master.engine.pacing.Pacer`);
+        wall-clock second (1 = real time; :class:`~crane_cosim.master.engine.pacing.Pacer`);
         None: as fast as possible. The figures go to ``summary["real_time"]``.
     real_time_tolerance : float
         Largest lateness of a step [s] for which a paced run still keeps up.
@@ -181,12 +181,12 @@ def slave_factory(
 ) -> Any:
     """The ``factory(component) -> Slave`` that :func:`run_scenario` uses.
 
-    Each FMU is an :class:`~master.engine.fmpy_slave.FmpySlave` (FMI 2.0) or an
-    :class:`~master.engine.fmpy_slave3.Fmpy3Slave` (FMI 3.0) in process
+    Each FMU is an :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` (FMI 2.0) or an
+    :class:`~crane_cosim.master.engine.fmpy_slave3.Fmpy3Slave` (FMI 3.0) in process
     (``fmu_slave(component)`` instead when given, e.g. a warm worker's kept
     instance, :mod:`master.warm`) or an :class:`~master.isolation.IsolatedSlave`
     (``opts.isolate`` / ``opts.step_timeout``), wrapped in a
-    :class:`~master.guards.NonFiniteGuard`.
+    :class:`~crane_cosim.master.guards.NonFiniteGuard`.
     """
     isolated = _isolated(spec, opts)
 
@@ -231,7 +231,7 @@ def _ensure_our_fmus(spec: SystemSpec) -> None:
             if not c.fmu.exists() and c.fmu.parent == folder and c.fmu.name in OUR_FMUS
         ]
         if missing:
-            from fmus.build import build_all
+            from crane_cosim.fmus.build import build_all
 
             print(f"crane-cosim: building the FMUs into {folder} ...", file=sys.stderr)
             build_all(folder, fmi=fmi)
@@ -287,7 +287,7 @@ class _Progress:
 
 
 def _pacer(opts: RunOptions) -> Any:
-    """The :class:`~master.engine.pacing.Pacer` of ``--real-time`` (None without it)."""
+    """The :class:`~crane_cosim.master.engine.pacing.Pacer` of ``--real-time`` (None without it)."""
     if opts.real_time is None:
         return None
     from .engine.pacing import Pacer
@@ -328,7 +328,7 @@ def run_scenario(
     options : RunOptions, optional
     fmu_slave : callable, optional
         ``fmu_slave(component) -> Slave`` for the FMUs run in process, instead
-        of a new :class:`~master.engine.fmpy_slave.FmpySlave` each (see
+        of a new :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` each (see
         :func:`slave_factory`).
 
     Returns

@@ -4,14 +4,14 @@ The layer follows *parse, validate, then build*:
 
 1. :func:`load_system` reads an ``.ssp`` archive, a folder holding
    ``SystemStructure.ssd`` or an ``.ssd`` file into a frozen
-   :class:`~master.system.SystemSpec`. Only a file that cannot be read at all
-   (missing, not XML, unsafe archive) raises :class:`~master.errors.SystemFileError`;
+   :class:`~crane_cosim.master.system.SystemSpec`. Only a file that cannot be read at all
+   (missing, not XML, unsafe archive) raises :class:`~crane_cosim.master.errors.SystemFileError`;
    every other problem is collected in :attr:`LoadedSystem.problems`.
 2. :func:`apply_overrides` returns a new spec with command-line overrides
    (stop time, base step, algorithm, swapped FMUs).
 3. :func:`validate_system` reads each FMU's ``modelDescription.xml`` and returns
    *every* problem as one line naming the file, the component and the variable.
-   :meth:`LoadedSystem.check` raises :class:`~master.errors.ValidationError` with
+   :meth:`LoadedSystem.check` raises :class:`~crane_cosim.master.errors.ValidationError` with
    the parse problems and the validation problems together.
 
 :func:`write_ssd` / :func:`write_ssp` produce SSD files (and packed ``.ssp``
@@ -228,14 +228,14 @@ def _parse_xml(path: Path) -> Any:
 
 
 def _unsafe_entry(zf: zipfile.ZipFile) -> str | None:
-    """Why ``zf`` is refused by the zip policy of :mod:`master.safezip` (None: safe)."""
+    """Why ``zf`` is refused by the zip policy of :mod:`crane_cosim.master.safezip` (None: safe)."""
     return archive_problem(zf)
 
 
 def safe_extract(archive: str | os.PathLike[str], dest: str | os.PathLike[str]) -> Path:
     """Extract a zip archive (an ``.ssp`` or an ``.fmu``) into ``dest``, refusing unsafe entries.
 
-    Refused by the policy of :mod:`master.safezip`: absolute paths, drive
+    Refused by the policy of :mod:`crane_cosim.master.safezip`: absolute paths, drive
     letters, ``..`` components, symbolic links, too many entries, more than
     :data:`MAX_ARCHIVE_BYTES` uncompressed, zip bombs; also a file that is
     not a zip archive or is truncated.
@@ -267,7 +267,7 @@ def _safe_extract(archive: Path, dest: Path, max_bytes: int = MAX_ARCHIVE_BYTES)
     root = dest.resolve()
     with zf:
         infos = zf.infolist()
-        problem = archive_problem(zf, max_bytes)  # the one zip policy (master.safezip)
+        problem = archive_problem(zf, max_bytes)  # the one zip policy (crane_cosim.master.safezip)
         if problem:
             raise SystemFileError(archive, problem)
         for info in infos:  # defence in depth: resolve every target inside dest
@@ -346,7 +346,7 @@ class LoadedSystem:
     def resolve_defaults(self, *, steps: bool = True) -> None:
         """Fill a missing base step and stop time from the FMUs' ``DefaultExperiment``.
 
-        See :mod:`master.default_experiment`; a refusal (steps that are not
+        See :mod:`crane_cosim.master.default_experiment`; a refusal (steps that are not
         commensurable) is added to :attr:`problems`. ``steps=False``: only the
         stop time (``--step`` gives the base step).
         """
@@ -999,7 +999,7 @@ def _ticks(duration: float, base: float) -> int | None:
 
     Both numbers are read as the exact decimals they print as (``repr``), and
     the quotient may miss an integer ``n`` by ``STEP_RTOL * max(1, n)`` ticks:
-    the same rule as the engine's clock (``master.engine.schedule``).
+    the same rule as the engine's clock (``crane_cosim.master.engine.schedule``).
     """
     q = _exact(duration) / _exact(base)
     n = round(q)

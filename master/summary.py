@@ -16,9 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from crane_components.geometry import Box, cylinder_box_clearance
-from crane_components.planner import REASON_TEXT
+from crane_cosim.crane_components.geometry import Box, cylinder_box_clearance
+from crane_cosim.crane_components.planner import REASON_TEXT
 
 from .outcome import held_to_end, outcome_figures
 
@@ -150,7 +149,7 @@ def is_crane_system(columns: Mapping[str, object] | list[str]) -> bool:
 
     Only then are the transport figures, the planner status and the crane
     figures computed; any other system gets the generic summary alone
-    (:mod:`master.generic_report`).
+    (:mod:`crane_cosim.master.generic_report`).
     """
     return all(name in columns for name in CRANE_SIGNALS)
 
@@ -212,7 +211,7 @@ def transport_summary(
         the planner's ``reason_code`` (and ``sensor_faults``) were recorded, also
         ``planner_reason_code``, ``planner_reason`` (its text, the last recorded
         value: why the planner stopped) and ``sensor_faults`` (bitmask). Issue 13
-        (:func:`master.outcome.outcome_figures`): ``success``, ``outcome``,
+        (:func:`crane_cosim.master.outcome.outcome_figures`): ``success``, ``outcome``,
         ``outcome_reason``, ``reached_goal_strict``, ``transport_time_strict_s``,
         ``load_settled_time_s``, ``max_rope_angle_deg``, ``residual_rope_angle_deg``,
         ``bound_violations``, ``bound_violation_max_depth_m`` and

@@ -2,8 +2,8 @@
 
 One generator for every native FMU (:data:`MODELS`: ``CranePlantNative``,
 ``AntiSwayControllerNative``). Both files come from ONE declaration list, the
-Python FMU's own ``VARIABLES`` (``fmus.crane_plant.CranePlant``,
-``fmus.anti_sway_controller.AntiSwayController``), so a native FMU's names, value
+Python FMU's own ``VARIABLES`` (``crane_cosim.fmus.crane_plant.CranePlant``,
+``crane_cosim.fmus.anti_sway_controller.AntiSwayController``), so a native FMU's names, value
 references, types, causalities, variabilities, initials, units, descriptions and
 start values cannot drift from the Python FMU's. The C sources refer to the
 variables only through the generated indices ``FMU_R_<name>`` / ``FMU_I_<name>`` /
@@ -16,7 +16,7 @@ The generated ``fmu_variables.h`` is what the shared FMI 2.0 layer
 GUID, the magic number of its saved state, the tables and value-reference lookups,
 and the ``#include`` of the model's header (its ``FmuModelState``).
 
-Usage (normally called by ``fmus.native``)::
+Usage (normally called by ``crane_cosim.fmus.native``)::
 
     python native/generate.py MODEL OUT_DIR   # writes fmu_variables.h, modelDescription.xml
 """
@@ -30,12 +30,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from fmus._slave import UNITS, Var
-from fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
+from crane_cosim.fmus._slave import UNITS, Var
+from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
 
 # _fmt: the start-value format of the Python FMUs' modelDescription.xml
-from fmus.build import _fmt
-from fmus.crane_plant import CranePlant
+from crane_cosim.fmus.build import _fmt
+from crane_cosim.fmus.crane_plant import CranePlant
 
 __all__ = [
     "CONTROLLER",
@@ -264,7 +264,7 @@ def model_description(
 ) -> bytes:
     """The FMI 2.0 ``modelDescription.xml`` of a native FMU.
 
-    Same variable attributes as the Python FMU (``fmus.build``): explicit causality /
+    Same variable attributes as the Python FMU (``crane_cosim.fmus.build``): explicit causality /
     variability / initial, SI units with their base units, exact (``repr``) start
     values, outputs without direct feed-through, outputs and calculated parameters
     as initial unknowns; plus ``needsExecutionTool="false"`` and ``SourceFiles``.
@@ -369,7 +369,7 @@ def model_description(
 def main(argv: Sequence[str] | None = None) -> int:
     """Write ``fmu_variables.h`` and ``modelDescription.xml`` of ``argv[0]`` into ``argv[1]``.
 
-    For inspection (the GUID is all zeros); the build is ``fmus.native``.
+    For inspection (the GUID is all zeros); the build is ``crane_cosim.fmus.native``.
     """
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] not in MODELS:

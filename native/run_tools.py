@@ -6,7 +6,7 @@ Usage::
 
 Constant inputs ``u_x = 1 V``, ``u_y = -0.5 V``, ``u_z = 0.3 V`` for 1000 steps of
 1 ms; prints one JSON object ``{"tool", "scenario", "outputs", "reference",
-"max_abs_diff"}`` where ``reference`` is ``crane_components.plant.CranePlant`` run
+"max_abs_diff"}`` where ``reference`` is ``crane_cosim.crane_components.plant.CranePlant`` run
 in the same process. Meant to be started in a fresh subprocess per tool (the
 Ecos run re-executes itself with the ``tbb`` wheel's library folder on
 ``LD_LIBRARY_PATH``, which must be set before the process starts).
@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from crane_components.plant import CranePlant  # noqa: E402
+from crane_cosim.crane_components.plant import CranePlant  # noqa: E402
 
 __all__ = ["INPUTS", "N_STEPS", "OUTPUTS", "STEP", "main"]
 

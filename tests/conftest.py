@@ -20,7 +20,7 @@ def built_fmus() -> Path:
     Builds are deterministic, so rebuilding over an existing build is harmless.
     """
     subprocess.run(
-        [sys.executable, "-m", "fmus.build", str(BUILD)],
+        [sys.executable, "-m", "crane_cosim.fmus.build", str(BUILD)],
         cwd=ROOT,
         check=True,
         capture_output=True,

@@ -12,8 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from master.errors import EXIT_NO_SUCCESS
+from crane_cosim.master.errors import EXIT_NO_SUCCESS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
@@ -21,7 +20,7 @@ SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 
 def cli(*args: str, cwd: Path = ROOT, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "master.cli", *args],
+        [sys.executable, "-m", "crane_cosim.master.cli", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -38,8 +37,8 @@ def test_help_of_every_command() -> None:
 
 
 def test_scenarios_are_up_to_date(tmp_path: Path) -> None:
-    """The committed scenario folders are what master.scenario generates."""
-    from master.scenario import VARIANTS, crane_system, write_scenario
+    """The committed scenario folders are what crane_cosim.master.scenario generates."""
+    from crane_cosim.master.scenario import VARIANTS, crane_system, write_scenario
 
     for name, scenario in VARIANTS.items():
         folder = tmp_path / "scenarios" / name

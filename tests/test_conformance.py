@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from crane_cosim.fmus.build import ADAPTERS
+from crane_cosim.master.conformance import run_conformance
+from crane_cosim.master.errors import ConfigError
 
-from fmus.build import ADAPTERS
-from master.conformance import run_conformance
-from master.errors import ConfigError
 from tests.fmu_helpers.rewrite import (
     FLIP_CONTROLLER_SWING,
     FLIP_PLANT_SWING,
@@ -34,7 +34,7 @@ def test_our_fmus_pass(block: str, built_fmus: Path) -> None:
 
 
 def test_native_plant_and_controller_pass(tmp_path: Path) -> None:
-    from fmus.native import build_native_controller, build_native_plant
+    from crane_cosim.fmus.native import build_native_controller, build_native_plant
 
     for block, fmu in (
         ("CranePlant", build_native_plant(tmp_path)),

@@ -11,13 +11,13 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from crane_cosim.fmus.build import ADAPTERS
+from crane_cosim.fmus.contracts import CONTRACT_DIR, render
+from crane_cosim.master.contracts import check_fmu, check_swaps, load_contract, validate_against
+from crane_cosim.master.errors import EXIT_NO_SUCCESS, ValidationError
+from crane_cosim.master.ssp import load_system, open_system
+from crane_cosim.master.units import UnitMeaning, unit_difference
 
-from fmus.build import ADAPTERS
-from fmus.contracts import CONTRACT_DIR, render
-from master.contracts import check_fmu, check_swaps, load_contract, validate_against
-from master.errors import EXIT_NO_SUCCESS, ValidationError
-from master.ssp import load_system, open_system
-from master.units import UnitMeaning, unit_difference
 from tests.fmu_helpers.rewrite import (
     make_local,
     remove_variables,
@@ -55,7 +55,9 @@ def _levels(devs) -> dict[str, set[str]]:
 @pytest.mark.parametrize("block", list(ADAPTERS))
 def test_committed_contract_is_up_to_date(block: str) -> None:
     path = CONTRACT_DIR / f"{block}.json"
-    assert path.read_text(encoding="utf-8") == render(block), "run: python -m fmus.contracts"
+    assert path.read_text(encoding="utf-8") == render(block), (
+        "run: python -m crane_cosim.fmus.contracts"
+    )
 
 
 def test_contract_states_every_field_and_si_base_units() -> None:
@@ -231,7 +233,7 @@ def test_swap_without_reference_outputs_runs_and_reports(tmp_path: Path, built_f
 def test_fmi3_fmus_meet_the_same_contracts(tmp_path: Path) -> None:
     """The check reads FMPy's model description: FMI 3.0 (Float64, Int32) passes as well."""
     pytest.importorskip("pythonfmu3")
-    from fmus.build import build_all
+    from crane_cosim.fmus.build import build_all
 
     for fmu in build_all(tmp_path, names=["AntiSwayController", "PathPlanner"], fmi=3):
         assert check_fmu(fmu, load_contract(fmu.stem)) == []

@@ -9,10 +9,7 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from crane_components.controller import (
+from crane_cosim.crane_components.controller import (
     CASE1,
     CASE2,
     AntiSwayController,
@@ -23,9 +20,11 @@ from crane_components.controller import (
     lqr_gains,
     notch_coefficients,
 )
-from crane_components.errors import InputError, ParameterError
-from crane_components.model import axis_matrices
-from crane_components.params import DEFAULT_PARAMETERS as P
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.model import axis_matrices
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 H = 1e-3
 

@@ -16,10 +16,7 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from crane_components.controller import (
+from crane_cosim.crane_components.controller import (
     CASE1,
     CASE2,
     AntiSwayController,
@@ -28,11 +25,11 @@ from crane_components.controller import (
     NotchFilter,
     notch_coefficients,
 )
-from crane_components.errors import InputError, ParameterError
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS as P
-from crane_components.plant import CranePlant
-from crane_components.shapers import (
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
+from crane_cosim.crane_components.plant import CranePlant
+from crane_cosim.crane_components.shapers import (
     PositionShaper,
     ScheduledNotch,
     ei_shaper,
@@ -41,6 +38,8 @@ from crane_components.shapers import (
     zv_shaper,
     zvd_shaper,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 H = 1e-3
 W0 = math.sqrt(P.g / P.L0)

@@ -8,12 +8,13 @@ import pkgutil
 import subprocess
 import sys
 
+import crane_cosim.crane_components
 import pytest
 
-import crane_components
-
 MODULES = sorted(
-    m.name for m in pkgutil.iter_modules(crane_components.__path__) if not m.name.startswith("_")
+    m.name
+    for m in pkgutil.iter_modules(crane_cosim.crane_components.__path__)
+    if not m.name.startswith("_")
 )
 
 

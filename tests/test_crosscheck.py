@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from master.crosscheck import (
+from crane_cosim.master.crosscheck import (
     CrosscheckReport,
     SignalComparison,
     Tolerance,
@@ -26,10 +25,10 @@ from master.crosscheck import (
     crosscheck_command,
     read_trajectories,
 )
-from master.engine import Execution
-from master.engine.slave import MockSlave
-from master.errors import ConfigError
-from master.othertools import EarlyPublication, tool_environment, tool_missing
+from crane_cosim.master.engine import Execution
+from crane_cosim.master.engine.slave import MockSlave
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.othertools import EarlyPublication, tool_environment, tool_missing
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
@@ -142,7 +141,7 @@ def test_compare_runs_flags_a_perturbed_and_a_missing_signal(tmp_path):
 
 
 def test_command_exit_code_follows_the_verdict(monkeypatch, capsys, tmp_path):
-    import master.crosscheck as cc
+    import crane_cosim.master.crosscheck as cc
 
     bad = SignalComparison("libcosim", "ours", "a.x", 10, 0, 5, 1.0, 0.1, 0.5, False)
     reports = {
@@ -224,7 +223,7 @@ def test_ecos_environment_puts_tbb_first():
 @pytest.fixture(scope="session")
 def paper_fmus() -> Path:
     if not all((BUILD / f).is_file() for f in FMUS):
-        from fmus.build import build_all
+        from crane_cosim.fmus.build import build_all
 
         build_all(BUILD)
     return BUILD
@@ -233,7 +232,7 @@ def paper_fmus() -> Path:
 def test_paper_experiment_agrees_in_ours_libcosim_and_ecos(paper_fmus, tmp_path, capsys):
     _need("libcosim")
     _need("ecos")
-    from master.cli import main
+    from crane_cosim.master.cli import main
 
     out = tmp_path / "xc"
     rc = main(["crosscheck", str(SCENARIO), "--stop-time", "10", "--out", str(out)])

@@ -18,13 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crane_cosim.master.engine import Clock, Execution, MockSlave, gauss_seidel_order, run_system
+from crane_cosim.master.errors import ConfigError, FmuError
+from crane_cosim.master.observers import CallbackObserver, CsvObserver, LastValueObserver
+from crane_cosim.master.system import Component, Connection, SystemSpec
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from master.engine import Clock, Execution, MockSlave, gauss_seidel_order, run_system
-from master.errors import ConfigError, FmuError
-from master.observers import CallbackObserver, CsvObserver, LastValueObserver
-from master.system import Component, Connection, SystemSpec
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -247,7 +246,7 @@ def test_initial_exchange_not_settling_is_reported(caplog):
     ex = Execution(
         [a, b], [conn("a", "b"), conn("b", "a")], stop_time=0.1, base_step=0.1, max_init_rounds=5
     )
-    with caplog.at_level(logging.WARNING, logger="master.engine"), ex:
+    with caplog.at_level(logging.WARNING, logger="crane_cosim.master.engine"), ex:
         ex.initialize()
         assert ex.init_rounds == 5 and not ex.init_settled
     assert "did not settle" in caplog.text
@@ -458,7 +457,7 @@ def test_on_discard_continue_and_stop(tmp_path, caplog):
     ex = Execution(
         slaves, conns, stop_time=1.0, base_step=0.1, on_discard="continue", observers=[obs]
     )
-    with caplog.at_level(logging.WARNING, logger="master.engine"), ex:
+    with caplog.at_level(logging.WARNING, logger="crane_cosim.master.engine"), ex:
         res = ex.run()
     assert res.ticks == 10 and res.error is None
     assert res.components["bad"].discards == 1 and res.components["bad"].steps == 10
@@ -474,7 +473,7 @@ def test_on_discard_continue_and_stop(tmp_path, caplog):
 
 def test_warning_is_logged_and_counted(caplog):
     src = clock_source("src", warn_at=0.2)
-    with caplog.at_level(logging.WARNING, logger="master.engine"):
+    with caplog.at_level(logging.WARNING, logger="crane_cosim.master.engine"):
         with Execution([src], [], stop_time=0.5, base_step=0.1) as ex:
             res = ex.run()
     assert res.components["src"].warnings == 1 and res.ticks == 5
@@ -637,10 +636,10 @@ class crane_cosim_engine_test_gain(Fmi2Slave):
 DRIVER = """
 import json, os, sys
 from pathlib import Path
-from master.engine import Execution, FmpySlave, MockSlave
-from master.errors import FmuError
-from master.observers import CsvObserver
-from master.system import Connection
+from crane_cosim.master.engine import Execution, FmpySlave, MockSlave
+from crane_cosim.master.errors import FmuError
+from crane_cosim.master.observers import CsvObserver
+from crane_cosim.master.system import Connection
 
 fmu, out = Path(sys.argv[1]), Path(sys.argv[2])
 report = {}

@@ -7,7 +7,7 @@ The first pythonfmu library of a process always stays loaded (glibc will not
 unload a library defining ``STB_GNU_UNIQUE`` symbols), so the corruption happens
 at every exit and glibc aborts ("corrupted double-linked list", exit code 134)
 in a fraction of the runs, after all results were written.
-:class:`master.engine.fmpy_slave.FmpySlave` releases that state right after
+:class:`crane_cosim.master.engine.fmpy_slave.FmpySlave` releases that state right after
 ``fmi2Instantiate``.
 
 Two checks, each in fresh subprocesses running the paper's four-FMU system:
@@ -42,7 +42,7 @@ DRIVER = textwrap.dedent(
     import ctypes, json, struct, sys, zipfile
     from pathlib import Path
 
-    from master.run import RunOptions, run_scenario
+    from crane_cosim.master.run import RunOptions, run_scenario
 
     scenario, out, build = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
     rep = run_scenario(
@@ -118,8 +118,8 @@ LOG_DRIVER = textwrap.dedent(
     import gc, json, sys
     from pathlib import Path
 
-    from master.engine.fmpy_slave import FmpySlave
-    from master.errors import FmuError
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.errors import FmuError
 
     build = Path(sys.argv[1])
     a = FmpySlave(build / "CranePlant.fmu", "a")
@@ -196,9 +196,9 @@ class crane_cosim_exit_test_fail(Fmi2Slave):
 FAIL_DRIVER = textwrap.dedent(
     r"""
     import json, sys
-    from master.engine import Execution, FmpySlave, MockSlave
-    from master.errors import FmuError
-    from master.system import Connection
+    from crane_cosim.master.engine import Execution, FmpySlave, MockSlave
+    from crane_cosim.master.errors import FmuError
+    from crane_cosim.master.system import Connection
 
     report = {}
     for mode in (1, 2, 2):

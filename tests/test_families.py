@@ -1,6 +1,6 @@
-"""Layout families (master.families) and the feasibility check on the true map.
+"""Layout families (crane_cosim.master.families) and the feasibility check on the true map.
 
-The feasibility check (:func:`crane_components.layout.feasibility`) is tested
+The feasibility check (:func:`crane_cosim.crane_components.layout.feasibility`) is tested
 on hand-made layouts whose narrowest passage is known in closed form: a wall
 gap of width ``w`` leaves ``w / 2 - R`` beyond the load radius, a field of
 height ``H`` under the load's highest bottom ``z_top`` leaves ``z_top - H``.
@@ -12,15 +12,14 @@ import math
 
 import numpy as np
 import pytest
-
-from crane_components.errors import ParameterError
-from crane_components.geometry import Box, Workspace, boxes_array
-from crane_components.layout import Layout, feasibility, planner_clearance
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.search import load_gap
-from master.families import END_CLEAR, FAMILIES, family_layout, family_names
-from master.layouts import footprint_distance
-from master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import Box, Workspace, boxes_array
+from crane_cosim.crane_components.layout import Layout, feasibility, planner_clearance
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.search import load_gap
+from crane_cosim.master.families import END_CLEAR, FAMILIES, family_layout, family_names
+from crane_cosim.master.layouts import footprint_distance
+from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
 
 R = DEFAULT_PARAMETERS.load_radius
 H = DEFAULT_PARAMETERS.load_height
@@ -52,7 +51,7 @@ def test_family_is_deterministic_and_valid(family: str) -> None:
             assert np.all(load_gap(np.array([p]), lo, hi, R, H) > 0.0)
             for box in a.boxes:
                 assert footprint_distance(box, p[0], p[1]) >= END_CLEAR - 1e-9
-        # the guarded planner's start zone stays empty (master.layouts rules)
+        # the guarded planner's start zone stays empty (crane_cosim.master.layouts rules)
         for box in a.boxes:
             d = footprint_distance(box, a.start[0], a.start[1])
             assert d >= 0.17 - 1e-9

@@ -18,15 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crane_cosim.master.engine import Execution, MockSlave
+from crane_cosim.master.errors import FmuError, NonFiniteError
+from crane_cosim.master.guards import NonFiniteGuard
+from crane_cosim.master.observers import CsvObserver
+from crane_cosim.master.system import Connection
 from fault_fmus.scenario import build_fault_fmu, cli, error_line, ssd_text, write_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from master.engine import Execution, MockSlave
-from master.errors import FmuError, NonFiniteError
-from master.guards import NonFiniteGuard
-from master.observers import CsvObserver
-from master.system import Connection
 
 FAULT_T = 0.3
 

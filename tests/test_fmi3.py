@@ -17,13 +17,12 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from crane_cosim.master.crosscheck import crosscheck, fmi2_only_skips, format_table
+from crane_cosim.master.engine.fmpy_slave3 import Fmpy3Slave, fmi_version, open_fmu_slave
+from crane_cosim.master.errors import EXIT_NO_SUCCESS, EXIT_OK, FmuError
+from crane_cosim.master.othertools import tool_missing
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-
-from master.crosscheck import crosscheck, fmi2_only_skips, format_table
-from master.engine.fmpy_slave3 import Fmpy3Slave, fmi_version, open_fmu_slave
-from master.errors import EXIT_NO_SUCCESS, EXIT_OK, FmuError
-from master.othertools import tool_missing
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD3 = ROOT / "fmus" / "build" / "fmi3"
@@ -41,7 +40,7 @@ def _python(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="session")
 def built_fmus3(built_fmus: Path) -> Path:
     """The FMI 3.0 build in ``fmus/build/fmi3`` (next to the FMI 2.0 build), in a subprocess."""
-    r = _python("-m", "master.cli", "build", "--fmi", "3")
+    r = _python("-m", "crane_cosim.master.cli", "build", "--fmi", "3")
     assert r.returncode == 0, r.stderr
     for n in NAMES:
         assert (BUILD3 / f"{n}.fmu").is_file()
@@ -121,7 +120,10 @@ def test_fmi3_variables_are_those_of_the_fmi2_build(built_fmus, built_fmus3, nam
 
 
 def test_fmi3_build_is_reproducible(built_fmus3, tmp_path):
-    code = f"from fmus.build3 import build_fmu3; build_fmu3('CranePlant', {str(tmp_path)!r})"
+    code = (
+        "from crane_cosim.fmus.build3 import build_fmu3;"
+        f"build_fmu3('CranePlant', {str(tmp_path)!r})"
+    )
     r = _python("-c", code)
     assert r.returncode == 0, r.stderr
     fmu = "CranePlant.fmu"
@@ -141,8 +143,8 @@ def test_fmi_version_is_read_without_loading(built_fmus, built_fmus3, tmp_path):
 
 def _run(scenario: Path, out: Path, *extra: str) -> bytes:
     r = _python(
-        "-m", "master.cli", "run", str(scenario), "--stop-time", "0.2", "--out", str(out),
-        "--quiet", "--no-plots", *extra,
+        "-m", "crane_cosim.master.cli", "run", str(scenario), "--stop-time", "0.2",
+        "--out", str(out), "--quiet", "--no-plots", *extra,
     )  # fmt: skip
     # a 0.2 s run completes without reaching the goal: exit code 3 (EXIT_NO_SUCCESS)
     assert r.returncode in (EXIT_OK, EXIT_NO_SUCCESS), r.stdout + r.stderr
@@ -234,7 +236,7 @@ def test_fmi3_state_get_set_and_serialize_restore_exactly(built_fmus3, tmp_path)
 
 
 def test_fmi3_slave_refuses_bad_archives_in_one_line(built_fmus, built_fmus3, tmp_path):
-    from master.errors import ConfigError
+    from crane_cosim.master.errors import ConfigError
 
     with pytest.raises(ConfigError, match=r"'p' is not an FMI 3\.0 co-simulation FMU"):
         Fmpy3Slave(built_fmus / "CranePlant.fmu", "p")  # an FMI 2.0 archive
@@ -252,9 +254,9 @@ def test_fmi3_slave_refuses_bad_archives_in_one_line(built_fmus, built_fmus3, tm
 
 def test_engine_tolerates_fmi3_discard_with_continue_and_stops_without(built_fmus3):
     """A NaN voltage from a mock controller: each plant step is discarded (fmi3Discard)."""
-    from master.engine import Execution
-    from master.engine.slave import MockSlave
-    from master.system import Connection
+    from crane_cosim.master.engine import Execution
+    from crane_cosim.master.engine.slave import MockSlave
+    from crane_cosim.master.system import Connection
 
     def system(on_discard: str) -> Execution:
         nan = MockSlave("ctrl", outputs={"u": float("nan")})
@@ -287,8 +289,9 @@ def test_fmi3_status_names_and_fatal(built_fmus3):
 
 def test_conformance_kit_passes_the_fmi3_plant(built_fmus3):
     r = _python(
-        "-m", "master.cli", "conformance", "CranePlant", str(built_fmus3 / "CranePlant.fmu")
-    )
+        "-m", "crane_cosim.master.cli", "conformance", "CranePlant",
+        str(built_fmus3 / "CranePlant.fmu"),
+    )  # fmt: skip
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout.strip().splitlines()[-1].startswith("PASS CranePlant")
 
@@ -297,7 +300,7 @@ def test_conformance_kit_passes_the_fmi3_plant(built_fmus3):
 
 
 def test_fmi2_only_tools_are_skipped_for_fmi3_components(built_fmus, built_fmus3):
-    from master.ssp import open_system
+    from crane_cosim.master.ssp import open_system
 
     swap = [f"controller={BUILD3 / 'AntiSwayController.fmu'}"]
     with open_system(SCENARIO, swaps=swap) as loaded:

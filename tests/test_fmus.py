@@ -20,11 +20,10 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNNER = ROOT / "tests" / "fmu_helpers" / "runner.py"
@@ -113,7 +112,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 def _build(out: Path) -> None:
     code = (
-        f"from pathlib import Path; from fmus.build import build_all; build_all(Path({str(out)!r}))"
+        "from pathlib import Path; from crane_cosim.fmus.build import build_all;"
+        f"build_all(Path({str(out)!r}))"
     )
     p = _run("-c", code)
     assert p.returncode == 0, p.stderr
@@ -313,15 +313,17 @@ def test_bad_calls_give_fmi_statuses_and_messages(built: Path) -> None:
 
 
 def test_interfaces_doc_is_up_to_date() -> None:
-    from fmus.interfaces import INTERFACES, render
+    from crane_cosim.fmus.interfaces import INTERFACES, render
 
-    assert INTERFACES.read_text(encoding="utf-8") == render(), "run: python -m fmus.interfaces"
+    assert INTERFACES.read_text(encoding="utf-8") == render(), (
+        "run: python -m crane_cosim.fmus.interfaces"
+    )
 
 
 def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_path: Path) -> None:
     """A rebuild with changed code must not silently run the old code in the same process."""
     src = tmp_path / "src"
-    for pkg in ("crane_components", "fmus"):
+    for pkg in ("crane_cosim", "crane_components", "fmus"):
         shutil.copytree(
             ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("build", "__pycache__")
         )
@@ -331,7 +333,7 @@ def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_pat
     params.write_text(text.replace("K_x: float = 0.2242", "K_x: float = 0.3"))
     code = (
         "import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
-        "from fmus.build import build_fmu; build_fmu('CranePlant', Path(sys.argv[2]))"
+        "from crane_cosim.fmus.build import build_fmu; build_fmu('CranePlant', Path(sys.argv[2]))"
     )
     p = subprocess.run(
         [sys.executable, "-c", code, str(src), str(tmp_path / "new")],

@@ -4,7 +4,7 @@ A fixed budget of generated inputs per reader (:data:`BUDGET`, derandomized so
 that every run of the suite tries the same inputs): mutations of a valid
 file (byte flips, insertions, deletions, truncations, hostile zip entries,
 hostile numbers and entity declarations). The property: the reader returns
-or raises one of the project's own errors (:class:`~master.errors.MasterError`),
+or raises one of the project's own errors (:class:`~crane_cosim.master.errors.MasterError`),
 whose message is one line; nothing else escapes.
 """
 
@@ -15,13 +15,12 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from crane_cosim.master.errors import MasterError
+from crane_cosim.master.fmucheck import fmu_problems
+from crane_cosim.master.ssp import _read_md, load_system
 from fault_fmus.scenario import fake_fmu, ssd_text
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from master.errors import MasterError
-from master.fmucheck import fmu_problems
-from master.ssp import _read_md, load_system
 
 # the generator writes archives with duplicate names on purpose
 pytestmark = pytest.mark.filterwarnings("ignore:Duplicate name:UserWarning")
@@ -170,7 +169,7 @@ def hostile_fmu(draw: st.DrawFn, good: bytes, md: bytes) -> bytes:
 @FUZZ
 @given(data=st.data())
 def test_fmu_opener_raises_only_our_errors(fmu_case, data):
-    from master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
 
     folder, good, md = fmu_case
     path = folder / "fuzz.fmu"

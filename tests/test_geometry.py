@@ -6,11 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
-from hypothesis import strategies as st
-
-from crane_components.errors import ParameterError
-from crane_components.geometry import (
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import (
     Box,
     Workspace,
     boxes_array,
@@ -18,8 +15,10 @@ from crane_components.geometry import (
     point_box_distance,
     ray_cast,
 )
-from crane_components.grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
-from crane_components.uss import first_hits
+from crane_cosim.crane_components.grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
+from crane_cosim.crane_components.uss import first_hits
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 
 def fl(lo: float, hi: float) -> st.SearchStrategy[float]:

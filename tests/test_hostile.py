@@ -24,14 +24,13 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from crane_cosim.master.errors import EXIT_FAULT, EXIT_INPUT, ConfigError, MasterError
+from crane_cosim.master.numbers import json_loads, xs_double, xs_int
+from crane_cosim.master.ssp import MAX_TICK_COUNT, load_system
 from fault_fmus.scenario import build_fault_fmu, cli, error_line, fake_fmu, ssd_text, write_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from lxml import etree
-
-from master.errors import EXIT_FAULT, EXIT_INPUT, ConfigError, MasterError
-from master.numbers import json_loads, xs_double, xs_int
-from master.ssp import MAX_TICK_COUNT, load_system
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANT = [
@@ -172,7 +171,7 @@ def test_d3_swap_runs_the_validation_of_validate(tmp_path, fault_fmu):
 
 
 def test_d3_fmpy_errors_are_caught_where_raised(tmp_path, fault_fmu):
-    from master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
 
     bad = schema_breaking_copy(fault_fmu, tmp_path / "Bad.fmu")
     with pytest.raises(ConfigError, match=r"cannot load modelDescription\.xml.*bogus"):
@@ -247,7 +246,7 @@ def test_d10_python_literals_in_the_ssd_are_refused(tmp_path, old, new, words):
     ],
 )
 def test_d10_sweep_numbers_follow_json_and_toml(tmp_path, name, text, words):
-    from master.sweep import load_sweep
+    from crane_cosim.master.sweep import load_sweep
 
     (tmp_path / name).write_text(text)
     with pytest.raises(ConfigError) as info:
@@ -259,7 +258,7 @@ def test_d10_sweep_numbers_follow_json_and_toml(tmp_path, name, text, words):
 
 def test_toml_underscores_are_toml_numbers(tmp_path):
     """TOML itself allows 1_000 (an integer); it is the TOML grammar, not Python's."""
-    from master.sweep import load_sweep
+    from crane_cosim.master.sweep import load_sweep
 
     (tmp_path / "s.toml").write_text("timeout_s = 1_000\n")
     assert load_sweep(tmp_path / "s.toml").timeout_s == 1000.0
@@ -300,18 +299,18 @@ def test_d12_one_zip_policy_for_validate_run_and_ssp(tmp_path):
 
 
 def test_d12_too_many_entries(tmp_path, monkeypatch):
-    import master.safezip as safezip
+    import crane_cosim.master.safezip as safezip
 
     monkeypatch.setattr(safezip, "MAX_MEMBERS", 3)
     fmu = fake_fmu(tmp_path / "Many.fmu", PLANT, extra=[(f"r/{i}", b"x") for i in range(3)])
-    from master.fmucheck import fmu_problems
+    from crane_cosim.master.fmucheck import fmu_problems
 
     (problem,) = fmu_problems(fmu)
     assert "4 entries" in problem and "limit of 3" in problem
 
 
 def test_d12_hostile_zip_directories_give_one_problem(tmp_path):
-    from master.fmucheck import fmu_problems
+    from crane_cosim.master.fmucheck import fmu_problems
 
     good = fake_fmu(tmp_path / "G.fmu", PLANT).read_bytes()
     for i, cut in enumerate((10, len(good) - 10, len(good) // 2)):
@@ -338,7 +337,7 @@ def start_run(tmp: Path, scenario: Path, out: Path, *opts: str) -> subprocess.Po
         [
             sys.executable,
             "-m",
-            "master.cli",
+            "crane_cosim.master.cli",
             "run",
             str(scenario),
             "--out",
@@ -420,14 +419,14 @@ class FullDisk(io.StringIO):
 
 
 def run_in_process(capsys, *args: str) -> tuple[int, str]:
-    from master.cli import main
+    from crane_cosim.master.cli import main
 
     code = main(["run", *args, "--quiet"])
     return code, capsys.readouterr().err
 
 
 def test_d7_disk_full_while_streaming_results(tmp_path, fault_fmu, monkeypatch, capsys):
-    import master.observers as observers
+    import crane_cosim.master.observers as observers
 
     real_open = open
     monkeypatch.setattr(
@@ -450,7 +449,7 @@ def test_d7_disk_full_while_streaming_results(tmp_path, fault_fmu, monkeypatch, 
 
 
 def test_d7_summary_and_figures_are_written_atomically(tmp_path, fault_fmu, monkeypatch, capsys):
-    import master.outdir as outdir
+    import crane_cosim.master.outdir as outdir
 
     real_open = open
 
@@ -481,9 +480,8 @@ def test_d7_a_figure_cut_short_leaves_no_png(tmp_path, monkeypatch):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from master.errors import OutputError
-    from master.plots import save_figure
+    from crane_cosim.master.errors import OutputError
+    from crane_cosim.master.plots import save_figure
 
     fig = plt.figure()
 
@@ -582,8 +580,8 @@ def paper_with(tmp: Path, build: Path, planner_params: dict[str, str]) -> Path:
 
 
 def test_d4_tiny_planner_cell_is_refused_before_the_grid_is_built(tmp_path, built_fmus):
-    from crane_components.geometry import Workspace
-    from crane_components.grid import MAX_GRID_CELLS, check_grid_size
+    from crane_cosim.crane_components.geometry import Workspace
+    from crane_cosim.crane_components.grid import MAX_GRID_CELLS, check_grid_size
 
     ws = Workspace()
     cells = (ws.x_size / 1e-4) * (ws.y_size / 1e-4)  # the oracle: the workspace over the cell
@@ -609,9 +607,8 @@ def test_d4_tiny_planner_cell_is_refused_before_the_grid_is_built(tmp_path, buil
 
 @pytest.mark.parametrize("fails", [True, False], ids=["error", "success"])
 def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails):
+    import crane_cosim.master.run
     import numpy as np
-
-    import master.run
 
     def noisy(path, opts):
         with np.errstate(divide="warn", invalid="warn"):
@@ -621,8 +618,8 @@ def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails
             raise ConfigError(f"step {np.float64(0.5)!r} and {np.int64(3)!r}: {x[0]!r}")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(master.run, "run_scenario", noisy)
-    from master.cli import main
+    monkeypatch.setattr(crane_cosim.master.run, "run_scenario", noisy)
+    from crane_cosim.master.cli import main
 
     code = main(["run", "x", "--quiet"])
     err = capsys.readouterr().err
@@ -636,9 +633,8 @@ def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails
 
 
 def test_d11_warnings_are_shown_after_a_successful_command(monkeypatch, capsys):
+    import crane_cosim.master.cli
     import numpy as np
-
-    import master.cli
 
     def ok(args):
         with np.errstate(divide="warn"):
@@ -646,8 +642,8 @@ def test_d11_warnings_are_shown_after_a_successful_command(monkeypatch, capsys):
         print("done")
         return 0
 
-    monkeypatch.setattr(master.cli, "_cmd_compare", ok)
-    assert master.cli.main(["compare", "x"]) == 0
+    monkeypatch.setattr(crane_cosim.master.cli, "_cmd_compare", ok)
+    assert crane_cosim.master.cli.main(["compare", "x"]) == 0
     out = capsys.readouterr()
     assert out.out == "done\n"
     (line,) = out.err.splitlines()
@@ -656,8 +652,7 @@ def test_d11_warnings_are_shown_after_a_successful_command(monkeypatch, capsys):
 
 def test_d11_core_messages_print_plain_numbers():
     import numpy as np
-
-    from crane_components.errors import ParameterError
+    from crane_cosim.crane_components.errors import ParameterError
 
     assert str(ParameterError("L0", np.float64(-0.25), "must be > 0")) == (
         "parameter 'L0' = -0.25: must be > 0"
@@ -667,7 +662,7 @@ def test_d11_core_messages_print_plain_numbers():
 
 def test_an_fmu_without_a_binary_for_this_platform_is_one_line(tmp_path):
     """Found by tests/test_fuzz.py: FMPy's plain Exception from loading the library."""
-    from master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
 
     fmu = fake_fmu(
         tmp_path / "NoBinary.fmu",
@@ -678,15 +673,15 @@ def test_an_fmu_without_a_binary_for_this_platform_is_one_line(tmp_path):
 
 
 def test_d12_the_run_opener_applies_the_policy_before_fmpy_reads(tmp_path):
-    from master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
 
     with pytest.raises(ConfigError, match=r"'f': FMU entry 'resources/zeros\.bin' expands"):
         FmpySlave(bomb(tmp_path / "Bomb.fmu"), "f")
 
 
 def test_d8_a_sweep_folder_in_use_names_the_holder(tmp_path):
-    from master.outdir import lock_folder
-    from master.sweep import _locked
+    from crane_cosim.master.outdir import lock_folder
+    from crane_cosim.master.sweep import _locked
 
     fd = lock_folder(tmp_path, ".sweep.lock", "sweep")
     try:
@@ -703,8 +698,8 @@ def test_d8_a_sweep_folder_in_use_names_the_holder(tmp_path):
 
 
 def test_d6_a_signal_is_acted_on_between_steps_a_second_one_at_once():
-    from master.errors import RunInterrupted
-    from master.outdir import check_stop, signals_interrupt
+    from crane_cosim.master.errors import RunInterrupted
+    from crane_cosim.master.outdir import check_stop, signals_interrupt
 
     before = signal.getsignal(signal.SIGTERM)
     reached = False

@@ -13,19 +13,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-from crane_components.controller import (
+from crane_cosim.crane_components.controller import (
     AntiSwayController,
     ControllerConfig,
     TrapezoidalReference,
     keep_in_box,
 )
-from crane_components.errors import ParameterError
-from crane_components.params import DEFAULT_PARAMETERS as P
-from crane_components.plant import CranePlant
-from fmus.anti_sway_controller import EXTENSION_PARAMETERS
-from fmus.anti_sway_controller import AntiSwayController as Fmu
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
+from crane_cosim.crane_components.plant import CranePlant
+from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS
+from crane_cosim.fmus.anti_sway_controller import AntiSwayController as Fmu
+from scipy.integrate import solve_ivp
 
 WS = (1.2, 0.75, 0.35)
 TOP = WS[2] - P.load_height  # highest load position [m] (its top on the workspace top)

@@ -2,7 +2,7 @@
 
 The native FMU is built once per module into a temporary folder and run through
 FMPy in this process. References: ``control.lqr`` (gains), the paper's printed
-gains, the Python core ``crane_components.controller.AntiSwayController`` (same
+gains, the Python core ``crane_cosim.crane_components.controller.AntiSwayController`` (same
 algorithm, independent implementation), the declarations of the Python
 AntiSwayController.fmu (the interface contract), and a scenario run with the
 Python FMU under the same master.
@@ -30,6 +30,14 @@ import control
 import fmpy
 import numpy as np
 import pytest
+from crane_cosim.crane_components.controller import CASE1, CASE2, ControllerConfig, LqrWeights
+from crane_cosim.crane_components.controller import AntiSwayController as Core
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.crane_components.plant import CranePlant as PlantCore
+from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS
+from crane_cosim.fmus.anti_sway_controller import AntiSwayController as Decl
+from crane_cosim.fmus.native import CONTROLLER_IDENTIFIER, build_native_controller
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -40,15 +48,6 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 from fmpy.validation import validate_fmu
-
-from crane_components.controller import CASE1, CASE2, ControllerConfig, LqrWeights
-from crane_components.controller import AntiSwayController as Core
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from crane_components.plant import CranePlant as PlantCore
-from fmus.anti_sway_controller import EXTENSION_PARAMETERS
-from fmus.anti_sway_controller import AntiSwayController as Decl
-from fmus.native import CONTROLLER_IDENTIFIER, build_native_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = float(np.finfo(float).eps)
@@ -253,7 +252,7 @@ def test_archive_layout_and_reproducible(native, tmp_path):
 
 
 def test_interface_equals_python_controller_fmu(native, tmp_path):
-    from fmus.build import build_fmu
+    from crane_cosim.fmus.build import build_fmu
 
     py = read_model_description(str(build_fmu("AntiSwayController", tmp_path)))
 
@@ -348,8 +347,8 @@ def test_bad_weights_are_an_error_at_init(native, params, named):
 
 def test_unsolvable_weights_are_unsolvable_for_control_too():
     """The reference agrees the first two weight sets above have no stabilising LQR."""
-    from crane_components.controller import lqr_gains
-    from crane_components.errors import ParameterError
+    from crane_cosim.crane_components.controller import lqr_gains
+    from crane_cosim.crane_components.errors import ParameterError
 
     for q in ((0.0, 0.01, 20.0, 0.01), (0.0, 0.0, 0.0, 0.0)):
         with pytest.raises(ParameterError, match="Q"):

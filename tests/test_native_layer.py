@@ -15,16 +15,15 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pytest
-from fmpy import read_model_description
-
-from fmus import native
-from fmus.native import (
+from crane_cosim.fmus import native
+from crane_cosim.fmus.native import (
     CONTROLLER_IDENTIFIER,
     MODEL_IDENTIFIER,
     build_native_controller,
     build_native_plant,
     fmi_include_dir,
 )
+from fmpy import read_model_description
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Model-exchange-only functions of fmi2Functions.h (not exported by a CS-only FMU).

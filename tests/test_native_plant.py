@@ -3,7 +3,7 @@
 The native FMU is built once per session into a temporary folder and run through
 FMPy in this process (a compiled FMU has no Python module-name clash); other
 masters (libcosim, Ecos) run it in fresh subprocesses. References: the Python core
-``crane_components.plant.CranePlant`` (same equations, independent
+``crane_cosim.crane_components.plant.CranePlant`` (same equations, independent
 implementation), the closed-form servo response, and the declarations of the
 Python CranePlant.fmu (the interface contract).
 
@@ -32,6 +32,16 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.plant import CranePlant as PlantCore
+from crane_cosim.fmus.crane_plant import CranePlant as PlantDecl
+from crane_cosim.fmus.native import (
+    MODEL_IDENTIFIER,
+    QFMU_STEP,
+    build_native_plant,
+    build_qfmu_plant,
+    qfmu_python,
+)
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -42,17 +52,6 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 from fmpy.validation import validate_fmu
-
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.plant import CranePlant as PlantCore
-from fmus.crane_plant import CranePlant as PlantDecl
-from fmus.native import (
-    MODEL_IDENTIFIER,
-    QFMU_STEP,
-    build_native_plant,
-    build_qfmu_plant,
-    qfmu_python,
-)
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = np.finfo(float).eps
@@ -192,7 +191,7 @@ def test_build_is_reproducible(native, tmp_path):
 def test_interface_equals_python_plant_fmu(native, tmp_path):
     """Same names, value references, types, causalities, variability, initial, units,
     start values and unit definitions as the Python CranePlant.fmu (built here)."""
-    from fmus.build import build_fmu
+    from crane_cosim.fmus.build import build_fmu
 
     py = read_model_description(str(build_fmu("CranePlant", tmp_path)))
 

@@ -1,4 +1,4 @@
-"""Occupancy recognition (crane_components.occupancy) on crafted echoes and drives."""
+"""Occupancy recognition (crane_cosim.crane_components.occupancy) on crafted echoes and drives."""
 
 from __future__ import annotations
 
@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
-
-from crane_components.geometry import Box
-from crane_components.occupancy import OccupancyRecognizer
-from crane_components.params import DEFAULT_PARAMETERS as P
-from crane_components.planner import PlannerConfig
-from crane_components.route import RouteSearch
-from crane_components.uss import SensorConfig, UltrasonicArray
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
+from crane_cosim.crane_components.planner import PlannerConfig
+from crane_cosim.crane_components.route import RouteSearch
+from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray
 
 MARGIN = PlannerConfig().margin(P)
 REACH = P.load_radius + MARGIN  # the load axis must keep this from every column

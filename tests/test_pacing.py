@@ -1,4 +1,4 @@
-"""Real-time pacing (:class:`master.engine.pacing.Pacer`) on mock slaves.
+"""Real-time pacing (:class:`crane_cosim.master.engine.pacing.Pacer`) on mock slaves.
 
 Not a timing target: the tests check the pacing's lower bound on the wall time
 (a paced run cannot end before ``duration / factor``), that slow steps are
@@ -14,11 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
-
-from master.engine import Execution
-from master.engine.pacing import Pacer
-from master.engine.slave import MockSlave
-from master.errors import EXIT_NO_SUCCESS, EXIT_OK, ConfigError
+from crane_cosim.master.engine import Execution
+from crane_cosim.master.engine.pacing import Pacer
+from crane_cosim.master.engine.slave import MockSlave
+from crane_cosim.master.errors import EXIT_NO_SUCCESS, EXIT_OK, ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,7 +68,7 @@ def test_slow_steps_are_counted_late_with_their_lateness():
 
 def test_a_run_that_cannot_keep_up_goes_on_and_says_so(caplog):
     pacer = Pacer(1e6)  # far faster than anything can run: every tick is late
-    with caplog.at_level("WARNING", logger="master.engine"):
+    with caplog.at_level("WARNING", logger="crane_cosim.master.engine"):
         _run(pacer, _clock_slave({5: 0.15}), stop=0.2)
     rep = pacer.report()
     assert rep["ticks"] == 20  # the run went to the end
@@ -103,7 +102,7 @@ def test_bad_factor_is_refused(factor):
 
 
 def test_cli_parses_real_time_factor():
-    from master.cli import build_parser
+    from crane_cosim.master.cli import build_parser
 
     args = build_parser().parse_args(["run", "--real-time"])
     assert args.real_time == 1.0 and args.real_time_tolerance == 0.1
@@ -115,7 +114,8 @@ def test_paper_run_in_real_time_reports_late_steps(built_fmus, tmp_path):
     """The CLI on the paper scenario (0.2 s at factor 1, in a subprocess)."""
     out = tmp_path / "rt"
     cmd = [
-        sys.executable, "-m", "master.cli", "run", str(ROOT / "scenarios" / "paper_2dof_case2"),
+        sys.executable, "-m", "crane_cosim.master.cli", "run",
+        str(ROOT / "scenarios" / "paper_2dof_case2"),
         "--stop-time", "0.2", "--real-time", "1", "--out", str(out), "--quiet", "--no-plots",
     ]  # fmt: skip
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -137,7 +137,7 @@ def test_paper_run_in_real_time_reports_late_steps(built_fmus, tmp_path):
     ],
 )
 def test_cli_refuses_a_bad_factor_before_anything_runs(tmp_path, capsys, args, message):
-    from master.cli import main
+    from crane_cosim.master.cli import main
 
     out = tmp_path / "out"
     assert main(["run", *args, "--out", str(out)]) == 2

@@ -22,10 +22,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from crane_components.geometry import Box
-from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
-from master.errors import EXIT_NO_SUCCESS
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.planner import (
+    PlannerConfig,
+    PlanStatus,
+    SrinivasPlanner,
+    grid_from_boxes,
+)
+from crane_cosim.master.errors import EXIT_NO_SUCCESS
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = Path(sys.executable).with_name("crane-cosim")
@@ -35,7 +39,7 @@ VARIANTS = ("paper_2dof_case2", "paper_feedforward", "paper_2dof_case1")
 def _cli(*args: str) -> list[str]:
     if CLI.exists():
         return [str(CLI), *args]
-    return [sys.executable, "-m", "master.cli", *args]
+    return [sys.executable, "-m", "crane_cosim.master.cli", *args]
 
 
 S = np.array([0.05, 0.10, 0.0])

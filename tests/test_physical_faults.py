@@ -1,7 +1,7 @@
 """Physical faults (issue 5): sensor faults, planner stops with a reason, collisions reported.
 
 Core-level tests are fast; two co-simulation runs (each in a fresh subprocess,
-through :func:`master.sweep.execute_run`) check that a collision and a planner
+through :func:`crane_cosim.master.sweep.execute_run`) check that a collision and a planner
 stop reach ``summary.json``.
 """
 
@@ -13,15 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.planner import REASON_TEXT, PlanReason
+from crane_cosim.crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
+from crane_cosim.master.summary import TransportLayout, planner_reason, transport_summary
+from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from crane_components.errors import ParameterError
-from crane_components.geometry import Box
-from crane_components.planner import REASON_TEXT, PlanReason
-from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
-from master.summary import TransportLayout, planner_reason, transport_summary
-from master.sweep import RunPoint, RunTask, execute_run
 
 BOX = Box(0.6, 0.8, 0.25, 0.5, 0.2)
 
@@ -156,8 +155,8 @@ GOAL = np.array([1.05, 0.65, 0.32])
 
 def _drive(boxes, sensor=None, t_max=60.0, **cfg):
     """(last step, minimum true clearance [m]) of a kinematic drive with sensing."""
-    from crane_components.kinematic import kinematic_drive
-    from crane_components.planner import PlannerConfig
+    from crane_cosim.crane_components.kinematic import kinematic_drive
+    from crane_cosim.crane_components.planner import PlannerConfig
 
     r = kinematic_drive(boxes, START, GOAL, PlannerConfig(**cfg), sensor, t_max=t_max)
     assert not r.timed_out, "neither reached nor stopped"
@@ -165,8 +164,8 @@ def _drive(boxes, sensor=None, t_max=60.0, **cfg):
 
 
 def test_planning_grid_makes_unknown_cells_columns_of_their_bound() -> None:
-    from crane_components.grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
-    from crane_components.planner import PlannerConfig, SrinivasPlanner
+    from crane_cosim.crane_components.grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
+    from crane_cosim.crane_components.planner import PlannerConfig, SrinivasPlanner
 
     g = HeightGrid()
     g.state[:] = UNKNOWN
@@ -229,7 +228,7 @@ def test_box_in_the_start_blind_zone_guarded_policy_passes_over_it() -> None:
 @pytest.mark.parametrize("mask", [0b0011100, 0b0010000, 0b0110000])
 def test_dead_sensors_guarded_policy_never_collides(mask: int) -> None:
     """Three dead middle sensors; a dead sensor in the direction of travel (29 deg)."""
-    from master.scenario import PAPER_LAYOUT
+    from crane_cosim.master.scenario import PAPER_LAYOUT
 
     step, worst = _drive(list(PAPER_LAYOUT), SensorConfig(dead_mask=mask), unknown_policy=1)
     assert worst > 0.0

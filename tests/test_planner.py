@@ -1,4 +1,4 @@
-"""Tests of the on-line 3-D Srinivas planner (crane_components.planner)."""
+"""Tests of the on-line 3-D Srinivas planner (crane_cosim.crane_components.planner)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from crane_components.errors import InputError, ParameterError
-from crane_components.geometry import Box, Workspace, cylinder_box_clearance
-from crane_components.grid import FREE, OCCUPIED, HeightGrid
-from crane_components.planner import (
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.geometry import Box, Workspace, cylinder_box_clearance
+from crane_cosim.crane_components.grid import FREE, OCCUPIED, HeightGrid
+from crane_cosim.crane_components.planner import (
     PlannerConfig,
     PlanStatus,
     SrinivasPlanner,
@@ -23,6 +20,8 @@ from crane_components.planner import (
     srinivas_direction,
     srinivas_objective,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 S = np.array([0.05, 0.10, 0.0])
 G = np.array([1.05, 0.65, 0.32])

@@ -11,12 +11,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from crane_components.errors import ParameterError
-from crane_components.geometry import Box, cylinder_box_clearance
-from crane_components.planner import (
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.geometry import Box, cylinder_box_clearance
+from crane_cosim.crane_components.planner import (
     REASON_TEXT,
     PlannerConfig,
     PlanReason,
@@ -24,9 +21,11 @@ from crane_components.planner import (
     SrinivasPlanner,
     grid_from_boxes,
 )
-from crane_components.search import CoarseSearch, load_gap
-from master.layouts import random_layout
-from master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
+from crane_cosim.crane_components.search import CoarseSearch, load_gap
+from crane_cosim.master.layouts import random_layout
+from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 MARGIN = PlannerConfig().margin()  # 42.7 mm
 R, H = 0.05, 0.03

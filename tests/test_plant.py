@@ -19,14 +19,13 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.crane_components.plant import STATE_NAMES, CranePlant, PlantOutputs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
-
-from crane_components.errors import InputError, ParameterError
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from crane_components.plant import STATE_NAMES, CranePlant, PlantOutputs
 
 P = DEFAULT_PARAMETERS
 G = P.g
@@ -571,7 +570,7 @@ def test_no_fmi_imports() -> None:
             names.add(node.module.split(".")[0])
     assert not names & {"pythonfmu", "fmpy"}
     code = (
-        "import sys, crane_components.plant; "
+        "import sys, crane_cosim.crane_components.plant; "
         "sys.exit(int(any(m in sys.modules for m in ('pythonfmu', 'fmpy'))))"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
@@ -583,7 +582,7 @@ def test_no_fmi_imports() -> None:
 def _reference_nonlinear_step(plant: CranePlant, u_x: float, u_y: float, u_z: float) -> None:
     """The nonlinear step with the swing's right-hand side as a function called per RK4
     stage (the plant's own form before it was fused), on the plant's private state."""
-    from crane_components.plant import _hoist_advance
+    from crane_cosim.crane_components.plant import _hoist_advance
 
     p = plant.params
     n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = plant._coef

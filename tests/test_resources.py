@@ -10,9 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from master import resources
-from master.resources import (
+from crane_cosim.master import resources
+from crane_cosim.master.resources import (
     ROOT,
     build_dir,
     cache_dir,
@@ -20,7 +19,7 @@ from master.resources import (
     is_source_checkout,
     scenario_dir,
 )
-from master.ssp import load_system
+from crane_cosim.master.ssp import load_system
 
 
 def test_source_checkout_keeps_the_repository_folders() -> None:
@@ -53,11 +52,15 @@ def test_installed_scenarios_are_copied_beside_the_fmu_cache(installed: Path) ->
 
 
 def test_installed_build_goes_to_the_cache(installed: Path, monkeypatch: pytest.MonkeyPatch):
-    import fmus.build
-    from master.cli import main
+    import crane_cosim.fmus.build
+    from crane_cosim.master.cli import main
 
     seen: list[tuple[Path | None, int]] = []
-    monkeypatch.setattr(fmus.build, "build_all", lambda out, fmi=2: seen.append((out, fmi)) or [])
+    def fake_build_all(out: Path | None, fmi: int = 2) -> list[Path]:
+        seen.append((out, fmi))
+        return []
+
+    monkeypatch.setattr(crane_cosim.fmus.build, "build_all", fake_build_all)
     assert main(["build"]) == 0
     assert main(["build", "--fmi", "3"]) == 0
     assert seen == [(installed / "fmus" / "build", 2), (installed / "fmus" / "build" / "fmi3", 3)]

@@ -1,13 +1,12 @@
-"""Route search (crane_components.route) on known height maps."""
+"""Route search (crane_cosim.crane_components.route) on known height maps."""
 
 from __future__ import annotations
 
 import numpy as np
-
-from crane_components.geometry import Workspace
-from crane_components.params import DEFAULT_PARAMETERS as P
-from crane_components.planner import PlannerConfig
-from crane_components.route import RouteSearch
+from crane_cosim.crane_components.geometry import Workspace
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
+from crane_cosim.crane_components.planner import PlannerConfig
+from crane_cosim.crane_components.route import RouteSearch
 
 M = PlannerConfig().margin(P)
 F = 0.01

@@ -8,11 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from crane_components.occupancy import OccupancyRecognizer
-from crane_components.planner import PlanReason, PlanStatus
-from crane_components.route_policy import RouteConfig, RoutePlanner
-from crane_components.uss import SensorConfig, UltrasonicArray
+from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+from crane_cosim.crane_components.planner import PlanReason, PlanStatus
+from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
+from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray
 
 START = np.array([0.05, 0.1, 0.0])
 GOAL = np.array([1.05, 0.65, 0.32])
@@ -92,7 +91,7 @@ def test_no_route_is_stuck_with_the_reason() -> None:
 
 
 def test_route_config_rejects_bad_values() -> None:
-    from crane_components.errors import ParameterError
+    from crane_cosim.crane_components.errors import ParameterError
 
     with pytest.raises(ParameterError, match="step"):
         RouteConfig(step=0.0)
@@ -103,7 +102,7 @@ def test_route_config_rejects_bad_values() -> None:
 def test_fmu_route_mode_reaches_the_goal_on_the_paper_layout(
     built_fmus: Path, tmp_path: Path
 ) -> None:
-    from master.sweep import RunPoint, RunTask, execute_run
+    from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
 
     params = {"variant": "beyond_paper", "stop_time": 60.0, "planner.algorithm": 1}
     task = RunTask(

@@ -20,18 +20,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-from lxml import etree
-
-from master.errors import (
+from crane_cosim.master.errors import (
     ConfigError,
     FmuError,
     MasterError,
     SystemFileError,
     ValidationError,
 )
-from master.ssp import (
+from crane_cosim.master.ssp import (
     ANNOTATION_TYPE,
     DEFAULT_PARAMETER_SET,
     OSP_ANNOTATION_TYPE,
@@ -45,7 +41,10 @@ from master.ssp import (
     write_ssd,
     write_ssp,
 )
-from master.system import Component, Connection, SystemSpec
+from crane_cosim.master.system import Component, Connection, SystemSpec
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from lxml import etree
 
 NS = (
     'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '

@@ -16,26 +16,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from crane_components.errors import InputError, ParameterError
-from crane_components.geometry import Box
-from crane_components.kinematic import kinematic_drive
-from crane_components.planner import (
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.kinematic import kinematic_drive
+from crane_cosim.crane_components.planner import (
     PlannerConfig,
     PlanReason,
     PlanStatus,
     SrinivasPlanner,
     grid_from_boxes,
 )
-from crane_components.search import CoarseSearch
-from crane_components.uss import (
+from crane_cosim.crane_components.search import CoarseSearch
+from crane_cosim.crane_components.uss import (
     FanTurret,
     SensorConfig,
     wrap_angle,
 )
-from master.layouts import random_layout
-from master.scenario import PAPER_GOAL, PAPER_START, VARIANTS, crane_system
-from master.sweep import RunPoint, RunTask, execute_run
+from crane_cosim.master.layouts import random_layout
+from crane_cosim.master.scenario import PAPER_GOAL, PAPER_START, VARIANTS, crane_system
+from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
 
 START = np.array(PAPER_START)
 GOAL = np.array(PAPER_GOAL)

@@ -6,12 +6,11 @@ import math
 
 import numpy as np
 import pytest
-
-from crane_components.errors import InputError, ParameterError
-from crane_components.geometry import Box, Workspace
-from crane_components.grid import FREE, OCCUPIED, UNKNOWN
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.uss import (
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.geometry import Box, Workspace
+from crane_cosim.crane_components.grid import FREE, OCCUPIED, UNKNOWN
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.uss import (
     DENSE_RINGS,
     FREE_RINGS,
     SENSOR_RINGS,

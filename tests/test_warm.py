@@ -13,9 +13,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-
-from master.sweep import RunPoint, RunTask, execute_run
-from master.warm import WarmPool, WarmResult
+from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
+from crane_cosim.master.warm import WarmPool, WarmResult
 
 _WALL = ("wall_time_s", "real_time_factor", "components")
 
@@ -48,11 +47,11 @@ def _summary(run_dir: str) -> dict:
 @pytest.fixture()
 def pool(monkeypatch: pytest.MonkeyPatch):
     """A private pool behind ``execute_run`` (``master.warm.shared_pool``), closed after."""
-    import master.warm
+    import crane_cosim.master.warm
 
     seen: list[WarmResult] = []
     p = WarmPool(on_run=seen.append)
-    monkeypatch.setattr(master.warm, "shared_pool", lambda: p)
+    monkeypatch.setattr(crane_cosim.master.warm, "shared_pool", lambda: p)
     p.seen = seen  # type: ignore[attr-defined]
     yield p
     p.close()
@@ -135,7 +134,7 @@ def test_adapter_reset_returns_to_the_instantiated_state() -> None:
     after a run with other parameters, reset + the first run's calls = a fresh instance."""
     import tempfile
 
-    from fmus.crane_plant import CranePlant
+    from crane_cosim.fmus.crane_plant import CranePlant
 
     def run(s: CranePlant, L0: float, n: int) -> list[float]:
         decl = {v.name: v for v in s.VARIABLES}

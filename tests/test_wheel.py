@@ -21,8 +21,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
-from master.errors import EXIT_NO_SUCCESS, EXIT_OK
+from crane_cosim.master.errors import EXIT_NO_SUCCESS, EXIT_OK
 
 ROOT = Path(__file__).resolve().parents[1]
 SKIP_PARTS = {".git", ".venv", "build", "results", "__pycache__", ".pytest_cache", ".ruff_cache"}
@@ -96,12 +95,20 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str,
 
 
 def test_imports_come_from_the_wheel(installed: tuple[Path, dict[str, str], Path]) -> None:
+    """The wheel installs one top-level name, ``crane_cosim``; ``master`` and ``fmus`` stay free."""
     bindir, env, work = installed
     code, out = _run(
-        [str(bindir / "python"), "-c", "import master, fmus; print(master.__file__)"], work, env
-    )
+        [str(bindir / "python"), "-c",
+         "import importlib.util as u, crane_cosim.master as m, crane_cosim.fmus;"
+         "print(m.__file__);"
+         "print([u.find_spec(n) for n in ('master', 'fmus', 'crane_components')])"],
+        work,
+        env,
+    )  # fmt: skip
     assert code == 0, out
-    assert out.strip().startswith(str(bindir.parent)), out
+    first, second = out.strip().splitlines()[-2:]
+    assert first.startswith(str(bindir.parent)) and "crane_cosim/master" in first, out
+    assert second == "[None, None, None]", out
 
 
 def test_run_default_scenario_and_export(installed: tuple[Path, dict[str, str], Path]) -> None:

@@ -28,7 +28,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT))
 
-from master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
+from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
 
 MM = 1e3
 RUNS = (
@@ -73,7 +73,7 @@ def _finish(fig: plt.Figure, ax: plt.Axes, title: str, name: str, **legend: obje
 def main() -> None:
     """Write the three PNG files."""
     if not (ROOT / "fmus" / "build" / "PathPlanner.fmu").exists():
-        subprocess.run([sys.executable, "-m", "fmus.build"], check=True, cwd=ROOT)
+        subprocess.run([sys.executable, "-m", "crane_cosim.fmus.build"], check=True, cwd=ROOT)
     with tempfile.TemporaryDirectory() as tmp:
         runs = [(_run(n, Path(tmp) / n), label, c) for n, label, c in RUNS]
     S, G = np.array(PAPER_START) * MM, np.array(PAPER_GOAL) * MM

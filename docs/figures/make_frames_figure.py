@@ -17,10 +17,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.plant import CranePlant
 from matplotlib.patches import Arc, Rectangle
-
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.plant import CranePlant
 
 HERE = Path(__file__).resolve().parent
 P = DEFAULT_PARAMETERS

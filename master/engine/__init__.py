@@ -10,7 +10,7 @@
 - :mod:`.pacing`: :class:`~.pacing.Pacer`, an observer that paces a run to the
   wall clock (real time).
 
-Observers live in :mod:`master.observers`. Semantics: ``docs/master.md``.
+Observers live in :mod:`crane_cosim.master.observers`. Semantics: ``docs/master.md``.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 See ``docs/master.md`` for the semantics. In short:
 
-- Time is an integer tick count (:class:`~master.engine.schedule.Clock`). A run
+- Time is an integer tick count (:class:`~crane_cosim.master.engine.schedule.Clock`). A run
   from ``start`` to ``stop`` is exactly ``N = (stop - start) / base_step``
   ticks; a component with step ``k * base_step`` steps at every tick ``n`` with
   ``n % k == 0``, from ``t_n`` to ``t_{n+k}``.
@@ -33,9 +33,8 @@ from time import perf_counter
 from typing import Any, Protocol
 
 import numpy as np
-
-from master.errors import ConfigError, FmuError, MasterError
-from master.system import Component, Connection, ParameterValue, SystemSpec
+from crane_cosim.master.errors import ConfigError, FmuError, MasterError
+from crane_cosim.master.system import Component, Connection, ParameterValue, SystemSpec
 
 from .schedule import Clock, gauss_seidel_order
 from .slave import BUFFER_DTYPES, Slave, Variable
@@ -50,7 +49,7 @@ __all__ = [
     "run_system",
 ]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
 #: Orchestration algorithms understood by :class:`Execution`.
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -60,7 +59,7 @@ _SCHEDULE_LIMIT = 100_000  # precompute the due lists when lcm(k) is at most thi
 
 
 class ObserverLike(Protocol):
-    """What the execution needs of an observer (see :mod:`master.observers`)."""
+    """What the execution needs of an observer (see :mod:`crane_cosim.master.observers`)."""
 
     variables: Sequence[str] | None
 
@@ -352,7 +351,7 @@ class Execution:
         max_init_rounds: int | None = None,
         init_tolerance: float = 0.0,
     ) -> Execution:
-        """Build an execution from a :class:`~master.system.SystemSpec`.
+        """Build an execution from a :class:`~crane_cosim.master.system.SystemSpec`.
 
         Parameters
         ----------
@@ -362,7 +361,7 @@ class Execution:
         observers : sequence of Observer, optional
         slave_factory : callable, optional
             ``factory(component) -> Slave``; default:
-            :func:`~master.engine.fmpy_slave3.open_fmu_slave` of ``component.fmu``
+            :func:`~crane_cosim.master.engine.fmpy_slave3.open_fmu_slave` of ``component.fmu``
             (an ``FmpySlave`` for FMI 2.0, an ``Fmpy3Slave`` for FMI 3.0).
         on_discard, strict_order, max_init_rounds, init_tolerance
             As for :class:`Execution`.
@@ -1142,7 +1141,7 @@ def run_system(
     on_discard, strict_order
         As for :class:`Execution`.
     raise_errors : bool
-        If False, a :class:`~master.errors.MasterError` raised during the run
+        If False, a :class:`~crane_cosim.master.errors.MasterError` raised during the run
         is returned in ``RunResult.error`` instead of raised (the results file
         holds every row up to the failure either way).
 
@@ -1150,7 +1149,7 @@ def run_system(
     -------
     RunResult
     """
-    from master.observers import CsvObserver
+    from crane_cosim.master.observers import CsvObserver
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

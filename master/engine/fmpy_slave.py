@@ -1,4 +1,4 @@
-"""An FMI 2.0 co-simulation FMU as a :class:`~master.engine.slave.Slave`, through FMPy.
+"""An FMI 2.0 co-simulation FMU as a :class:`~crane_cosim.master.engine.slave.Slave`, through FMPy.
 
 The FMU is extracted once into a temporary folder, its value references are
 resolved once, and every exchange is one batched ``fmi2Get*`` / ``fmi2Set*``
@@ -9,7 +9,7 @@ argument types, and check the returned status themselves: FMPy's wrapper
 (a Python frame, a dict look-up and a call-logger test per call) is used for
 loading, instantiation and the calls made once.
 The FMU's log messages arrive through a logger callback and are kept in a
-bounded queue so that an :class:`~master.errors.FmuError` can cite them. The
+bounded queue so that an :class:`~crane_cosim.master.errors.FmuError` can cite them. The
 temporary folder is removed by :meth:`FmpySlave.free` in every path.
 
 Two native hazards are handled here:
@@ -54,6 +54,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from crane_cosim.master.errors import ConfigError, FmuError
+from crane_cosim.master.safezip import open_archive
+from crane_cosim.master.ssp import safe_extract
 from fmpy import calloc as ctypes_calloc
 from fmpy import free as ctypes_free
 from fmpy import read_model_description
@@ -72,15 +75,11 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from master.errors import ConfigError, FmuError
-from master.safezip import open_archive
-from master.ssp import safe_extract
-
 from .slave import BUFFER_DTYPES, STATUS_NAMES, Slave, Variable
 
 __all__ = ["FmpySlave"]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
 _KINDS = {
     "Real": "real",

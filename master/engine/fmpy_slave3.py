@@ -1,6 +1,6 @@
-"""An FMI 3.0 co-simulation FMU as a :class:`~master.engine.slave.Slave`, through FMPy.
+"""An FMI 3.0 co-simulation FMU as a :class:`~crane_cosim.master.engine.slave.Slave`, through FMPy.
 
-The FMI 3.0 counterpart of :class:`~master.engine.fmpy_slave.FmpySlave`, with
+The FMI 3.0 counterpart of :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave`, with
 the same interface and the same conventions, so that the engine mixes FMI 2.0
 and FMI 3.0 slaves freely (:func:`open_fmu_slave` picks the class from the
 ``fmiVersion`` of the archive):
@@ -15,9 +15,9 @@ and FMI 3.0 slaves freely (:func:`open_fmu_slave` picks the class from the
 * ``fmi3DoStep`` is called through a typed ctypes pointer;
   ``noSetFMUStatePriorToCurrentPoint`` is true (the engine never rolls back);
   an FMU that sets ``terminateSimulation`` stops the run with an
-  :class:`~master.errors.FmuError` whose status is ``"terminateSimulation"``;
+  :class:`~crane_cosim.master.errors.FmuError` whose status is ``"terminateSimulation"``;
 * statuses: OK and Warning return (0, 1); Discard, Error and Fatal raise
-  :class:`~master.errors.FmuError` with status ``"fmi3Discard"`` /
+  :class:`~crane_cosim.master.errors.FmuError` with status ``"fmi3Discard"`` /
   ``"fmi3Error"`` / ``"fmi3Fatal"`` and the FMU's recent log. After
   ``fmi3Fatal`` the instance is not freed (no call is allowed any more), the
   temporary folder still is;
@@ -26,7 +26,7 @@ and FMI 3.0 slaves freely (:func:`open_fmu_slave` picks the class from the
   ``instanceEnvironment`` pointer, which carries the slave's id;
 * pythonfmu3 libraries have pythonfmu's exit-time double release of their
   global ``PyState``; it is released right after instantiation, exactly as
-  for FMI 2.0 (see :mod:`master.engine.fmpy_slave`).
+  for FMI 2.0 (see :mod:`crane_cosim.master.engine.fmpy_slave`).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from crane_cosim.master.errors import ConfigError, FmuError
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import (
     FMU3Slave,
@@ -51,8 +52,6 @@ from fmpy.fmi3 import (
     fmi3String,
     fmi3ValueReference,
 )
-
-from master.errors import ConfigError, FmuError
 
 from .fmpy_slave import (
     _IDS,
@@ -65,9 +64,9 @@ from .slave import BUFFER_DTYPES, Slave, Variable
 
 __all__ = ["STATUS_NAMES3", "Fmpy3Slave", "fmi_version", "open_fmu_slave"]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
-#: FMI 3.0 status codes -> names, as used in :class:`~master.errors.FmuError`.
+#: FMI 3.0 status codes -> names, as used in :class:`~crane_cosim.master.errors.FmuError`.
 STATUS_NAMES3: tuple[str, ...] = ("fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal")
 _WARNING, _FATAL = 1, 4
 
@@ -148,7 +147,7 @@ _NO_UPDATE = fmi3IntermediateUpdateCallback()  # NULL: no intermediate update
 class Fmpy3Slave(FmpySlave):
     """One instance of an FMI 3.0 co-simulation FMU.
 
-    It inherits from :class:`~master.engine.fmpy_slave.FmpySlave` what does not
+    It inherits from :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` what does not
     depend on the FMI version (log queue, variables, feed-through, ``free``);
     construction, the exchange and the FMI calls are FMI 3.0's.
 

@@ -1,7 +1,7 @@
 """Real-time pacing: an observer that holds an execution to the wall clock.
 
 :class:`Pacer` is an ordinary observer (``start`` / ``observe`` / ``finish``,
-see :mod:`master.observers`) that knows nothing of the system it paces. Put it
+see :mod:`crane_cosim.master.observers`) that knows nothing of the system it paces. Put it
 LAST in the observer list, so that the work of the other observers (writing
 ``results.csv``) counts as part of the tick.
 
@@ -30,14 +30,14 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from master.errors import ConfigError
+from crane_cosim.master.errors import ConfigError
 
 if TYPE_CHECKING:
     from .execution import Execution
 
 __all__ = ["DEFAULT_TOLERANCE", "Pacer"]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
 #: Largest lateness of a tick [s] for which a run still counts as keeping up.
 DEFAULT_TOLERANCE = 0.1

@@ -15,7 +15,7 @@ import math
 from collections.abc import Iterable, Sequence
 from fractions import Fraction
 
-from master.errors import ConfigError
+from crane_cosim.master.errors import ConfigError
 
 __all__ = [
     "TICK_TOLERANCE",
@@ -182,7 +182,7 @@ def gauss_seidel_order(
         (True also when undeclared).
     strict : bool
         If True, a loop made only of feedthrough links (an algebraic loop) is
-        a :class:`~master.errors.ConfigError`; otherwise it is broken before the
+        a :class:`~crane_cosim.master.errors.ConfigError`; otherwise it is broken before the
         first-declared component of the loop.
 
     Returns

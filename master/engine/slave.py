@@ -1,7 +1,7 @@
 """The slave interface (one simulator) and a pure-Python mock slave for tests.
 
 A *slave* is one instance of a co-simulation unit. The engine talks to it only
-through :class:`Slave`; :class:`~master.engine.fmpy_slave.FmpySlave` wraps an
+through :class:`Slave`; :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` wraps an
 FMI 2.0 FMU through FMPy and :class:`MockSlave` computes in plain Python, so the
 master can be tested without any FMU.
 
@@ -32,8 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from master.errors import ConfigError, FmuError
+from crane_cosim.master.errors import ConfigError, FmuError
 
 __all__ = [
     "BUFFER_DTYPES",
@@ -43,7 +42,7 @@ __all__ = [
     "Variable",
 ]
 
-#: FMI 2.0 status codes -> names, as used in :class:`~master.errors.FmuError`.
+#: FMI 2.0 status codes -> names, as used in :class:`~crane_cosim.master.errors.FmuError`.
 STATUS_NAMES: tuple[str, ...] = (
     "fmi2OK",
     "fmi2Warning",
@@ -92,7 +91,7 @@ class Variable:
 class Slave(ABC):
     """One simulator driven by the engine (see the module docstring for the call order).
 
-    Implementations raise :class:`~master.errors.FmuError` for every call that
+    Implementations raise :class:`~crane_cosim.master.errors.FmuError` for every call that
     ends worse than ``fmi2Warning``; :meth:`do_step` returns the status code
     (0 OK, 1 warning) so that the engine can log warnings.
     """

@@ -18,6 +18,12 @@ sys.path.insert(0, str(ROOT))
 
 import fmpy  # noqa: E402
 import numpy as np  # noqa: E402
+from crane_cosim.crane_components.controller import AntiSwayController as CtrlCore  # noqa: E402
+from crane_cosim.crane_components.geometry import Box, Workspace  # noqa: E402
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS  # noqa: E402
+from crane_cosim.crane_components.planner import SrinivasPlanner  # noqa: E402
+from crane_cosim.crane_components.plant import CranePlant as PlantCore  # noqa: E402
+from crane_cosim.crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray  # noqa: E402
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import (  # noqa: E402
     FMU2Slave,
@@ -26,13 +32,6 @@ from fmpy.fmi2 import (  # noqa: E402
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-
-from crane_components.controller import AntiSwayController as CtrlCore  # noqa: E402
-from crane_components.geometry import Box, Workspace  # noqa: E402
-from crane_components.params import DEFAULT_PARAMETERS  # noqa: E402
-from crane_components.planner import SrinivasPlanner  # noqa: E402
-from crane_components.plant import CranePlant as PlantCore  # noqa: E402
-from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray  # noqa: E402
 
 LOG: list[tuple[str, int, str, str]] = []
 BOXES = [Box(0.35, 0.55, 0.0, 0.45, 0.15), Box(0.70, 0.90, 0.30, 0.75, 0.25)]
@@ -394,7 +393,7 @@ def scenario_bad(d: Path) -> dict:
 
 def scenario_steer(d: Path) -> dict:
     """The steered sensor FMU against the core + turret, and its state mid-turn."""
-    from crane_components.uss import FanTurret
+    from crane_cosim.crane_components.uss import FanTurret
 
     res = {}
     slots = {}
