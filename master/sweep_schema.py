@@ -1,6 +1,6 @@
 """The shape of a sweep file (``.toml`` / ``.json``) as a JSON Schema (``docs/sweeps.md``).
 
-:func:`check_sweep_shape` runs before :func:`master.sweep.parse_sweep` reads
+:func:`check_sweep_shape` runs before :func:`crane_cosim.master.sweep.parse_sweep` reads
 the values: which sections and keys exist, and the kind of each (tables,
 arrays of tables, integers, booleans). The values themselves (parameter
 names, value lists, distributions) are checked by ``parse_sweep``.

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from crane_cosim.fmus.build import markdown_to_html
 from lxml import html
-
-from fmus.build import markdown_to_html
 
 PAGE = """# Plant
 

@@ -21,11 +21,10 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNNER = "tests.fmu_helpers.runner"  # run as python -m from ROOT
@@ -114,7 +113,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 def _build(out: Path) -> None:
     code = (
-        f"from pathlib import Path; from fmus.build import build_all; build_all(Path({str(out)!r}))"
+        "from pathlib import Path; from crane_cosim.fmus.build import build_all;"
+        f"build_all(Path({str(out)!r}))"
     )
     p = _run("-c", code)
     assert p.returncode == 0, p.stderr
@@ -314,15 +314,17 @@ def test_bad_calls_give_fmi_statuses_and_messages(built: Path) -> None:
 
 
 def test_interfaces_doc_is_up_to_date() -> None:
-    from fmus.interfaces import INTERFACES, render
+    from crane_cosim.fmus.interfaces import INTERFACES, render
 
-    assert INTERFACES.read_text(encoding="utf-8") == render(), "run: python -m fmus.interfaces"
+    assert INTERFACES.read_text(encoding="utf-8") == render(), (
+        "run: python -m crane_cosim.fmus.interfaces"
+    )
 
 
 def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_path: Path) -> None:
     """A rebuild with changed code must not silently run the old code in the same process."""
     src = tmp_path / "src"
-    for pkg in ("crane_components", "fmus"):
+    for pkg in ("crane_cosim", "crane_components", "fmus"):
         shutil.copytree(
             ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("build", "__pycache__")
         )
@@ -332,7 +334,7 @@ def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_pat
     params.write_text(text.replace("K_x: float = 0.2242", "K_x: float = 0.3"))
     code = (
         "import sys; from pathlib import Path;"
-        "from fmus.build import build_fmu; build_fmu('CranePlant', Path(sys.argv[1]))"
+        "from crane_cosim.fmus.build import build_fmu; build_fmu('CranePlant', Path(sys.argv[1]))"
     )
     p = subprocess.run(  # the copy first on the module path (cwd and PYTHONPATH)
         [sys.executable, "-c", code, str(tmp_path / "new")],

@@ -1,12 +1,11 @@
-"""The one progress bar (master.progress): drawn on a terminal only, the same for run and sweep."""
+"""The one progress bar (master.progress): on a terminal only, the same for run and sweep."""
 
 from __future__ import annotations
 
 import io
 
 import pytest
-
-from master import progress
+from crane_cosim.master import progress
 
 
 class _Tty(io.StringIO):
@@ -22,7 +21,7 @@ def _draw(monkeypatch: pytest.MonkeyPatch, make, tty: bool = True) -> str:
 
 
 def test_run_bar_counts_simulated_seconds_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
-    from master.run import _Progress
+    from crane_cosim.master.run import _Progress
 
     def make() -> None:
         p = _Progress(0.0, 4.0, True)
@@ -36,7 +35,7 @@ def test_run_bar_counts_simulated_seconds_on_a_terminal(monkeypatch: pytest.Monk
 
 
 def test_sweep_bar_counts_runs_and_statuses(monkeypatch: pytest.MonkeyPatch) -> None:
-    from master.sweep import _Bar
+    from crane_cosim.master.sweep import _Bar
 
     def make() -> None:
         b = _Bar(3, 1, True)  # one run resumed from the journal

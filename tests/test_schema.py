@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import pytest
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.layout_file import LAYOUT_SCHEMA
+from crane_cosim.master.schema import field_name, schema_problems
+from crane_cosim.master.sweep_schema import SWEEP_SCHEMA, check_sweep_shape
 from jsonschema import Draft202012Validator
-
-from master.errors import ConfigError
-from master.layout_file import LAYOUT_SCHEMA
-from master.schema import field_name, schema_problems
-from master.sweep_schema import SWEEP_SCHEMA, check_sweep_shape
 
 
 @pytest.mark.parametrize("schema", [LAYOUT_SCHEMA, SWEEP_SCHEMA])
@@ -50,8 +49,8 @@ def test_templates_get_the_context_and_the_value() -> None:
 def test_sweep_command_gets_typed_arguments_from_the_cli(monkeypatch, tmp_path, capsys) -> None:
     import types
 
-    import master.sweep as sw
-    from master.cli import main
+    import crane_cosim.master.sweep as sw
+    from crane_cosim.master.cli import main
 
     seen = {}
 

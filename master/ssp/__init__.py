@@ -4,9 +4,9 @@ The layer follows *parse, validate, then build*:
 
 1. :func:`load_system` (:mod:`.read`) reads an ``.ssp`` archive, a folder
    holding ``SystemStructure.ssd`` or an ``.ssd`` file into a frozen
-   :class:`~master.system.SystemSpec`. Only a file that cannot be read at all
+   :class:`~crane_cosim.master.system.SystemSpec`. Only a file that cannot be read at all
    (missing, not XML, unsafe archive; :mod:`.files`) raises
-   :class:`~master.errors.SystemFileError`; every other problem is collected in
+   :class:`~crane_cosim.master.errors.SystemFileError`; every other problem is collected in
    :attr:`LoadedSystem.problems`.
 2. :func:`apply_overrides` (:mod:`.overrides`) returns a new spec with
    command-line overrides (stop time, base step, algorithm, swapped FMUs).
@@ -14,7 +14,7 @@ The layer follows *parse, validate, then build*:
    ``modelDescription.xml`` and returns *every* problem as one line naming the
    file, the component and the variable; :func:`timing_problems`
    (:mod:`.timing`) checks the steps by the engine clock's rule.
-   :meth:`LoadedSystem.check` raises :class:`~master.errors.ValidationError`
+   :meth:`LoadedSystem.check` raises :class:`~crane_cosim.master.errors.ValidationError`
    with the parse problems and the validation problems together.
 
 :func:`write_ssd` / :func:`write_ssp` (:mod:`.write`) produce SSD files (and

@@ -1,7 +1,7 @@
 """Safe reading of SSP files: XML without entities or network, schema checks, zip extraction.
 
 Only a file that cannot be read at all (missing, not XML, unsafe archive)
-raises :class:`~master.errors.SystemFileError`; schema violations are returned
+raises :class:`~crane_cosim.master.errors.SystemFileError`; schema violations are returned
 as problem lines (:func:`schema_problems`).
 """
 
@@ -27,7 +27,7 @@ __all__ = [
     "schema_problems",
 ]
 
-#: Largest total uncompressed size of an archive that is extracted [bytes] (master.safezip).
+#: Largest total uncompressed size of an extracted archive [bytes] (``master.safezip``).
 MAX_ARCHIVE_BYTES = MAX_TOTAL_BYTES
 
 
@@ -143,7 +143,7 @@ def _parse_xml(path: Path) -> Any:
 def safe_extract(archive: str | os.PathLike[str], dest: str | os.PathLike[str]) -> Path:
     """Extract a zip archive (an ``.ssp`` or an ``.fmu``) into ``dest``, refusing unsafe entries.
 
-    Refused by the policy of :mod:`master.safezip`: absolute paths, drive
+    Refused by the policy of :mod:`crane_cosim.master.safezip`: absolute paths, drive
     letters, ``..`` components, symbolic links, too many entries, more than
     :data:`MAX_ARCHIVE_BYTES` uncompressed, zip bombs; also a file that is
     not a zip archive or is truncated.
@@ -175,7 +175,7 @@ def _safe_extract(archive: Path, dest: Path, max_bytes: int = MAX_ARCHIVE_BYTES)
     root = dest.resolve()
     with zf:
         infos = zf.infolist()
-        problem = archive_problem(zf, max_bytes)  # the one zip policy (master.safezip)
+        problem = archive_problem(zf, max_bytes)  # the one zip policy (crane_cosim.master.safezip)
         if problem:
             raise SystemFileError(archive, problem)
         for info in infos:  # defence in depth: resolve every target inside dest

@@ -1,9 +1,9 @@
 """Reading SSP 1.0 systems (``.ssp`` archives, folders, ``.ssd`` files) into plain data.
 
 The layer follows *parse, validate, then build*: :func:`load_system` reads a
-system into a frozen :class:`~master.system.SystemSpec` and collects every
+system into a frozen :class:`~crane_cosim.master.system.SystemSpec` and collects every
 problem in :attr:`LoadedSystem.problems` (only a file that cannot be read at
-all raises :class:`~master.errors.SystemFileError`); :func:`open_system` also
+all raises :class:`~crane_cosim.master.errors.SystemFileError`); :func:`open_system` also
 applies the overrides and validates. Times are in seconds [s].
 """
 
@@ -84,7 +84,7 @@ class LoadedSystem:
     def resolve_defaults(self, *, steps: bool = True) -> None:
         """Fill a missing base step and stop time from the FMUs' ``DefaultExperiment``.
 
-        See :mod:`master.default_experiment`; a refusal (steps that are not
+        See :mod:`crane_cosim.master.default_experiment`; a refusal (steps that are not
         commensurable) is added to :attr:`problems`. ``steps=False``: only the
         stop time (``--step`` gives the base step).
         """

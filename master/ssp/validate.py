@@ -57,7 +57,7 @@ def _read_md_zip(fmu: Path, name: str) -> _Md | str:
     where = f"{fmu}: component {name!r}"
     try:
         with zipfile.ZipFile(fmu) as zf:
-            unsafe = archive_problem(zf)  # the zip policy of master.safezip
+            unsafe = archive_problem(zf)  # the zip policy of crane_cosim.master.safezip
             if unsafe:
                 return f"{where}: FMU {unsafe}"
             if "modelDescription.xml" not in zf.namelist():

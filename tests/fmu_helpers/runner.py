@@ -15,6 +15,12 @@ from typing import ClassVar
 
 import fmpy
 import numpy as np
+from crane_cosim.crane_components.controller import AntiSwayController as CtrlCore
+from crane_cosim.crane_components.geometry import Box, Workspace
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.planner import SrinivasPlanner
+from crane_cosim.crane_components.plant import CranePlant as PlantCore
+from crane_cosim.crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -23,13 +29,6 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-
-from crane_components.controller import AntiSwayController as CtrlCore
-from crane_components.geometry import Box, Workspace
-from crane_components.params import DEFAULT_PARAMETERS
-from crane_components.planner import SrinivasPlanner
-from crane_components.plant import CranePlant as PlantCore
-from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
 
 LOG: list[tuple[str, int, str, str]] = []
 BOXES = [Box(0.35, 0.55, 0.0, 0.45, 0.15), Box(0.70, 0.90, 0.30, 0.75, 0.25)]
@@ -391,7 +390,7 @@ def scenario_bad(d: Path) -> dict:
 
 def scenario_steer(d: Path) -> dict:
     """The steered sensor FMU against the core + turret, and its state mid-turn."""
-    from crane_components.uss import FanTurret
+    from crane_cosim.crane_components.uss import FanTurret
 
     res = {}
     slots = {}
