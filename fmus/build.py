@@ -333,7 +333,11 @@ def bundle_sources(
 def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tuple[type, Path]]:
     """Write the ``resources/`` entries to a temporary folder and import the slave class.
 
-    Yields ``(class, resources folder)``; the folder is on ``sys.path`` meanwhile.
+    Yields ``(class, resources folder)``. The bundled packages of ``resources/``
+    (``crane_components_<tag>``, ``fmus_<tag>``: unique names) are loaded from
+    their folders by importlib, as the FMU's host would find them there; the
+    module search path is not changed. A name already loaded (the same sources,
+    or ``pythonfmu``) is reused.
     """
     with tempfile.TemporaryDirectory(prefix="crane_fmu_") as tmp:
         res = Path(tmp) / "resources"
@@ -342,16 +346,23 @@ def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tu
                 dest = Path(tmp) / arc
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 dest.write_bytes(data)
-        sys.path.insert(0, str(res))
-        try:
-            spec = importlib.util.spec_from_file_location(module, res / f"{module}.py")
-            mod = sys.modules.get(module) or importlib.util.module_from_spec(spec)
-            if module not in sys.modules:
-                sys.modules[module] = mod
-                spec.loader.exec_module(mod)
-            yield getattr(mod, name), res
-        finally:
-            sys.path.remove(str(res))
+        new = []  # register every package first, then run them: they import each other
+        for pkg in sorted(d.name for d in res.iterdir() if (d / "__init__.py").is_file()):
+            if pkg not in sys.modules:
+                init = res / pkg / "__init__.py"
+                spec = importlib.util.spec_from_file_location(
+                    pkg, init, submodule_search_locations=[str(res / pkg)]
+                )
+                sys.modules[pkg] = importlib.util.module_from_spec(spec)
+                new.append((pkg, spec))
+        for pkg, spec in new:  # crane_components_* before fmus_* (the layers' order)
+            spec.loader.exec_module(sys.modules[pkg])
+        spec = importlib.util.spec_from_file_location(module, res / f"{module}.py")
+        mod = sys.modules.get(module) or importlib.util.module_from_spec(spec)
+        if module not in sys.modules:
+            sys.modules[module] = mod
+            spec.loader.exec_module(mod)
+        yield getattr(mod, name), res
 
 
 def write_archive(files: dict[str, bytes], out_dir: Path, name: str) -> Path:
