@@ -136,7 +136,10 @@ def main(argv: list[str] | None = None) -> int:
             env["LD_LIBRARY_PATH"] = os.pathsep.join(
                 filter(None, [lib, os.environ.get("LD_LIBRARY_PATH", "")])
             )
-            os.execve(sys.executable, [sys.executable, __file__, tool, fmu, scenario], env)
+            root = str(Path(__file__).resolve().parents[1])  # the checkout, for -m
+            env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH", "")]))
+            argv2 = [sys.executable, "-m", "native.run_tools", tool, fmu, scenario]
+            os.execve(sys.executable, argv2, env)
     run = {"fmpy": _fmpy, "libcosim": _libcosim, "ecos": _ecos}[tool]
     out = run(fmu, linear)
     ref = _reference(linear)
