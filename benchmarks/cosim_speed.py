@@ -3,7 +3,7 @@
 Cases
 -----
 ``paper`` (default)
-    The paper's 2-DOF experiment (``crane_cosim.master.scenario.CraneScenario()``: Case 2,
+    The paper's 2-DOF experiment (``crane_cosim.app.scenario.CraneScenario()``: Case 2,
     60 s, plant and controller at 1 ms, sensor and planner at 50 ms), packed
     once as an SSP, run in one fresh process per contender and run, the
     contenders in alternation (round robin), ``--runs`` times each:
@@ -141,9 +141,10 @@ def _child(job: dict[str, Any], work: Path, timeout: float) -> dict[str, Any]:
 
 
 def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, dict]:
-    from crane_cosim.master.crosscheck import _outputs
-    from crane_cosim.master.scenario import CraneScenario, crane_system
     from crane_cosim.master.ssp import write_ssp
+
+    from crane_cosim.app.crosscheck import _outputs
+    from crane_cosim.app.scenario import CraneScenario, crane_system
 
     if fmu_dir is None:  # build from the current sources: the FMUs measured are the code read
         from crane_cosim.fmus.build import build_all

@@ -3,7 +3,7 @@
 A quick stand-in for ``benchmarks/transport.py`` when only planning and
 sensing matter (:func:`crane_cosim.crane_components.kinematic.kinematic_drive`: ideal
 trolley at 0.1 m/s, hoist 0.05 m/s, no swing). For each fan setting it drives
-:func:`crane_cosim.master.layouts.random_layout` seeds ``0 .. N-1``, each with and
+:func:`crane_cosim.app.layouts.random_layout` seeds ``0 .. N-1``, each with and
 without 3 mm sensor noise, with the planner in continuous + escape + guarded
 mode, and prints success, collisions, the smallest true clearance and the
 stop codes.
@@ -11,7 +11,7 @@ stop codes.
     .venv/bin/python benchmarks/kinematic_layouts.py --layouts 200 --fan fixed --fan steer
 
 With ``--family NAME|all`` it drives the layout families of
-:mod:`crane_cosim.master.families` instead, on the seeds of ``--seeds`` (default
+:mod:`crane_cosim.app.families` instead, on the seeds of ``--seeds`` (default
 1000-1039: reporting seeds; tune on seeds below 1000 only), with the planner
 and reference speeds of the ``beyond_paper`` scenario (its ``planner.*``
 bindings, trolley 0.2 m/s, hoist 0.1 m/s) and the steered fan. Layouts that
@@ -49,14 +49,15 @@ if str(ROOT) not in sys.path:
 from crane_cosim.crane_components.kinematic import kinematic_drive, kinematic_route_drive  # noqa: E402
 from crane_cosim.crane_components.planner import PlannerConfig  # noqa: E402
 from crane_cosim.crane_components.uss import SensorConfig  # noqa: E402
-from crane_cosim.master.families import (  # noqa: E402
+
+from crane_cosim.app.families import (  # noqa: E402
     family_layout,
     family_names,
     feasible_seeds,
     parse_seeds,
 )
-from crane_cosim.master.layouts import random_layout  # noqa: E402
-from crane_cosim.master.scenario import BEYOND_EXTRA, PAPER_GOAL, PAPER_START  # noqa: E402
+from crane_cosim.app.layouts import random_layout  # noqa: E402
+from crane_cosim.app.scenario import BEYOND_EXTRA, PAPER_GOAL, PAPER_START  # noqa: E402
 
 __all__ = ["BEYOND_PLANNER", "FANS", "drive_family", "drive_one", "main"]
 
@@ -253,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fan", action="append", choices=list(FANS), help="fan setting(s)")
     ap.add_argument("--workers", type=int, default=2, help="drives at a time")
     ap.add_argument("--json", action="store_true", help="print every drive as JSON")
-    ap.add_argument("--family", help="layout family (crane_cosim.master.families) or 'all'")
+    ap.add_argument("--family", help="layout family (crane_cosim.app.families) or 'all'")
     ap.add_argument("--seeds", default="1000-1039", help="family seeds, e.g. 1000-1039 (default)")
     ap.add_argument("--journal", type=Path, help="family drives: append each to this JSONL file")
     ap.add_argument(

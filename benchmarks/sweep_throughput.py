@@ -1,9 +1,9 @@
 """Throughput of crane sweeps on a local Dask cluster (run by hand, not a test).
 
-Runs the layout set (``layout_seed`` 0..N-1, :func:`crane_cosim.master.layouts.random_layout`)
+Runs the layout set (``layout_seed`` 0..N-1, :func:`crane_cosim.app.layouts.random_layout`)
 with 1 and with 2 local worker processes and prints, as a Markdown table:
 
-- runs per second, over the whole :func:`crane_cosim.master.sweep.sweep` call (cluster
+- runs per second, over the whole :func:`crane_cosim.app.sweep.sweep` call (cluster
   start and shutdown included) and over the run phase only (the cluster's
   start-up, measured separately, subtracted);
 - the speed-up of 2 workers over 1 (target on a 2-core machine: >= 1.8x);
@@ -30,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from crane_cosim.master.sweep import SweepResult, parse_sweep, sweep  # noqa: E402
+from crane_cosim.app.sweep import SweepResult, parse_sweep, sweep  # noqa: E402
 
 __all__ = ["main"]
 

@@ -1,7 +1,7 @@
 """Transport benchmark (issue 8): controller x planner combinations, paper and random layouts.
 
 For each combination the paper's experiment (§5, nonlinear plant, sensor noise)
-and ``--layouts N`` random obstacle layouts (:func:`crane_cosim.master.layouts.random_layout`
+and ``--layouts N`` random obstacle layouts (:func:`crane_cosim.app.layouts.random_layout`
 seeds ``0 .. N-1``, each with and without sensor noise) are run through the
 four FMUs and our master, several at a time, each in a warm worker process
 (:func:`master.sweep.execute_run`, :mod:`master.warm`: the FMUs are loaded once
@@ -16,7 +16,7 @@ stop reasons over the layouts.
     .venv/bin/python benchmarks/transport.py                 # table, 200 layouts
     .venv/bin/python benchmarks/transport.py --layouts 20 --json
 
-``--family NAME|all`` runs the layout families of :mod:`crane_cosim.master.families`
+``--family NAME|all`` runs the layout families of :mod:`crane_cosim.app.families`
 instead (seeds ``--seeds``, default 1000-1039: reporting seeds; tune on seeds
 below 1000 only), by default with the ``beyond_paper`` combination only. The
 feasibility filter (:func:`crane_cosim.crane_components.layout.feasibility`, on the true
@@ -46,8 +46,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from crane_cosim.master.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
-from crane_cosim.master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
+from crane_cosim.app.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
+from crane_cosim.app.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 
 __all__ = ["COMBINATIONS", "main", "run_combination", "run_family"]
 
@@ -88,7 +88,7 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
         **_SCHED_ZVD,
         **_TOWARD_GOAL,
     },
-    # the scenario folder scenarios/beyond_paper (crane_cosim.master.scenario.BEYOND_VARIANTS)
+    # the scenario folder scenarios/beyond_paper (crane_cosim.app.scenario.BEYOND_VARIANTS)
     BEYOND: {"variant": "beyond_paper"},
     f"{BEYOND}, L x0.8": {"variant": "beyond_paper", "controller.L_scale": 0.8},
     f"{BEYOND}, L x1.2": {"variant": "beyond_paper", "controller.L_scale": 1.2},
@@ -426,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--journal", type=Path, default=None, help="append every finished run to this JSONL file"
     )
-    ap.add_argument("--family", help="layout family (crane_cosim.master.families) or 'all'")
+    ap.add_argument("--family", help="layout family (crane_cosim.app.families) or 'all'")
     ap.add_argument("--seeds", default="1000-1039", help="family seeds (default 1000-1039)")
     a = ap.parse_args(argv)
     if a.stop_time is None:

@@ -2,9 +2,9 @@
 
 The runs of ``benchmarks/transport.py`` (random layouts ``0 .. N/2-1``, each
 without and with sensor noise, settling 2.5 s after the planner stops) are run
-twice through :func:`crane_cosim.master.sweep.execute_run`, ``--workers`` at a time: in
+twice through :func:`crane_cosim.app.sweep.execute_run`, ``--workers`` at a time: in
 fresh ``--run-one`` processes (``RunTask.warm = False``) and in warm workers
-(:mod:`crane_cosim.master.warm`). Every warm run's ``results.csv`` is compared byte for byte
+(:mod:`crane_cosim.app.warm`). Every warm run's ``results.csv`` is compared byte for byte
 with the fresh one, and ``summary.json`` apart from the wall times. Prints the
 throughput of both (runs per minute, wall and the workers' CPU) and what it
 makes of ``--estimate`` runs.
@@ -30,8 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from crane_cosim.master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
-from crane_cosim.master.warm import shared_pool  # noqa: E402
+from crane_cosim.app.sweep import RunPoint, RunTask, execute_run  # noqa: E402
+from crane_cosim.app.warm import shared_pool  # noqa: E402
 
 __all__ = ["main"]
 

@@ -241,7 +241,7 @@ class PlannerConfig:
         radius plus the margin of the start axis (the load's own pad) are free.
         Precondition: no obstacle in the pad cells, none taller than
         ``start_zone_height`` in the zone cells (the sensor fan cannot see the
-        floor within 0.35 m of the trolley; ``crane_cosim.master.layouts.random_layout``
+        floor within 0.35 m of the trolley; ``crane_cosim.app.layouts.random_layout``
         keeps its boxes out accordingly).
     start_zone_height : float
         Guarded policy: the tallest obstacle allowed in the start zone [m]; the

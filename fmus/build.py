@@ -406,7 +406,7 @@ def write_archive(files: dict[str, bytes], out_dir: Path, name: str) -> Path:
     """Write ``out_dir/<name>.fmu`` reproducibly (sorted entries, fixed dates), atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.fmu"
-    partial = out_dir / f".{name}.fmu.partial"
+    partial = out_dir / f".{name}.fmu.{os.getpid()}.partial"  # concurrent builds never collide
     with zipfile.ZipFile(partial, "w") as zf:
         for arc in sorted(files, key=lambda a: (a != "modelDescription.xml", a)):
             info = zipfile.ZipInfo(arc, date_time=_EPOCH)

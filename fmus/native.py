@@ -116,7 +116,7 @@ def fmi_include_dir() -> Path:
 
 def _zip(target: Path, files: dict[str, bytes]) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.parent / f".{target.name}.partial"
+    partial = target.parent / f".{target.name}.{os.getpid()}.partial"
     with zipfile.ZipFile(partial, "w") as zf:
         for arc in sorted(files, key=lambda a: (a != "modelDescription.xml", a)):
             info = zipfile.ZipInfo(arc, date_time=_EPOCH)

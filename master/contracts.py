@@ -40,7 +40,6 @@ from .system import SystemSpec
 from .units import UnitMeaning, describe, unit_difference, unit_table
 
 __all__ = [
-    "CONTRACT_DIR",
     "Deviation",
     "block_of",
     "check_fmu",
@@ -49,8 +48,6 @@ __all__ = [
     "load_contract",
     "validate_against",
 ]
-
-CONTRACT_DIR = Path(__file__).resolve().parents[1] / "fmus" / "contracts"
 
 #: FMI 3.0 type names -> the FMI 2.0 names the contracts use (same values).
 _TYPE_ALIASES = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Integer"}
@@ -86,8 +83,16 @@ class Deviation:
         return f"{where}: {self.level}: {what}{self.text}"
 
 
-def load_contract(block: str | Path) -> dict[str, Any]:
+def load_contract(block: str | Path, directory: Path | None = None) -> dict[str, Any]:
     """Read a contract: a block name (``"CranePlant"``) or a path to its JSON file.
+
+    Parameters
+    ----------
+    block : str or Path
+        A ``.json`` file, or the name of a block whose contract is
+        ``directory / f"{block}.json"``.
+    directory : Path, optional
+        The application's folder of block contracts (the master ships none).
 
     Raises
     ------
@@ -96,9 +101,11 @@ def load_contract(block: str | Path) -> dict[str, Any]:
     """
     path = Path(block)
     if path.suffix.lower() != ".json":
-        path = CONTRACT_DIR / f"{block}.json"
+        if directory is None:
+            raise ConfigError(f"--against {block}: not a contract file (*.json)")
+        path = Path(directory) / f"{block}.json"
         if not path.is_file():
-            known = ", ".join(sorted(p.stem for p in CONTRACT_DIR.glob("*.json")))
+            known = ", ".join(sorted(p.stem for p in Path(directory).glob("*.json")))
             raise ConfigError(f"--against {block}: no such block (known: {known})")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -109,13 +116,16 @@ def load_contract(block: str | Path) -> dict[str, Any]:
     return data
 
 
-def block_of(model_name: str) -> str | None:
-    """The block whose contract an FMU of this ``modelName`` implements (None: none).
+def block_of(model_name: str, directory: Path | None) -> str | None:
+    """The block of ``directory`` whose contract an FMU of this ``modelName`` implements.
 
-    ``CranePlantNative`` implements ``CranePlant``, and so on.
+    ``CranePlantNative`` implements ``CranePlant``, and so on; None: no such
+    block (or no ``directory``).
     """
+    if directory is None:
+        return None
     for name in (model_name, model_name.removesuffix("Native")):
-        if name and (CONTRACT_DIR / f"{name}.json").is_file():
+        if name and (Path(directory) / f"{name}.json").is_file():
             return name
     return None
 
@@ -293,8 +303,12 @@ def check_fmu(fmu: Path, contract: Mapping[str, Any]) -> list[Deviation]:
     return check_model_description(md, contract)
 
 
-def validate_against(fmu: Path, block: str | Path) -> tuple[list[str], int]:
+def validate_against(
+    fmu: Path, block: str | Path, directory: Path | None = None
+) -> tuple[list[str], int]:
     """``crane-cosim validate FMU --against BLOCK``: the lines to print and the refusals.
+
+    ``directory`` holds the block contracts (see :func:`load_contract`).
 
     Returns
     -------
@@ -303,14 +317,18 @@ def validate_against(fmu: Path, block: str | Path) -> tuple[list[str], int]:
     refused : int
         How many of them refuse the FMU.
     """
-    contract = load_contract(block)
+    contract = load_contract(block, directory)
     devs = check_fmu(Path(fmu), contract)
     where = f"{fmu} against {contract.get('block', block)}"
     return [d.line(where) for d in devs], sum(d.refused for d in devs)
 
 
-def check_swaps(before: SystemSpec, swaps: Mapping[str, Path] | Iterable[str]) -> list[str]:
+def check_swaps(
+    before: SystemSpec, swaps: Mapping[str, Path] | Iterable[str], directory: Path | None
+) -> list[str]:
     """Check each ``--swap`` FMU against the contract of the block it replaces.
+
+    ``directory`` holds the application's block contracts (None: nothing to check).
 
     The block is the ``modelName`` of the instance's FMU before the swap (a
     ``...Native`` variant counts as its block); an instance whose FMU has no
@@ -340,10 +358,10 @@ def check_swaps(before: SystemSpec, swaps: Mapping[str, Path] | Iterable[str]) -
             model = fmpy.read_model_description(str(old.fmu), validate=False).modelName
         except Exception:  # unknown instance or unreadable FMU: the swap check reports it
             continue
-        block = block_of(model)
+        block = block_of(model, directory)
         if block is None:
             continue
-        for d in check_fmu(Path(new), load_contract(block)):
+        for d in check_fmu(Path(new), load_contract(block, directory)):
             line = d.line(f"--swap {inst}={new} (contract {block})")
             (refused if d.refused else reported).append(line)
     if refused:

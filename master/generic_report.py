@@ -1,15 +1,16 @@
 """The summary and figures of any system: end state, per-FMU status, step counts, timing.
 
 Nothing here knows what the system models. ``crane-cosim run`` writes these
-for every run; the crane application (:mod:`crane_cosim.master.summary`,
-:mod:`crane_cosim.master.plots`) adds its transport figures only when it recognises the
-system (:func:`crane_cosim.master.summary.is_crane_system`).
+for every run; the crane application (:mod:`crane_cosim.app.summary`,
+:mod:`crane_cosim.app.plots`) adds its transport figures only when it recognises the
+system (:func:`crane_cosim.app.summary.is_crane_system`).
 
 Times in seconds [s]; values in the units of the FMUs' variables.
 """
 
 from __future__ import annotations
 
+import csv
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -26,6 +27,7 @@ __all__ = [
     "connected_signals",
     "generic_summary",
     "plot_signals",
+    "read_results_csv",
 ]
 
 #: The files :func:`plot_signals` writes.
@@ -78,6 +80,16 @@ def generic_summary(
         }
     out["component_status"] = status
     return out
+
+
+def read_results_csv(path: Path) -> dict[str, np.ndarray]:
+    """Read a ``results.csv`` into ``{column: array}`` (floats)."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = [r for r in reader if len(r) == len(header)]
+    data = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    return {name: data[:, k] for k, name in enumerate(header)}
 
 
 def connected_signals(spec: SystemSpec, columns: Sequence[str]) -> list[str]:

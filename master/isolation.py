@@ -66,13 +66,15 @@ from crane_cosim.master.errors import (
     StepTimeoutError,
 )
 
+import crane_cosim
+
 __all__ = ["DEFAULT_CALL_TIMEOUT", "IsolatedSlave"]
 
 #: Wall-time limit of every call other than ``do_step`` (instantiation included) [s].
 DEFAULT_CALL_TIMEOUT = 120.0
 
 _DEFAULT = object()
-_ROOT = Path(__file__).resolve().parents[1]
+_ROOT = Path(crane_cosim.__file__).resolve().parents[1]  # holds the crane_cosim package
 _CALL_NAMES = {
     "setup": "fmi2SetupExperiment",
     "enter_initialization": "fmi2EnterInitializationMode",

@@ -50,6 +50,8 @@ from typing import Any
 
 import numpy as np
 
+import crane_cosim
+
 from .engine.slave import Slave
 from .errors import ConfigError, MasterError
 
@@ -149,7 +151,7 @@ def tool_environment(tool: str, base: Mapping[str, str] | None = None) -> dict[s
     process starts, so it cannot be set from inside the child.
     """
     env = dict(os.environ if base is None else base)
-    root = str(Path(__file__).resolve().parents[1])
+    root = str(Path(crane_cosim.__file__).resolve().parents[1])  # holds crane_cosim
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
     if tool == "ecos":
         d = _tbb_dir()

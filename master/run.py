@@ -1,9 +1,15 @@
-"""Run a crane scenario end to end: validate, simulate, rate, plot.
+"""Run an SSP system end to end: validate, simulate, summarise, plot.
 
-This is the library behind ``crane-cosim run`` and ``crane-cosim validate``;
+The generic library behind ``crane-cosim run`` and ``crane-cosim validate``;
 the CLI only parses arguments. Results are streamed to ``results.csv`` while
 the run goes; ``summary.json`` is written however the run ends (completed,
-planner finished, or an FMU failure), so nothing computed is lost.
+stopped by a signal variable, or an FMU failure), so nothing computed is lost.
+
+An application adds what it knows of its systems through a :class:`RunProfile`
+(the crane application's is ``crane_cosim.app.run.CraneProfile``): building
+its FMUs, adapting the system, its summary and its figures. Without one, or
+for a system the profile does not recognise, the run gets the generic summary
+and figures (:mod:`.generic_report`).
 """
 
 from __future__ import annotations
@@ -16,51 +22,32 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from .engine import Execution, RunResult, Slave
 from .errors import ConfigError, MasterError, OutputError, ValidationError
-from .generic_report import generic_summary
+from .generic_report import generic_summary, read_results_csv
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
 from .limits import Limits
 from .observers import CsvObserver
 from .outdir import OutputFolder, atomic_write, check_stop, signals_interrupt
-from .resources import build_dir, find_scenario
 from .ssp import open_system
-from .summary import (
-    is_crane_system,
-    layout_from_parameters,
-    read_results_csv,
-    transport_summary,
-)
 from .system import Component, SystemSpec
 
 __all__ = [
-    "DEFAULT_SCENARIO",
-    "SCENARIO_DIR",
+    "RUN_FILES",
     "RunOptions",
+    "RunProfile",
     "RunReport",
-    "run_scenario",
+    "peek_spec",
+    "run_ssp",
     "slave_factory",
     "validate_file",
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO_DIR = ROOT / "scenarios"
-DEFAULT_SCENARIO = SCENARIO_DIR / "paper_2dof_case2"
-BUILD_DIR = ROOT / "fmus" / "build"
-OUR_FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
-PLANNER_STATUS = {0: "moving", 1: "reached", 2: "stuck", 3: "too_close"}
-#: Files a run writes into its folder (a rerun removes them first; see crane_cosim.master.outdir).
-RUN_FILES = (
-    "results.csv",
-    "results.csv.part",
-    "summary.json",
-    "path_xy.png",
-    "path_xz.png",
-    "swing.png",
-    "signals.png",
-)
+#: Files a generic run writes into its folder (a rerun removes them first; see
+#: :mod:`.outdir`); a profile adds its own (:attr:`RunProfile.files`).
+RUN_FILES = ("results.csv", "results.csv.part", "summary.json", "signals.png")
 
 
 @dataclass(frozen=True)
@@ -84,8 +71,8 @@ class RunOptions:
     on_discard : {"stop", "continue"}
         What to do when an FMU returns fmi2Discard.
     settle_after_s : float, optional
-        Stop this long [s] after the planner reports reached / stuck / too
-        close, instead of running to the stop time.
+        Stop this long [s] after the stop signal (``stop_signal``, or the
+        profile's) turns non-zero, instead of running to the stop time.
     interval : float, optional
         Recording interval [s] of ``results.csv``; default every base tick.
     on_nonfinite : {"stop", "continue"}
@@ -101,10 +88,9 @@ class RunOptions:
         process, so it isolates every component not already isolated.
     strict_order : bool
         Gauss-Seidel: refuse an algebraic loop instead of cutting it.
-    layout : Path, optional
-        A layout file (:mod:`crane_cosim.master.layout_file`): its boxes replace the
-        obstacle slots of ``sensor`` and ``planner``, its goal the planner's,
-        its start the plant's.
+    stop_signal : str, optional
+        ``"instance.variable"`` (Integer or Boolean) whose turning non-zero
+        starts the ``settle_after_s`` countdown; default: the profile's.
     limits : Limits
         Resource bounds checked before the run (:class:`~crane_cosim.master.limits.Limits`;
         ``crane_cosim.master.limits.NO_LIMITS`` lifts them all).
@@ -130,7 +116,7 @@ class RunOptions:
     isolate: bool | tuple[str, ...] = False
     step_timeout: float | None = None
     strict_order: bool = False
-    layout: Path | None = None
+    stop_signal: str | None = None
     limits: Limits = field(default_factory=Limits)
     real_time: float | None = None
     real_time_tolerance: float = 0.1
@@ -145,6 +131,50 @@ class RunReport:
     result: RunResult | None = None
     files: list[Path] = field(default_factory=list)
     error: MasterError | None = None
+
+
+class RunProfile(Protocol):
+    """What an application adds to a generic run (all hooks are called by :func:`run_ssp`).
+
+    Attributes
+    ----------
+    kind : str
+        ``summary["system_kind"]`` of a system the profile recognises.
+    files : tuple of str
+        File names the profile may write into the run folder (figures).
+    contract_dir : Path or None
+        Folder of block contracts that ``--swap`` FMUs are checked against
+        (:mod:`.contracts`); None: no contract check.
+    signal_ended : str
+        ``summary["ended"]`` of a run stopped ``settle_after_s`` after the stop
+        signal (generic runs: ``"signal_done"``).
+    """
+
+    kind: str
+    files: tuple[str, ...]
+    contract_dir: Path | None
+    signal_ended: str
+
+    def prepare(self, peek: SystemSpec | None) -> None:
+        """Before the system is opened (e.g. build the application's missing FMUs)."""
+
+    def adapt(self, spec: SystemSpec) -> SystemSpec:
+        """The system to run, once opened (e.g. with a layout applied); re-validated."""
+
+    def stop_signal(self, spec: SystemSpec) -> str | None:
+        """Default ``"instance.variable"`` for ``settle_after_s`` (None: none)."""
+
+    def summarise(
+        self, spec: SystemSpec, cols: dict[str, Any], signal_value: int | None
+    ) -> dict[str, Any] | None:
+        """The application's summary entries; None: not one of its systems.
+
+        ``signal_value`` is the stop signal's last value (None without one).
+        Raises OSError, KeyError or ValueError when the results do not allow it.
+        """
+
+    def plot(self, spec: SystemSpec, cols: dict[str, Any], out: Path, title: str) -> list[Path]:
+        """Write the application's figures into ``out``; the files written."""
 
 
 def _check_options(opts: RunOptions) -> None:
@@ -221,39 +251,26 @@ def _writable_dir(path: Path) -> Path:
     return path
 
 
-def _ensure_our_fmus(spec: SystemSpec) -> None:
-    """Build our FMUs if the scenario points at a missing one in ``fmus/build``."""
-    build = build_dir()  # fmus/build, or the user cache of an installed package
-    for folder, fmi in ((build, 2), (build / "fmi3", 3)):  # FMI 3.0: build --fmi 3
-        missing = [
-            c.fmu
-            for c in spec.components
-            if not c.fmu.exists() and c.fmu.parent == folder and c.fmu.name in OUR_FMUS
-        ]
-        if missing:
-            from crane_cosim.fmus.build import build_all
-
-            print(f"crane-cosim: building the FMUs into {folder} ...", file=sys.stderr)
-            build_all(folder, fmi=fmi)
-
-
-def _swap_contracts(peek: SystemSpec | None, swaps: tuple[str, ...]) -> list[str]:
+def swap_contracts(
+    peek: SystemSpec | None, swaps: tuple[str, ...], contract_dir: Path | None
+) -> list[str]:
     """Check ``--swap`` FMUs against their block contracts (raises on a refusal).
 
     The reported deviations (e.g. a missing optional output) go to stderr, one
     line each, and are returned for ``summary.json``.
     """
-    if peek is None or not swaps:
+    if peek is None or not swaps or contract_dir is None:
         return []
     from .contracts import check_swaps
 
-    notes = check_swaps(peek, swaps)
+    notes = check_swaps(peek, swaps, contract_dir)
     for line in notes:
         print(f"crane-cosim: note: {line}", file=sys.stderr)
     return notes
 
 
-def _peek_spec(path: Path) -> SystemSpec | None:
+def peek_spec(path: Path) -> SystemSpec | None:
+    """The system of ``path`` as read (no FMU opened); None when it cannot be read."""
     from .ssp import load_system
 
     try:
@@ -312,20 +329,30 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
-def run_scenario(
-    path: Path | None = None,
+def _system_name(path: Path) -> str:
+    if path.name == "SystemStructure.ssd":
+        return path.parent.name
+    return path.stem if path.suffix in (".ssp", ".ssd") else path.name
+
+
+def run_ssp(
+    path: Path,
     options: RunOptions | None = None,
     *,
+    profile: RunProfile | None = None,
     fmu_slave: Callable[[Component], Slave] | None = None,
 ) -> RunReport:
-    """Run a scenario and write ``results.csv``, ``summary.json`` and figures.
+    """Run an SSP system and write ``results.csv``, ``summary.json`` and figures.
 
     Parameters
     ----------
-    path : Path, optional
+    path : Path
         An ``.ssp`` archive, an ``.ssd`` file or a folder holding
-        ``SystemStructure.ssd``; default: the paper's 2-DOF experiment.
+        ``SystemStructure.ssd``.
     options : RunOptions, optional
+    profile : RunProfile, optional
+        The application's additions (its FMUs, summary, figures); None: a
+        generic run.
     fmu_slave : callable, optional
         ``fmu_slave(component) -> Slave`` for the FMUs run in process, instead
         of a new :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` each (see
@@ -334,9 +361,10 @@ def run_scenario(
     Returns
     -------
     RunReport
-        ``summary["ended"]`` is ``"completed"``, ``"planner_done"`` or ``"error"``.
+        ``summary["ended"]`` is ``"completed"``, ``"signal_done"`` (stopped
+        ``settle_after_s`` after the stop signal), ``"interrupted"`` or ``"error"``.
 
-        Once the scenario has validated, ``summary.json`` is written however
+        Once the system has validated, ``summary.json`` is written however
         the run ends; an error is in ``RunReport.error`` and in the summary
         (``error``, ``error_kind``, ``failed_component``, ``failed_time_s``,
         ``fmu_log``), and ``results.csv`` holds every row up to it.
@@ -344,19 +372,50 @@ def run_scenario(
     Raises
     ------
     MasterError
-        The scenario or an option is invalid (nothing has run), or the output
+        The system or an option is invalid (nothing has run), or the output
         folder cannot be written.
     """
     opts = options or RunOptions()
-    path = find_scenario(path)  # default / shipped scenarios also from an installed wheel
-    name = path.stem if path.suffix in (".ssp", ".ssd") else path.name
-    if path.name == "SystemStructure.ssd":
-        name = path.parent.name
+    path = Path(path)
+    name = _system_name(path)
     _check_options(opts)
     out = _writable_dir(Path(opts.out_dir) if opts.out_dir else Path("results") / name)
+    files = RUN_FILES + (profile.files if profile is not None else ())
     # one run at a time per folder, never two runs' files mixed; SIGTERM/SIGHUP as Ctrl-C
-    with OutputFolder(out, "run", RUN_FILES) as folder, signals_interrupt():
-        return _run_in_folder(path, name, opts, out, folder, fmu_slave)
+    with OutputFolder(out, "run", files) as folder, signals_interrupt():
+        return _run_in_folder(path, name, opts, out, folder, profile, fmu_slave)
+
+
+def _open(path: Path, opts: RunOptions, profile: RunProfile | None) -> tuple[Any, list[str]]:
+    """Open the system (the profile's preparation and adaptation included)."""
+    peek = peek_spec(path)
+    if profile is not None:
+        profile.prepare(peek)
+    deviations = swap_contracts(peek, opts.swaps, profile.contract_dir if profile else None)
+    loaded = open_system(
+        path,
+        stop_time=opts.stop_time,
+        base_step=opts.step,
+        algorithm=opts.algorithm,
+        swaps=opts.swaps or None,
+    )
+    try:
+        if profile is not None:
+            loaded.spec = loaded.check(profile.adapt(loaded.spec))
+        _check_swapped_files(opts)
+    except BaseException:
+        loaded.close()
+        raise
+    return loaded, deviations
+
+
+def _split_signal(signal: str | None, spec: SystemSpec) -> tuple[str, str] | None:
+    if signal is None:
+        return None
+    inst, _, var = signal.partition(".")
+    if not var or inst not in {c.name for c in spec.components}:
+        raise ConfigError(f"stop signal {signal!r}: must be 'instance.variable' of the system")
+    return inst, var
 
 
 def _run_in_folder(
@@ -365,47 +424,26 @@ def _run_in_folder(
     opts: RunOptions,
     out: Path,
     folder: OutputFolder,
+    profile: RunProfile | None,
     fmu_slave: Callable[[Component], Slave] | None = None,
 ) -> RunReport:
-    """The body of :func:`run_scenario`, once ``out`` is locked and cleaned."""
-    peek = _peek_spec(path)
-    if peek is not None:  # swapped-out FMUs get built too: harmless, and simpler
-        _ensure_our_fmus(peek)
-    world = None
-    if opts.layout is not None:
-        from .layout_file import load_layout
-
-        world = load_layout(opts.layout)
-    deviations = _swap_contracts(peek, opts.swaps)
+    """The body of :func:`run_ssp`, once ``out`` is locked and cleaned."""
     wall0 = time.perf_counter()
-    loaded = open_system(
-        path,
-        stop_time=opts.stop_time,
-        base_step=opts.step,
-        algorithm=opts.algorithm,
-        swaps=opts.swaps or None,
-    )
-    if world is not None:
-        from .layout_file import apply_layout
-
-        try:
-            loaded.spec = loaded.check(apply_layout(loaded.spec, world))
-        except BaseException:
-            loaded.close()
-            raise
-    try:
-        _check_swapped_files(opts)
-    except BaseException:
-        loaded.close()
-        raise
+    loaded, deviations = _open(path, opts, profile)
     error: MasterError | None = None
     result: RunResult | None = None
     ended = "completed"
-    planner_status = None
+    signal_value: int | None = None
     interrupted: KeyboardInterrupt | None = None
     slaves: dict[str, Slave] = {}
     with loaded:
         spec = loaded.spec
+        try:
+            default_signal = profile.stop_signal(spec) if profile is not None else None
+            signal = _split_signal(opts.stop_signal or default_signal, spec)
+        except BaseException:
+            loaded.close()
+            raise
         factory = slave_factory(spec, opts, fmu_slave)
         ticks = opts.limits.check_spec(spec)  # resource bounds, before any FMU is loaded
         folder.add("results.csv.part", "results.csv", "summary.json")
@@ -417,7 +455,6 @@ def _run_in_folder(
 
         progress = _Progress(spec.start_time, spec.stop_time, opts.progress)
         pacer = _pacer(opts)
-        has_planner = any(c.name == "planner" for c in spec.components)
         try:
             ex = Execution.from_spec(
                 spec,
@@ -445,15 +482,14 @@ def _run_in_folder(
                         check_stop()  # SIGINT / SIGTERM / SIGHUP, between steps
                         ex.step(min(chunk, ex.stop_tick - ex.tick))
                         progress.update(ex.time)
-                        if has_planner and opts.settle_after_s is not None:
-                            status = int(ex.get("planner", "status"))
-                            if status != 0 and done_at is None:
+                        if signal is not None and opts.settle_after_s is not None:
+                            if done_at is None and int(ex.get(*signal)) != 0:
                                 done_at = ex.time
                             if done_at is not None and ex.time >= done_at + opts.settle_after_s:
-                                ended = "planner_done"
+                                ended = profile.signal_ended if profile else "signal_done"
                                 break
-                    if has_planner:
-                        planner_status = PLANNER_STATUS.get(int(ex.get("planner", "status")))
+                    if signal is not None:
+                        signal_value = int(ex.get(*signal))
                 except MasterError as exc:
                     error = exc
                     ended = "error"
@@ -465,8 +501,6 @@ def _run_in_folder(
     wall = time.perf_counter() - wall0
 
     summary: dict[str, Any] = {"scenario": name, "source": str(path), "ended": ended}
-    if opts.layout is not None:
-        summary["layout"] = str(opts.layout)
     if interrupted is not None:
         summary["signal"] = getattr(interrupted, "signal", "SIGINT")
     if error is not None:
@@ -482,28 +516,19 @@ def _run_in_folder(
     }
     if nonfinite:
         summary["nonfinite_outputs"] = nonfinite
-    summary["planner_status"] = planner_status
     if deviations:
         summary["contract_deviations"] = deviations
-    crane = any(c.name == "plant" for c in spec.components)  # if results.csv is unreadable
+    cols, kind = None, "generic"
     try:
         cols = read_results_csv(out / "results.csv")
-        crane = is_crane_system(cols)  # the crane app's figures only for a crane system
-        layout = (
-            layout_from_parameters(
-                _params(spec, "sensor"), _params(spec, "planner"), _params(spec, "plant")
-            )
-            if crane
-            else None
-        )
-        if crane and cols["time"].size:
-            summary.update(transport_summary(cols, layout))
+        extra = profile.summarise(spec, cols, signal_value) if profile is not None else None
+        if extra is not None:
+            kind = profile.kind
+            summary.update(extra)
     except (OSError, KeyError, ValueError) as exc:
-        what = "transport figures" if crane else "end state"
-        summary["summary_error"] = f"{what} not computed: {exc}"
-        cols, layout = None, None
-    if not crane and planner_status is None:
-        summary.pop("planner_status")
+        summary["summary_error"] = f"summary not computed: {exc}"
+        kind = "unknown" if cols is not None else kind
+        cols = None
     summary.update(
         {
             "sim_time_s": result.time - spec.start_time if result else 0.0,
@@ -516,7 +541,7 @@ def _run_in_folder(
                 n: {"steps": s.steps, "wall_time_s": s.wall_time}
                 for n, s in (result.components.items() if result else ())
             },
-            "system_kind": "crane" if crane else "generic",
+            "system_kind": kind,
             **generic_summary(spec, cols, result),
         }
     )
@@ -529,20 +554,15 @@ def _run_in_folder(
     files = [out / "results.csv", out / "summary.json"]
     if interrupted is not None:
         raise interrupted
-    if opts.plots and cols is not None and layout is not None and cols["time"].size > 1:
-        from .plots import PLOT_FILES, plot_run
-
-        folder.add(*PLOT_FILES)
+    if opts.plots and cols is not None and cols["time"].size > 1:
         try:
-            files += plot_run(cols, layout, out, title=name)
-        except OutputError as exc:
-            error = error or exc
-    elif opts.plots and cols is not None and not crane:
-        from .generic_report import SIGNAL_FILES, plot_signals
+            if kind != "generic" and profile is not None:
+                files += profile.plot(spec, cols, out, name)
+            elif kind == "generic":
+                from .generic_report import SIGNAL_FILES, plot_signals
 
-        folder.add(*SIGNAL_FILES)
-        try:
-            files += plot_signals(spec, cols, out, title=name)
+                folder.add(*SIGNAL_FILES)
+                files += plot_signals(spec, cols, out, title=name)
         except OutputError as exc:
             error = error or exc
     return RunReport(out_dir=out, summary=summary, result=result, files=files, error=error)

@@ -1,4 +1,4 @@
-"""Regenerate the committed scenario folders from crane_cosim.master.scenario.
+"""Regenerate the committed scenario folders from crane_cosim.app.scenario.
 
 Run: ``.venv/bin/python scenarios/generate.py`` (a test checks the folders
 are up to date). Each folder holds one ``SystemStructure.ssd`` whose FMU
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from crane_cosim.master.scenario import VARIANTS, crane_system, write_scenario
+from crane_cosim.app.scenario import VARIANTS, crane_system, write_scenario
 
 HERE = Path(__file__).resolve().parent
 

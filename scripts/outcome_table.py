@@ -4,7 +4,7 @@ Usage::
 
     python scripts/outcome_table.py VARIANT=RUN_DIR [VARIANT=RUN_DIR ...]
 
-``VARIANT`` is a scenario of ``crane_cosim.master.scenario.VARIANTS`` (its layout, goal and
+``VARIANT`` is a scenario of ``crane_cosim.app.scenario.VARIANTS`` (its layout, goal and
 workspace rate the run); ``RUN_DIR`` holds the run's ``results.csv``. Prints a
 Markdown table (docs/results.md, "Honest outcome"): arrival by the latched rule
 and the strict one, per-axis swing and the rope angle, workspace-bound
@@ -18,8 +18,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from crane_cosim.master.scenario import VARIANTS, crane_system
-from crane_cosim.master.summary import layout_from_parameters, read_results_csv, transport_summary
+from crane_cosim.app.scenario import VARIANTS, crane_system
+from crane_cosim.app.summary import layout_from_parameters, read_results_csv, transport_summary
 
 COLUMNS = (
     ("run", None),

@@ -120,9 +120,8 @@ def test_kinematic_layouts_family_json() -> None:
 
 def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> None:
     sys.path.insert(0, str(ROOT))
-    from crane_cosim.master.families import feasible_seeds, parse_seeds
-
     from benchmarks.transport import BEYOND, run_family
+    from crane_cosim.app.families import feasible_seeds, parse_seeds
 
     assert parse_seeds("1000-1003,7") == [1000, 1001, 1002, 1003, 7]
     # block 1018 has no route with the planner's margin: nothing is run for it

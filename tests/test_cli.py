@@ -20,7 +20,7 @@ SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 
 def cli(*args: str, cwd: Path = ROOT, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "crane_cosim.master.cli", *args],
+        [sys.executable, "-m", "crane_cosim.app.cli", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -37,8 +37,8 @@ def test_help_of_every_command() -> None:
 
 
 def test_scenarios_are_up_to_date(tmp_path: Path) -> None:
-    """The committed scenario folders are what crane_cosim.master.scenario generates."""
-    from crane_cosim.master.scenario import VARIANTS, crane_system, write_scenario
+    """The committed scenario folders are what crane_cosim.app.scenario generates."""
+    from crane_cosim.app.scenario import VARIANTS, crane_system, write_scenario
 
     for name, scenario in VARIANTS.items():
         folder = tmp_path / "scenarios" / name

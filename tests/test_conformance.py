@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 from crane_cosim.fmus.build import ADAPTERS
-from crane_cosim.master.conformance import run_conformance
 from crane_cosim.master.errors import ConfigError
 
+from crane_cosim.app.conformance import run_conformance
 from tests.fmu_helpers.rewrite import (
     FLIP_CONTROLLER_SWING,
     FLIP_PLANT_SWING,

@@ -41,7 +41,7 @@ REFERENCE = ("x_r", "y_r", "z_r", "vx_r", "vy_r")
 
 
 def _by_name(block: str) -> dict[str, dict]:
-    return {v["name"]: v for v in load_contract(block)["variables"]}
+    return {v["name"]: v for v in load_contract(block, CONTRACT_DIR)["variables"]}
 
 
 def _levels(devs) -> dict[str, set[str]]:
@@ -105,11 +105,13 @@ def test_unit_meaning_compares_base_units_factor_offset() -> None:
 # ---------------------------------------------------------------- each deviation
 def test_our_fmus_meet_their_contracts(built_fmus: Path) -> None:
     for block in ADAPTERS:
-        assert check_fmu(built_fmus / f"{block}.fmu", load_contract(block)) == []
+        assert check_fmu(built_fmus / f"{block}.fmu", load_contract(block, CONTRACT_DIR)) == []
 
 
 def test_other_block_is_refused_naming_variables(built_fmus: Path) -> None:
-    lines, refused = validate_against(built_fmus / "CranePlant.fmu", "AntiSwayController")
+    lines, refused = validate_against(
+        built_fmus / "CranePlant.fmu", "AntiSwayController", CONTRACT_DIR
+    )
     assert refused > 0
     assert any("'x_n'" in line and "refused" in line and "missing" in line for line in lines)
 
@@ -118,7 +120,7 @@ def test_unit_spelling_is_accepted_by_contract_and_swap(tmp_path: Path, built_fm
     fmu = rewrite_fmu(
         built_fmus / "AntiSwayController.fmu", tmp_path / "c.fmu", rename_unit("m/s", "m.s-1")
     )
-    assert check_fmu(fmu, load_contract("AntiSwayController")) == []
+    assert check_fmu(fmu, load_contract("AntiSwayController", CONTRACT_DIR)) == []
     with open_system(SCENARIO, swaps=[f"controller={fmu}"]) as loaded:  # plant says m/s
         assert loaded.spec.component("controller").fmu == fmu
 
@@ -129,13 +131,13 @@ def test_unit_factor_is_refused_not_converted(tmp_path: Path, built_fmus: Path) 
         tmp_path / "c.fmu",
         set_unit("x_t", "mm", {"m": "1", "factor": "0.001"}),
     )
-    devs = check_fmu(fmu, load_contract("AntiSwayController"))
+    devs = check_fmu(fmu, load_contract("AntiSwayController", CONTRACT_DIR))
     assert [(d.level, d.variable) for d in devs] == [("refused", "x_t")]
     assert "factor 0.001" in devs[0].text and "does not convert" in devs[0].text
     with load_system(SCENARIO) as loaded:
         before = loaded.spec
     with pytest.raises(ValidationError, match="x_t"):
-        check_swaps(before, [f"controller={fmu}"])
+        check_swaps(before, [f"controller={fmu}"], CONTRACT_DIR)
     with pytest.raises(ValidationError, match="unit mismatch 'm' -> 'mm'"):
         open_system(SCENARIO, swaps=[f"controller={fmu}"]).close()
 
@@ -144,7 +146,7 @@ def test_wrong_type_is_refused(tmp_path: Path, built_fmus: Path) -> None:
     fmu = rewrite_fmu(
         built_fmus / "CranePlant.fmu", tmp_path / "p.fmu", set_type("alpha", "Integer")
     )
-    devs = check_fmu(fmu, load_contract("CranePlant"))
+    devs = check_fmu(fmu, load_contract("CranePlant", CONTRACT_DIR))
     assert _levels(devs) == {"refused": {"alpha"}}
     assert "type Integer, the contract needs Real" in devs[0].text
 
@@ -153,12 +155,13 @@ def test_missing_required_is_refused(tmp_path: Path, built_fmus: Path) -> None:
     fmu = rewrite_fmu(
         built_fmus / "CranePlant.fmu", tmp_path / "p.fmu", remove_variables("beta", "x0")
     )
-    assert _levels(check_fmu(fmu, load_contract("CranePlant"))) == {"refused": {"beta", "x0"}}
+    devs = check_fmu(fmu, load_contract("CranePlant", CONTRACT_DIR))
+    assert _levels(devs) == {"refused": {"beta", "x0"}}
 
 
 def test_missing_or_local_optional_outputs_are_reported(tmp_path: Path, built_fmus: Path) -> None:
     src = built_fmus / "AntiSwayController.fmu"
-    contract = load_contract("AntiSwayController")
+    contract = load_contract("AntiSwayController", CONTRACT_DIR)
     gone = rewrite_fmu(src, tmp_path / "gone.fmu", remove_variables(*REFERENCE))
     local = rewrite_fmu(src, tmp_path / "local.fmu", make_local(*REFERENCE))
     for fmu in (gone, local):
@@ -179,7 +182,7 @@ def test_optional_parameter_default_and_variability_are_reported(
                 sv[0].set("start", "2")
 
     fmu = rewrite_fmu(built_fmus / "AntiSwayController.fmu", tmp_path / "c.fmu", edit)
-    devs = check_fmu(fmu, load_contract("AntiSwayController"))
+    devs = check_fmu(fmu, load_contract("AntiSwayController", CONTRACT_DIR))
     assert [(d.level, d.variable) for d in devs] == [("reported", "shaper")] * 2
 
 
@@ -236,13 +239,12 @@ def test_fmi3_fmus_meet_the_same_contracts(tmp_path: Path) -> None:
     from crane_cosim.fmus.build import build_all
 
     for fmu in build_all(tmp_path, names=["AntiSwayController", "PathPlanner"], fmi=3):
-        assert check_fmu(fmu, load_contract(fmu.stem)) == []
+        assert check_fmu(fmu, load_contract(fmu.stem, CONTRACT_DIR)) == []
     bad = rewrite_fmu(
         tmp_path / "AntiSwayController.fmu", tmp_path / "bad.fmu", remove_variables("u_x")
     )
-    assert [(d.level, d.variable) for d in check_fmu(bad, load_contract("AntiSwayController"))] == [
-        ("refused", "u_x")
-    ]
+    devs = check_fmu(bad, load_contract("AntiSwayController", CONTRACT_DIR))
+    assert [(d.level, d.variable) for d in devs] == [("refused", "u_x")]
 
 
 def test_contract_by_path_and_narrow_range_reported(tmp_path: Path, built_fmus: Path) -> None:
@@ -256,3 +258,14 @@ def test_contract_by_path_and_narrow_range_reported(tmp_path: Path, built_fmus: 
     lines, refused = validate_against(fmu, CONTRACT_DIR / "CranePlant.json")
     assert refused == 0 and len(lines) == 1
     assert "reported: variable 'alpha': declares range [-0.1, 0.1], narrower" in lines[0]
+
+
+def test_the_generic_master_ships_no_block_contract(tmp_path: Path) -> None:
+    """Without the application's contract folder a block name is refused in one line."""
+    from crane_cosim.master.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="not a contract file"):
+        load_contract("CranePlant")
+    from crane_cosim.master.system import SystemSpec
+
+    assert check_swaps(SystemSpec(name="empty", components=(), connections=()), [], None) == []

@@ -15,7 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from crane_cosim.master.crosscheck import (
+from crane_cosim.master.engine import Execution
+from crane_cosim.master.engine.slave import MockSlave
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.othertools import EarlyPublication, tool_environment, tool_missing
+
+from crane_cosim.app.crosscheck import (
     CrosscheckReport,
     SignalComparison,
     Tolerance,
@@ -25,10 +30,6 @@ from crane_cosim.master.crosscheck import (
     crosscheck_command,
     read_trajectories,
 )
-from crane_cosim.master.engine import Execution
-from crane_cosim.master.engine.slave import MockSlave
-from crane_cosim.master.errors import ConfigError
-from crane_cosim.master.othertools import EarlyPublication, tool_environment, tool_missing
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
@@ -141,7 +142,7 @@ def test_compare_runs_flags_a_perturbed_and_a_missing_signal(tmp_path):
 
 
 def test_command_exit_code_follows_the_verdict(monkeypatch, capsys, tmp_path):
-    import crane_cosim.master.crosscheck as cc
+    import crane_cosim.app.crosscheck as cc
 
     bad = SignalComparison("libcosim", "ours", "a.x", 10, 0, 5, 1.0, 0.1, 0.5, False)
     reports = {
@@ -232,7 +233,7 @@ def paper_fmus() -> Path:
 def test_paper_experiment_agrees_in_ours_libcosim_and_ecos(paper_fmus, tmp_path, capsys):
     _need("libcosim")
     _need("ecos")
-    from crane_cosim.master.cli import main
+    from crane_cosim.app.cli import main
 
     out = tmp_path / "xc"
     rc = main(["crosscheck", str(SCENARIO), "--stop-time", "10", "--out", str(out)])

@@ -21,11 +21,13 @@ from pathlib import Path
 
 import pytest
 from crane_cosim.master.errors import EXIT_INPUT, MasterError
-from crane_cosim.master.run import RunOptions, run_scenario
+from crane_cosim.master.run import RunOptions
 from crane_cosim.master.ssp import load_system, open_system
 from fault_fmus.scenario import build_fault_fmu, cli, error_line, fake_fmu, ssd_text, write_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from crane_cosim.app.run import run_scenario
 
 # a plant-like and a controller-like fake FMU
 PLANT = [

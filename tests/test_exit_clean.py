@@ -42,7 +42,8 @@ DRIVER = textwrap.dedent(
     import ctypes, json, struct, sys, zipfile
     from pathlib import Path
 
-    from crane_cosim.master.run import RunOptions, run_scenario
+    from crane_cosim.app.run import run_scenario
+    from crane_cosim.master.run import RunOptions
 
     scenario, out, build = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
     rep = run_scenario(

@@ -1,4 +1,4 @@
-"""Layout families (crane_cosim.master.families) and the feasibility check on the true map.
+"""Layout families (crane_cosim.app.families) and the feasibility check on the true map.
 
 The feasibility check (:func:`crane_cosim.crane_components.layout.feasibility`) is tested
 on hand-made layouts whose narrowest passage is known in closed form: a wall
@@ -17,9 +17,10 @@ from crane_cosim.crane_components.geometry import Box, Workspace, boxes_array
 from crane_cosim.crane_components.layout import Layout, feasibility, planner_clearance
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.search import load_gap
-from crane_cosim.master.families import END_CLEAR, FAMILIES, family_layout, family_names
-from crane_cosim.master.layouts import footprint_distance
-from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
+
+from crane_cosim.app.families import END_CLEAR, FAMILIES, family_layout, family_names
+from crane_cosim.app.layouts import footprint_distance
+from crane_cosim.app.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
 
 R = DEFAULT_PARAMETERS.load_radius
 H = DEFAULT_PARAMETERS.load_height
@@ -51,7 +52,7 @@ def test_family_is_deterministic_and_valid(family: str) -> None:
             assert np.all(load_gap(np.array([p]), lo, hi, R, H) > 0.0)
             for box in a.boxes:
                 assert footprint_distance(box, p[0], p[1]) >= END_CLEAR - 1e-9
-        # the guarded planner's start zone stays empty (crane_cosim.master.layouts rules)
+        # the guarded planner's start zone stays empty (crane_cosim.app.layouts rules)
         for box in a.boxes:
             d = footprint_distance(box, a.start[0], a.start[1])
             assert d >= 0.17 - 1e-9

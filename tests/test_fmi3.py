@@ -17,12 +17,13 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from crane_cosim.master.crosscheck import crosscheck, fmi2_only_skips, format_table
 from crane_cosim.master.engine.fmpy_slave3 import Fmpy3Slave, fmi_version, open_fmu_slave
 from crane_cosim.master.errors import EXIT_NO_SUCCESS, EXIT_OK, FmuError
 from crane_cosim.master.othertools import tool_missing
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
+
+from crane_cosim.app.crosscheck import crosscheck, fmi2_only_skips, format_table
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD3 = ROOT / "fmus" / "build" / "fmi3"
@@ -40,7 +41,7 @@ def _python(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="session")
 def built_fmus3(built_fmus: Path) -> Path:
     """The FMI 3.0 build in ``fmus/build/fmi3`` (next to the FMI 2.0 build), in a subprocess."""
-    r = _python("-m", "crane_cosim.master.cli", "build", "--fmi", "3")
+    r = _python("-m", "crane_cosim.app.cli", "build", "--fmi", "3")
     assert r.returncode == 0, r.stderr
     for n in NAMES:
         assert (BUILD3 / f"{n}.fmu").is_file()
@@ -143,7 +144,7 @@ def test_fmi_version_is_read_without_loading(built_fmus, built_fmus3, tmp_path):
 
 def _run(scenario: Path, out: Path, *extra: str) -> bytes:
     r = _python(
-        "-m", "crane_cosim.master.cli", "run", str(scenario), "--stop-time", "0.2",
+        "-m", "crane_cosim.app.cli", "run", str(scenario), "--stop-time", "0.2",
         "--out", str(out), "--quiet", "--no-plots", *extra,
     )  # fmt: skip
     # a 0.2 s run completes without reaching the goal: exit code 3 (EXIT_NO_SUCCESS)
@@ -289,7 +290,7 @@ def test_fmi3_status_names_and_fatal(built_fmus3):
 
 def test_conformance_kit_passes_the_fmi3_plant(built_fmus3):
     r = _python(
-        "-m", "crane_cosim.master.cli", "conformance", "CranePlant",
+        "-m", "crane_cosim.app.cli", "conformance", "CranePlant",
         str(built_fmus3 / "CranePlant.fmu"),
     )  # fmt: skip
     assert r.returncode == 0, r.stdout + r.stderr

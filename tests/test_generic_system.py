@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from crane_cosim.master.cli import main
 from crane_cosim.master.default_experiment import resolve_default_experiment
-from crane_cosim.master.run import RunOptions, run_scenario, validate_file
+from crane_cosim.master.run import RunOptions, validate_file
 from crane_cosim.master.ssp import load_system, open_system
-from crane_cosim.master.summary import read_results_csv
 
+from crane_cosim.app.cli import main
+from crane_cosim.app.run import run_scenario
+from crane_cosim.app.summary import read_results_csv
 from tests.c_fmus import build_c_fmu, gcc_available
 
 pytestmark = pytest.mark.skipif(not gcc_available(), reason="needs gcc and FMPy's FMI headers")
@@ -176,7 +177,7 @@ def test_runs_with_no_flags_against_scipy_and_fmpy(
 
 
 def test_crane_words_only_for_crane_runs() -> None:
-    from crane_cosim.master.cli import generic_line, outcome_line
+    from crane_cosim.app.cli import generic_line, outcome_line
 
     s = {"ended": "completed", "system_kind": "generic", "sim_time_s": 4.0, "steps": 400,
          "component_status": {"osc": {"steps": 400}}}  # fmt: skip
@@ -198,8 +199,9 @@ def test_exported_archive_runs_in_every_master_from_any_folder(
     system: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, tool: str
 ) -> None:
     """``export`` packs the system with its FMUs; each master runs the archive elsewhere."""
-    from crane_cosim.master.export import export_scenario
     from crane_cosim.master.othertools import run_tool, tool_missing
+
+    from crane_cosim.app.export import export_scenario
 
     if tool_missing(tool):
         pytest.skip(tool_missing(tool))

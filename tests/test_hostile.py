@@ -246,7 +246,7 @@ def test_d10_python_literals_in_the_ssd_are_refused(tmp_path, old, new, words):
     ],
 )
 def test_d10_sweep_numbers_follow_json_and_toml(tmp_path, name, text, words):
-    from crane_cosim.master.sweep import load_sweep
+    from crane_cosim.app.sweep import load_sweep
 
     (tmp_path / name).write_text(text)
     with pytest.raises(ConfigError) as info:
@@ -258,7 +258,7 @@ def test_d10_sweep_numbers_follow_json_and_toml(tmp_path, name, text, words):
 
 def test_toml_underscores_are_toml_numbers(tmp_path):
     """TOML itself allows 1_000 (an integer); it is the TOML grammar, not Python's."""
-    from crane_cosim.master.sweep import load_sweep
+    from crane_cosim.app.sweep import load_sweep
 
     (tmp_path / "s.toml").write_text("timeout_s = 1_000\n")
     assert load_sweep(tmp_path / "s.toml").timeout_s == 1000.0
@@ -337,7 +337,7 @@ def start_run(tmp: Path, scenario: Path, out: Path, *opts: str) -> subprocess.Po
         [
             sys.executable,
             "-m",
-            "crane_cosim.master.cli",
+            "crane_cosim.app.cli",
             "run",
             str(scenario),
             "--out",
@@ -419,7 +419,7 @@ class FullDisk(io.StringIO):
 
 
 def run_in_process(capsys, *args: str) -> tuple[int, str]:
-    from crane_cosim.master.cli import main
+    from crane_cosim.app.cli import main
 
     code = main(["run", *args, "--quiet"])
     return code, capsys.readouterr().err
@@ -481,7 +481,8 @@ def test_d7_a_figure_cut_short_leaves_no_png(tmp_path, monkeypatch):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from crane_cosim.master.errors import OutputError
-    from crane_cosim.master.plots import save_figure
+
+    from crane_cosim.app.plots import save_figure
 
     fig = plt.figure()
 
@@ -607,8 +608,9 @@ def test_d4_tiny_planner_cell_is_refused_before_the_grid_is_built(tmp_path, buil
 
 @pytest.mark.parametrize("fails", [True, False], ids=["error", "success"])
 def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails):
-    import crane_cosim.master.run
     import numpy as np
+
+    import crane_cosim.app.run
 
     def noisy(path, opts):
         with np.errstate(divide="warn", invalid="warn"):
@@ -618,8 +620,8 @@ def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails
             raise ConfigError(f"step {np.float64(0.5)!r} and {np.int64(3)!r}: {x[0]!r}")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(crane_cosim.master.run, "run_scenario", noisy)
-    from crane_cosim.master.cli import main
+    monkeypatch.setattr(crane_cosim.app.run, "run_scenario", noisy)
+    from crane_cosim.app.cli import main
 
     code = main(["run", "x", "--quiet"])
     err = capsys.readouterr().err
@@ -633,8 +635,9 @@ def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails
 
 
 def test_d11_warnings_are_shown_after_a_successful_command(monkeypatch, capsys):
-    import crane_cosim.master.cli
     import numpy as np
+
+    import crane_cosim.app.cli
 
     def ok(args):
         with np.errstate(divide="warn"):
@@ -642,8 +645,8 @@ def test_d11_warnings_are_shown_after_a_successful_command(monkeypatch, capsys):
         print("done")
         return 0
 
-    monkeypatch.setattr(crane_cosim.master.cli, "_cmd_compare", ok)
-    assert crane_cosim.master.cli.main(["compare", "x"]) == 0
+    monkeypatch.setattr(crane_cosim.app.cli, "_cmd_compare", ok)
+    assert crane_cosim.app.cli.main(["compare", "x"]) == 0
     out = capsys.readouterr()
     assert out.out == "done\n"
     (line,) = out.err.splitlines()
@@ -681,7 +684,8 @@ def test_d12_the_run_opener_applies_the_policy_before_fmpy_reads(tmp_path):
 
 def test_d8_a_sweep_folder_in_use_names_the_holder(tmp_path):
     from crane_cosim.master.outdir import lock_folder
-    from crane_cosim.master.sweep import _locked
+
+    from crane_cosim.app.sweep import _locked
 
     fd = lock_folder(tmp_path, ".sweep.lock", "sweep")
     try:

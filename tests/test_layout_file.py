@@ -12,17 +12,18 @@ import pytest
 from crane_cosim.crane_components.geometry import Box, Workspace
 from crane_cosim.crane_components.layout import Layout
 from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray
-from crane_cosim.master.cli import main
 from crane_cosim.master.errors import ConfigError
-from crane_cosim.master.families import FAMILIES, family_layout
-from crane_cosim.master.layout_file import (
+
+from crane_cosim.app.cli import main
+from crane_cosim.app.families import FAMILIES, family_layout
+from crane_cosim.app.layout_file import (
     EXIT_INFEASIBLE,
     apply_layout,
     layout_toml,
     load_layout,
     parse_layout,
 )
-from crane_cosim.master.scenario import (
+from crane_cosim.app.scenario import (
     N_SLOTS,
     PAPER_GOAL,
     PAPER_LAYOUT,
@@ -30,7 +31,7 @@ from crane_cosim.master.scenario import (
     VARIANTS,
     crane_system,
 )
-from crane_cosim.master.summary import layout_from_parameters
+from crane_cosim.app.summary import layout_from_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "scenarios" / "layouts"

@@ -42,8 +42,9 @@ from crane_cosim.crane_components.controller import AntiSwayController as Contro
 from crane_cosim.crane_components.model import axis_state_space
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_cosim.fmus.native import build_native_controller, build_native_plant, qfmu_python
-from crane_cosim.master.crosscheck import read_trajectories
 from crane_cosim.master.othertools import tool_missing
+
+from crane_cosim.app.crosscheck import read_trajectories
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
@@ -157,7 +158,7 @@ def test_crosscheck_with_native_fmus_agrees_in_three_masters(
 ):
     _need("libcosim")
     _need("ecos")
-    from crane_cosim.master.cli import main
+    from crane_cosim.app.cli import main
 
     out = tmp_path / "xc"
     args = ["crosscheck", str(SCENARIO), "--stop-time", STOP, "--out", str(out)]

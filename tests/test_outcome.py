@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.plant import CranePlant
-from crane_cosim.master.cli import outcome_line
-from crane_cosim.master.outcome import (
+
+from crane_cosim.app.cli import outcome_line
+from crane_cosim.app.outcome import (
     BOUND_TOL,
     REST_SPEED,
     bound_violations,
@@ -23,7 +24,7 @@ from crane_cosim.master.outcome import (
     rope_angle,
     transport_outcome,
 )
-from crane_cosim.master.summary import TransportLayout, transport_summary
+from crane_cosim.app.summary import TransportLayout, transport_summary
 
 GOAL = (1.0, 0.6, 0.2)
 H = 1e-3  # sample period [s]
@@ -217,7 +218,7 @@ def test_outcome_line_of_runs_without_transport_figures() -> None:
 
 
 def test_the_workspace_is_read_from_the_planner_bindings() -> None:
-    from crane_cosim.master.summary import layout_from_parameters
+    from crane_cosim.app.summary import layout_from_parameters
 
     paper = layout_from_parameters({}, {}, {})
     assert paper.workspace == (1.2, 0.75, 0.35)

@@ -102,7 +102,7 @@ def test_bad_factor_is_refused(factor):
 
 
 def test_cli_parses_real_time_factor():
-    from crane_cosim.master.cli import build_parser
+    from crane_cosim.app.cli import build_parser
 
     args = build_parser().parse_args(["run", "--real-time"])
     assert args.real_time == 1.0 and args.real_time_tolerance == 0.1
@@ -114,7 +114,7 @@ def test_paper_run_in_real_time_reports_late_steps(built_fmus, tmp_path):
     """The CLI on the paper scenario (0.2 s at factor 1, in a subprocess)."""
     out = tmp_path / "rt"
     cmd = [
-        sys.executable, "-m", "crane_cosim.master.cli", "run",
+        sys.executable, "-m", "crane_cosim.app.cli", "run",
         str(ROOT / "scenarios" / "paper_2dof_case2"),
         "--stop-time", "0.2", "--real-time", "1", "--out", str(out), "--quiet", "--no-plots",
     ]  # fmt: skip
@@ -137,7 +137,7 @@ def test_paper_run_in_real_time_reports_late_steps(built_fmus, tmp_path):
     ],
 )
 def test_cli_refuses_a_bad_factor_before_anything_runs(tmp_path, capsys, args, message):
-    from crane_cosim.master.cli import main
+    from crane_cosim.app.cli import main
 
     out = tmp_path / "out"
     assert main(["run", *args, "--out", str(out)]) == 2

@@ -39,7 +39,7 @@ VARIANTS = ("paper_2dof_case2", "paper_feedforward", "paper_2dof_case1")
 def _cli(*args: str) -> list[str]:
     if CLI.exists():
         return [str(CLI), *args]
-    return [sys.executable, "-m", "crane_cosim.master.cli", *args]
+    return [sys.executable, "-m", "crane_cosim.app.cli", *args]
 
 
 S = np.array([0.05, 0.10, 0.0])

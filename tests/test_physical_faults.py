@@ -1,7 +1,7 @@
 """Physical faults (issue 5): sensor faults, planner stops with a reason, collisions reported.
 
 Core-level tests are fast; two co-simulation runs (each in a fresh subprocess,
-through :func:`crane_cosim.master.sweep.execute_run`) check that a collision and a planner
+through :func:`crane_cosim.app.sweep.execute_run`) check that a collision and a planner
 stop reach ``summary.json``.
 """
 
@@ -17,10 +17,11 @@ from crane_cosim.crane_components.errors import ParameterError
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.planner import REASON_TEXT, PlanReason
 from crane_cosim.crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
-from crane_cosim.master.summary import TransportLayout, planner_reason, transport_summary
-from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from crane_cosim.app.summary import TransportLayout, planner_reason, transport_summary
+from crane_cosim.app.sweep import RunPoint, RunTask, execute_run
 
 BOX = Box(0.6, 0.8, 0.25, 0.5, 0.2)
 
@@ -228,7 +229,7 @@ def test_box_in_the_start_blind_zone_guarded_policy_passes_over_it() -> None:
 @pytest.mark.parametrize("mask", [0b0011100, 0b0010000, 0b0110000])
 def test_dead_sensors_guarded_policy_never_collides(mask: int) -> None:
     """Three dead middle sensors; a dead sensor in the direction of travel (29 deg)."""
-    from crane_cosim.master.scenario import PAPER_LAYOUT
+    from crane_cosim.app.scenario import PAPER_LAYOUT
 
     step, worst = _drive(list(PAPER_LAYOUT), SensorConfig(dead_mask=mask), unknown_policy=1)
     assert worst > 0.0

@@ -22,10 +22,11 @@ from crane_cosim.crane_components.planner import (
     grid_from_boxes,
 )
 from crane_cosim.crane_components.search import CoarseSearch, load_gap
-from crane_cosim.master.layouts import random_layout
-from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from crane_cosim.app.layouts import random_layout
+from crane_cosim.app.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
 
 MARGIN = PlannerConfig().margin()  # 42.7 mm
 R, H = 0.05, 0.03

@@ -10,8 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from crane_cosim.master import resources
-from crane_cosim.master.resources import (
+from crane_cosim.master.ssp import load_system
+
+from crane_cosim.app import resources
+from crane_cosim.app.resources import (
     ROOT,
     build_dir,
     cache_dir,
@@ -19,7 +21,6 @@ from crane_cosim.master.resources import (
     is_source_checkout,
     scenario_dir,
 )
-from crane_cosim.master.ssp import load_system
 
 
 def test_source_checkout_keeps_the_repository_folders() -> None:
@@ -53,7 +54,8 @@ def test_installed_scenarios_are_copied_beside_the_fmu_cache(installed: Path) ->
 
 def test_installed_build_goes_to_the_cache(installed: Path, monkeypatch: pytest.MonkeyPatch):
     import crane_cosim.fmus.build
-    from crane_cosim.master.cli import main
+
+    from crane_cosim.app.cli import main
 
     seen: list[tuple[Path | None, int]] = []
     def fake_build_all(out: Path | None, fmi: int = 2) -> list[Path]:

@@ -102,7 +102,7 @@ def test_route_config_rejects_bad_values() -> None:
 def test_fmu_route_mode_reaches_the_goal_on_the_paper_layout(
     built_fmus: Path, tmp_path: Path
 ) -> None:
-    from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
+    from crane_cosim.app.sweep import RunPoint, RunTask, execute_run
 
     params = {"variant": "beyond_paper", "stop_time": 60.0, "planner.algorithm": 1}
     task = RunTask(

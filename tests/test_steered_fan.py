@@ -32,9 +32,10 @@ from crane_cosim.crane_components.uss import (
     SensorConfig,
     wrap_angle,
 )
-from crane_cosim.master.layouts import random_layout
-from crane_cosim.master.scenario import PAPER_GOAL, PAPER_START, VARIANTS, crane_system
-from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
+
+from crane_cosim.app.layouts import random_layout
+from crane_cosim.app.scenario import PAPER_GOAL, PAPER_START, VARIANTS, crane_system
+from crane_cosim.app.sweep import RunPoint, RunTask, execute_run
 
 START = np.array(PAPER_START)
 GOAL = np.array(PAPER_GOAL)

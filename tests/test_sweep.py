@@ -29,9 +29,12 @@ from crane_cosim.crane_components.controller import CASE1, CASE2
 from crane_cosim.crane_components.geometry import Workspace, point_box_distance
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.master.errors import ConfigError
-from crane_cosim.master.layouts import LOW_HEIGHT, TALL_HEIGHT, random_layout
-from crane_cosim.master.scenario import FMU_FILES, PAPER_GOAL, PAPER_LAYOUT, PAPER_START
-from crane_cosim.master.sweep import (
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from crane_cosim.app.layouts import LOW_HEIGHT, TALL_HEIGHT, random_layout
+from crane_cosim.app.scenario import FMU_FILES, PAPER_GOAL, PAPER_LAYOUT, PAPER_START
+from crane_cosim.app.sweep import (
     WALL_COLUMNS,
     expand,
     load_sweep,
@@ -39,8 +42,6 @@ from crane_cosim.master.sweep import (
     scenario_for,
     sweep,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "fmus" / "build"
@@ -441,7 +442,7 @@ def test_real_sweep_on_a_separate_scheduler_and_worker(fmus_built: Path, tmp_pat
         t0 = time.monotonic()
         argv = ["sweep", str(sweep_file), "--scheduler", address, "--out", str(out)]
         done = subprocess.run(
-            [PY, "-m", "crane_cosim.master.cli", *argv],
+            [PY, "-m", "crane_cosim.app.cli", *argv],
             capture_output=True,
             text=True,
             timeout=180,

@@ -13,8 +13,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
-from crane_cosim.master.warm import WarmPool, WarmResult
+
+from crane_cosim.app.sweep import RunPoint, RunTask, execute_run
+from crane_cosim.app.warm import WarmPool, WarmResult
 
 _WALL = ("wall_time_s", "real_time_factor", "components")
 
@@ -47,11 +48,11 @@ def _summary(run_dir: str) -> dict:
 @pytest.fixture()
 def pool(monkeypatch: pytest.MonkeyPatch):
     """A private pool behind ``execute_run`` (``master.warm.shared_pool``), closed after."""
-    import crane_cosim.master.warm
+    import crane_cosim.app.warm
 
     seen: list[WarmResult] = []
     p = WarmPool(on_run=seen.append)
-    monkeypatch.setattr(crane_cosim.master.warm, "shared_pool", lambda: p)
+    monkeypatch.setattr(crane_cosim.app.warm, "shared_pool", lambda: p)
     p.seen = seen  # type: ignore[attr-defined]
     yield p
     p.close()

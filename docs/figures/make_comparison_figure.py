@@ -28,7 +28,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT))
 
-from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
+from crane_cosim.app.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
 
 MM = 1e3
 RUNS = (

@@ -16,8 +16,9 @@ import numpy as np
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.uss import SensorConfig
-from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
 from matplotlib.patches import Polygon, Rectangle
+
+from crane_cosim.app.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START
 
 HERE = Path(__file__).resolve().parent
 OLD_LAYOUT = (Box(0.25, 0.40, 0.05, 0.35, 0.12), Box(0.60, 0.75, 0.30, 0.55, 0.30))

@@ -147,7 +147,7 @@ def cli(
         tmpdir.mkdir(parents=True, exist_ok=True)
         env["TMPDIR"] = str(tmpdir)
     return subprocess.run(
-        [sys.executable, "-m", "crane_cosim.master.cli", *args],
+        [sys.executable, "-m", "crane_cosim.app.cli", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -20,10 +20,10 @@ def main() -> None:
     """Check every adapter; print one line per adapter."""
     sys.path.insert(0, str(ROOT))
     sys.argv = ["x"]
-    from crane_cosim.master.scenario import CraneScenario, crane_system
     from crane_cosim.master.ssp import write_ssp
 
     from benchmarks.cosim_speed import _adapters
+    from crane_cosim.app.scenario import CraneScenario, crane_system
 
     d = Path(tempfile.mkdtemp())
     scenario = CraneScenario(stop_time=1.0, sensor_noise_std=0.01, dropout_prob=0.2)

@@ -16,7 +16,7 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import (
+from crane_cosim.master.errors import (
     EXIT_FAULT,
     EXIT_INPUT,
     EXIT_INTERRUPTED,
@@ -26,7 +26,7 @@ from .errors import (
     MasterError,
     OutputError,
 )
-from .numbers import plain_text
+from crane_cosim.master.numbers import plain_text
 
 __all__ = ["main"]
 
@@ -53,7 +53,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .run import validate_file
+    from crane_cosim.master.run import validate_file
 
     if args.against:
         return _validate_against(args)
@@ -67,11 +67,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _validate_against(args: argparse.Namespace) -> int:
     """``validate FMU --against BLOCK``: FMPy's problems, then every contract deviation."""
-    from .contracts import validate_against
-    from .run import validate_file
+    from crane_cosim.fmus.contracts import CONTRACT_DIR
+    from crane_cosim.master.contracts import validate_against
+    from crane_cosim.master.run import validate_file
 
     problems = validate_file(Path(args.file))
-    lines, refused = validate_against(Path(args.file), args.against)
+    lines, refused = validate_against(Path(args.file), args.against, CONTRACT_DIR)
     for line in [*problems, *lines]:
         print(line)
     n = len(problems) + refused
@@ -89,8 +90,10 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .limits import Limits
-    from .run import RunOptions, run_scenario
+    from crane_cosim.master.limits import Limits
+    from crane_cosim.master.run import RunOptions
+
+    from .run import run_scenario
 
     isolate: bool | tuple[str, ...] = False
     if args.isolate is not None:
@@ -111,12 +114,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         strict_order=args.strict_order,
         settle_after_s=args.settle_after,
         interval=args.interval,
-        layout=Path(args.layout) if args.layout else None,
         limits=Limits.parse(args.limit or (), none=args.no_limits),
         real_time=args.real_time,
         real_time_tolerance=args.real_time_tolerance,
     )
-    report = run_scenario(Path(args.scenario) if args.scenario else None, opts)
+    report = run_scenario(
+        Path(args.scenario) if args.scenario else None,
+        opts,
+        layout=Path(args.layout) if args.layout else None,
+    )
     s = report.summary
     if report.error is not None:
         print(f"crane-cosim run: error: {report.error}", file=sys.stderr)
@@ -157,7 +163,7 @@ def generic_line(summary: dict[str, object]) -> str:
 def outcome_line(summary: dict[str, object]) -> str:
     """The last line ``crane-cosim run`` prints: ``outcome: <outcome>[: <reason>]``.
 
-    The outcome is one of ``crane_cosim.master.outcome.OUTCOMES`` (reached, stuck, time
+    The outcome is one of ``crane_cosim.app.outcome.OUTCOMES`` (reached, stuck, time
     limit, collision, out of bounds) for a crane run; ``completed`` for a run
     without transport figures; ``fault`` or ``interrupted`` otherwise.
     """

@@ -6,7 +6,7 @@ Two cases:
   are ``scenarios/`` and the FMUs are built into ``fmus/build/``, so the
   scenarios' relative sources ``../../fmus/build/*.fmu`` resolve as they are.
 * **Installed package** (a wheel): the scenarios ship as package data
-  (``master/_scenarios``, read through :mod:`importlib.resources`). On first use
+  (``crane_cosim/app/_scenarios``, read through :mod:`importlib.resources`). On first use
   they are copied into the user cache folder
   ``$XDG_CACHE_HOME/crane-cosim/<version>-<hash>/scenarios/`` (default
   ``~/.cache``), and the FMUs are built into ``.../<version>-<hash>/fmus/build/``
@@ -27,6 +27,8 @@ from functools import cache
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
+import crane_cosim.master
+
 __all__ = [
     "DEFAULT_SCENARIO_NAME",
     "ROOT",
@@ -39,12 +41,12 @@ __all__ = [
 ]
 
 #: Folder holding the packages (the repository root in a source checkout).
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(crane_cosim.master.__file__).resolve().parents[1]
 #: The scenario ``crane-cosim run`` runs without an argument.
 DEFAULT_SCENARIO_NAME = "paper_2dof_case2"
-#: Folder of the scenarios inside the ``master`` package of a wheel.
+#: Folder of the scenarios inside the ``crane_cosim.app`` package of a wheel.
 PACKAGED = "_scenarios"
-_PACKAGES = ("master", "fmus", "crane_components")
+_PACKAGES = ("app", "master", "fmus", "crane_components")
 
 
 def is_source_checkout() -> bool:
@@ -53,7 +55,7 @@ def is_source_checkout() -> bool:
 
 
 def _packaged() -> Traversable:
-    return importlib.resources.files("crane_cosim.master") / PACKAGED
+    return importlib.resources.files("crane_cosim.app") / PACKAGED
 
 
 @cache

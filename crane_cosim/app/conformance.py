@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from .contracts import check_fmu, load_contract
-from .errors import ConfigError
+from crane_cosim.master.contracts import check_fmu, load_contract
+from crane_cosim.master.errors import ConfigError
 
 __all__ = ["BLOCKS", "KIT_NEEDS", "TOLERANCES", "Check", "ConformanceReport", "run_conformance"]
 
@@ -150,7 +150,7 @@ class _Driver:
 
 class _FmuDriver(_Driver):
     def __init__(self, fmu: Path, parameters: Mapping[str, Any]) -> None:
-        from .engine.fmpy_slave3 import open_fmu_slave
+        from crane_cosim.master.engine.fmpy_slave3 import open_fmu_slave
 
         self.slave = open_fmu_slave(fmu, "candidate")  # FMI 2.0 or 3.0
         self.names = {n: (v.kind, v.reference) for n, v in self.slave.variables.items()}
@@ -500,7 +500,9 @@ def run_conformance(block: str, fmu: Path) -> ConformanceReport:
     fmu = Path(fmu)
     if not fmu.is_file():
         raise ConfigError(f"conformance {block} {fmu}: no such file")
-    contract = load_contract(block)
+    from crane_cosim.fmus.contracts import CONTRACT_DIR
+
+    contract = load_contract(block, CONTRACT_DIR)
     report = ConformanceReport(block, fmu)
     devs = check_fmu(fmu, contract)
     report.problems = [d.line(f"{fmu} against {block}") for d in devs if d.refused]
@@ -512,7 +514,7 @@ def run_conformance(block: str, fmu: Path) -> ConformanceReport:
     ]
     if report.problems:
         return report
-    from .errors import MasterError
+    from crane_cosim.master.errors import MasterError
 
     try:
         report.checks = _KITS[block](fmu, contract)

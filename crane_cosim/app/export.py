@@ -13,8 +13,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import ConfigError
-from .outdir import atomic_target
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.outdir import atomic_target
 
 __all__ = ["export_scenario"]
 
@@ -48,17 +48,19 @@ def export_scenario(
     MasterError
         The scenario does not validate (nothing is written).
     """
+    from crane_cosim.master.run import peek_spec
+    from crane_cosim.master.ssp import open_system, write_ssp
+
     from .resources import find_scenario
-    from .run import _ensure_our_fmus, _peek_spec
-    from .ssp import open_system, write_ssp
+    from .run import ensure_our_fmus
 
     dest = Path(out)
     if dest.suffix.lower() != ".ssp":
         raise ConfigError(f"{dest}: the archive must end in .ssp")
     path = find_scenario(scenario)
-    peek = _peek_spec(path)
+    peek = peek_spec(path)
     if peek is not None:
-        _ensure_our_fmus(peek)
+        ensure_our_fmus(peek)
     with open_system(path, stop_time=stop_time, base_step=step) as loaded:
         dest.parent.mkdir(parents=True, exist_ok=True)
         with atomic_target(dest) as tmp:

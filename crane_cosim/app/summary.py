@@ -9,15 +9,15 @@ our master, of libcosim or of Ecos.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
+
 from crane_cosim.crane_components.geometry import Box, cylinder_box_clearance
 from crane_cosim.crane_components.planner import REASON_TEXT
+from crane_cosim.master.generic_report import read_results_csv
 
 from .outcome import held_to_end, outcome_figures
 
@@ -154,16 +154,6 @@ def is_crane_system(columns: Mapping[str, object] | list[str]) -> bool:
     return all(name in columns for name in CRANE_SIGNALS)
 
 
-def read_results_csv(path: Path) -> dict[str, np.ndarray]:
-    """Read a ``results.csv`` into ``{column: array}`` (floats)."""
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [r for r in reader if len(r) == len(header)]
-    data = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
-    return {name: data[:, k] for k, name in enumerate(header)}
-
-
 def _clearance(x: np.ndarray, y: np.ndarray, z: np.ndarray, layout: TransportLayout) -> np.ndarray:
     """Smallest load-to-obstacle gap at each sample [m] (inf without obstacles)."""
     gap = np.full(x.shape, math.inf)
@@ -211,7 +201,7 @@ def transport_summary(
         the planner's ``reason_code`` (and ``sensor_faults``) were recorded, also
         ``planner_reason_code``, ``planner_reason`` (its text, the last recorded
         value: why the planner stopped) and ``sensor_faults`` (bitmask). Issue 13
-        (:func:`crane_cosim.master.outcome.outcome_figures`): ``success``, ``outcome``,
+        (:func:`crane_cosim.app.outcome.outcome_figures`): ``success``, ``outcome``,
         ``outcome_reason``, ``reached_goal_strict``, ``transport_time_strict_s``,
         ``load_settled_time_s``, ``max_rope_angle_deg``, ``residual_rope_angle_deg``,
         ``bound_violations``, ``bound_violation_max_depth_m`` and

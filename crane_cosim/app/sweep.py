@@ -9,14 +9,14 @@ run's ``summary.json`` figures into one table, ``DIR/sweep.csv`` (and
 
 How a run executes (:func:`execute_run`, on a Dask worker):
 
-1. build the :class:`~crane_cosim.master.scenario.CraneScenario` of the point and its
+1. build the :class:`~crane_cosim.app.scenario.CraneScenario` of the point and its
    :class:`~master.system.SystemSpec` (:func:`~master.scenario.crane_system`),
    and write its SSD into the run folder ``DIR/runs/<run id>/``;
-2. run it with :func:`~crane_cosim.master.run.run_scenario` in another process: by default
-   a *warm worker* of the Dask worker (:mod:`crane_cosim.master.warm`: one long-lived
+2. run it with :func:`~crane_cosim.app.run.run_scenario` in another process: by default
+   a *warm worker* of the Dask worker (:mod:`crane_cosim.app.warm`: one long-lived
    process per run in flight, each FMU extracted and instantiated once and
    ``fmi2Reset`` between runs), else (``RunTask.warm = False`` or a custom
-   ``command``) a FRESH subprocess (``python -m crane_cosim.master.sweep --run-one
+   ``command``) a FRESH subprocess (``python -m crane_cosim.app.sweep --run-one
    RUN_DIR``). pythonfmu FMUs run inside the host interpreter, so a process
    never hosts two runs at once (a crash would kill the worker; a worker asked
    for a different FMU under a module name it has imported is replaced); the
@@ -58,10 +58,11 @@ from typing import Any
 from crane_cosim.crane_components.controller import CASE1, CASE2, LqrWeights
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.numbers import json_loads, number
+from crane_cosim.master.outdir import lock_folder
 
-from .errors import ConfigError
-from .numbers import json_loads, number
-from .outdir import lock_folder
+from .resources import ROOT
 from .scenario import FMU_FILES, VARIANTS, CraneScenario
 
 __all__ = [
@@ -80,7 +81,6 @@ __all__ = [
     "sweep_command",
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
 BUILD_DIR = ROOT / "fmus" / "build"
 #: Figures copied from each run's ``summary.json`` into the sweep table.
 FIGURES = (
@@ -164,7 +164,7 @@ class SweepSpec:
     seed : int
         Master seed of the random samples.
     layout : dict
-        Keyword arguments of :func:`crane_cosim.master.layouts.random_layout` for
+        Keyword arguments of :func:`crane_cosim.app.layouts.random_layout` for
         ``layout_seed``.
     keep_runs : bool
         Keep each run's folder (results.csv, summary.json, SSD).
@@ -569,14 +569,14 @@ def scenario_for(
         ``sensor_noise_std``, ...), ``weights`` (``"case1"``/``"case2"`` or
         ``{Q = [...], R = ...}``), ``weights.Q[k]``, ``weights.R``,
         ``obstacles`` (list of ``[x_min, x_max, y_min, y_max, height]`` [m]),
-        ``layout_seed`` (obstacles from :func:`crane_cosim.master.layouts.random_layout`),
+        ``layout_seed`` (obstacles from :func:`crane_cosim.app.layouts.random_layout`),
         ``start``/``goal`` ``[x, y, z]`` [m], ``rope_length_error`` (plant
         ``L0`` minus the controller's design ``L0`` [m]) and
         ``"<instance>.<variable>"`` parameter bindings.
     name : str
         Scenario (system) name.
     layout : mapping, optional
-        Keyword arguments of :func:`~crane_cosim.master.layouts.random_layout`.
+        Keyword arguments of :func:`~crane_cosim.app.layouts.random_layout`.
 
     Returns
     -------
@@ -660,7 +660,7 @@ class RunTask:
     run_dir : str
         The run folder (created, and deleted afterwards unless ``keep``).
     layout : dict
-        :func:`~crane_cosim.master.layouts.random_layout` keyword arguments.
+        :func:`~crane_cosim.app.layouts.random_layout` keyword arguments.
     timeout_s : float
         Wall-time limit of the run's subprocess [s].
     settle_after_s, interval : float or None
@@ -671,12 +671,12 @@ class RunTask:
         Write the run's PNG figures (only useful with ``keep``).
     command : tuple of str, optional
         Command that runs a prepared run folder (its path is appended);
-        default ``(<worker python>, "-m", "crane_cosim.master.sweep", "--run-one")``.
+        default ``(<worker python>, "-m", "crane_cosim.app.sweep", "--run-one")``.
     fmu_dir : str, optional
         Folder of the four FMUs on the worker (default ``fmus/build``).
     warm : bool
         Without ``command``: run in a warm worker of this process
-        (:func:`crane_cosim.master.warm.shared_pool`: FMUs loaded once, reset between
+        (:func:`crane_cosim.app.warm.shared_pool`: FMUs loaded once, reset between
         runs) instead of a fresh ``--run-one`` subprocess. Same results.
     """
 
@@ -702,7 +702,7 @@ def _ensure_fmus(fmu_dir: Path) -> None:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not all((fmu_dir / f).exists() for f in FMU_FILES.values()):
             subprocess.run(
-                [sys.executable, "-m", "crane_cosim.master.cli", "build", "--out", str(fmu_dir)],
+                [sys.executable, "-m", "crane_cosim.app.cli", "build", "--out", str(fmu_dir)],
                 check=True,
                 capture_output=True,
                 timeout=600,
@@ -728,7 +728,7 @@ def _row(point: RunPoint, status: str, error: str = "", **values: Any) -> dict[s
 
 def _run_fresh(task: RunTask, run_dir: Path) -> tuple[int | None, str]:
     """Run a prepared run folder in a fresh subprocess: (exit code or None on timeout, stderr)."""
-    default = (sys.executable, "-m", "crane_cosim.master.sweep", "--run-one")
+    default = (sys.executable, "-m", "crane_cosim.app.sweep", "--run-one")
     cmd = [*(task.command or default), str(run_dir)]
     tmp = run_dir / "tmp"
     tmp.mkdir(exist_ok=True)
@@ -870,14 +870,16 @@ def _die_with_parent() -> None:
 
 
 def _run_one(run_dir: Path, fmu_slave: Any = None) -> int:
-    """``python -m crane_cosim.master.sweep --run-one RUN_DIR``: run a prepared run folder.
+    """``python -m crane_cosim.app.sweep --run-one RUN_DIR``: run a prepared run folder.
 
-    ``fmu_slave``: see :func:`~crane_cosim.master.run.run_scenario` (a warm worker's FMU
-    instances, :mod:`crane_cosim.master.warm`).
+    ``fmu_slave``: see :func:`~crane_cosim.app.run.run_scenario` (a warm worker's FMU
+    instances, :mod:`crane_cosim.app.warm`).
     """
     _die_with_parent()
-    from .errors import MasterError
-    from .run import RunOptions, run_scenario
+    from crane_cosim.master.errors import MasterError
+    from crane_cosim.master.run import RunOptions
+
+    from .run import run_scenario
 
     cfg = json.loads((run_dir / "run.json").read_text())
     opts = RunOptions(
@@ -1120,7 +1122,7 @@ def sweep(
         Write the sweep's PNG plots.
     run_command : sequence of str, optional
         Command run on the worker for each prepared run folder (default
-        ``python -m crane_cosim.master.sweep --run-one``), e.g. to wrap it in ``nice``.
+        ``python -m crane_cosim.app.sweep --run-one``), e.g. to wrap it in ``nice``.
     fmu_dir : path, optional
         FMU folder on the workers (default ``fmus/build``).
 
@@ -1357,7 +1359,7 @@ def sweep_command(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m master.sweep``: ``--run-one RUN_DIR`` (a worker's subprocess) or a sweep."""
-    p = argparse.ArgumentParser(prog="python -m crane_cosim.master.sweep")
+    p = argparse.ArgumentParser(prog="python -m crane_cosim.app.sweep")
     p.add_argument("--run-one", metavar="RUN_DIR", help="run one prepared run folder")
     p.add_argument("sweep_file", nargs="?", metavar="SWEEP_FILE")
     p.add_argument("--scheduler", metavar="ADDRESS")

@@ -19,8 +19,9 @@ from pathlib import Path
 
 from crane_cosim.crane_components.controller import CASE1, CASE2, LqrWeights
 from crane_cosim.crane_components.geometry import Box, Workspace
+from crane_cosim.master.system import Component, Connection, ParameterValue, SystemSpec
 
-from .system import Component, Connection, ParameterValue, SystemSpec
+from .resources import ROOT
 
 __all__ = [
     "BEYOND_VARIANTS",
@@ -56,7 +57,7 @@ PAPER_LAYOUT = (
 )
 #: Obstacle slots of the sensor and planner FMUs (fmus/_sensing.py).
 N_SLOTS = 32
-BUILD_DIR = Path(__file__).resolve().parents[1] / "fmus" / "build"
+BUILD_DIR = ROOT / "fmus" / "build"
 FMU_FILES = {
     "plant": "CranePlant.fmu",
     "sensor": "UltrasonicSensor.fmu",
@@ -308,7 +309,7 @@ def write_scenario(spec: SystemSpec, folder: Path, fmu_dir: Path | None = None) 
     """
     import os
 
-    from .ssp import write_ssd
+    from crane_cosim.master.ssp import write_ssd
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -45,10 +45,10 @@ from crane_cosim.crane_components.geometry import Box, Workspace, boxes_array
 from crane_cosim.crane_components.layout import Layout
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.search import load_gap
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.system import SystemSpec
 
-from .errors import ConfigError
 from .scenario import N_SLOTS, PAPER_GOAL, PAPER_START
-from .system import SystemSpec
 
 __all__ = [
     "EXIT_INFEASIBLE",
@@ -351,7 +351,7 @@ def apply_layout(spec: SystemSpec, layout: Layout) -> SystemSpec:
 
     Every obstacle slot binding of the sensor and the planner is replaced (slots
     the layout does not use are dropped), so the sensor sees, the planner aims
-    for and the rating (:func:`crane_cosim.master.summary.layout_from_parameters`) uses one
+    for and the rating (:func:`crane_cosim.app.summary.layout_from_parameters`) uses one
     and the same world.
 
     Raises

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .outdir import atomic_target
+from crane_cosim.master.outdir import atomic_target
+
 from .summary import TransportLayout
 
 __all__ = ["PLOT_FILES", "plot_run", "save_figure"]

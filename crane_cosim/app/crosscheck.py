@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from crane_cosim.master.errors import ConfigError
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -331,7 +331,7 @@ def _outputs(spec: Any) -> tuple[list[str], dict[str, str]]:
 
 
 def _interval_ticks(spec: Any, interval: float | None) -> tuple[int, int]:
-    from .engine.schedule import Clock
+    from crane_cosim.master.engine.schedule import Clock
 
     clock = Clock(spec.start_time, spec.base_step)
     ks = [1 if c.step_size is None else clock.ticks(c.step_size, c.name) for c in spec.components]
@@ -398,10 +398,13 @@ def crosscheck(
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    from .othertools import run_tool, tool_missing
+    from crane_cosim.fmus.contracts import CONTRACT_DIR
+    from crane_cosim.master.othertools import run_tool, tool_missing
+    from crane_cosim.master.run import peek_spec, swap_contracts
+    from crane_cosim.master.ssp import open_system, step_factors, write_ssp
+
     from .resources import find_scenario
-    from .run import _ensure_our_fmus, _peek_spec, _swap_contracts
-    from .ssp import open_system, step_factors, write_ssp
+    from .run import ensure_our_fmus
 
     path = find_scenario(scenario)
     name = path.stem if path.suffix in (".ssp", ".ssd") else path.name
@@ -421,11 +424,11 @@ def crosscheck(
     out = Path(out_dir) if out_dir is not None else Path("results") / "crosscheck" / name
     out.mkdir(parents=True, exist_ok=True)
 
-    peek = _peek_spec(path)
+    peek = peek_spec(path)
     if peek is not None:
-        _ensure_our_fmus(peek)
+        ensure_our_fmus(peek)
     report = CrosscheckReport(scenario=name, out_dir=out, tools=wanted, tolerance=tolerance)
-    report.notes.extend(_swap_contracts(peek, tuple(swaps)))
+    report.notes.extend(swap_contracts(peek, tuple(swaps), CONTRACT_DIR))
     with tempfile.TemporaryDirectory(prefix="crane-xcheck-") as tmp:
         with open_system(
             path, stop_time=stop_time, algorithm="jacobi", swaps=list(swaps) or None
@@ -513,7 +516,7 @@ def fmi2_only_skips(spec: Any, tools: Sequence[str]) -> dict[str, str]:
     The FMI version is read from each archive's ``modelDescription.xml``
     without loading it: an FMI 3.0 FMU must never reach libcosim in-process.
     """
-    from .engine.fmpy_slave3 import fmi_version
+    from crane_cosim.master.engine.fmpy_slave3 import fmi_version
 
     fmi3 = [c.name for c in spec.components if fmi_version(c.fmu) == "3.0"]
     if not fmi3:

@@ -3,7 +3,7 @@
 A sweep or a benchmark of hundreds of runs spends much of each run starting a
 Python interpreter, importing numpy and scipy, extracting four FMUs and
 instantiating them. Here one *warm worker* process per concurrent run stays
-alive across runs (``python -m crane_cosim.master.warm --serve``). It extracts and
+alive across runs (``python -m crane_cosim.app.warm --serve``). It extracts and
 instantiates each FMU once (:class:`FmuCache`); when a run ends cleanly
 (``fmi2Terminate`` succeeded, no ``fmi2Fatal``) the instance is not freed but
 ``fmi2Reset``, and the next run sets its own parameters on it and initialises it
@@ -19,9 +19,9 @@ has already imported (pythonfmu would reuse the old Python module) is replaced
 by a fresh one. An instance whose run failed is freed, never reused.
 
 :class:`WarmPool` is the parent side: :meth:`WarmPool.run` runs one prepared
-run folder (as ``python -m crane_cosim.master.sweep --run-one`` would) in an idle worker,
+run folder (as ``python -m crane_cosim.app.sweep --run-one`` would) in an idle worker,
 starting one if none is idle. :func:`shared_pool` is the pool of the current
-process, used by :func:`crane_cosim.master.sweep.execute_run` (``RunTask.warm``).
+process, used by :func:`crane_cosim.app.sweep.execute_run` (``RunTask.warm``).
 """
 
 from __future__ import annotations
@@ -45,8 +45,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .engine.fmpy_slave import FmpySlave
-from .system import Component
+from crane_cosim.master.engine.fmpy_slave import FmpySlave
+from crane_cosim.master.system import Component
 
 __all__ = ["FmuCache", "WarmFmpySlave", "WarmPool", "WarmResult", "serve", "shared_pool"]
 
@@ -237,7 +237,7 @@ class WarmResult:
 
 
 class _Worker:
-    """One ``crane_cosim.master.warm --serve`` process, its temporary folder and its log."""
+    """One ``crane_cosim.app.warm --serve`` process, its temporary folder and its log."""
 
     def __init__(self, python: str, env: Mapping[str, str] | None) -> None:
         self.tmp = Path(tempfile.mkdtemp(prefix="crane-warm-"))
@@ -246,7 +246,7 @@ class _Worker:
         full["CRANE_WARM_PARENT"] = str(os.getpid())
         full.pop("CRANE_SWEEP_PARENT", None)  # its prctl would tie us to one thread
         self.proc = subprocess.Popen(
-            [python, "-m", "crane_cosim.master.warm", "--serve"],
+            [python, "-m", "crane_cosim.app.warm", "--serve"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=self.log,
@@ -371,7 +371,7 @@ class WarmPool:
         Parameters
         ----------
         run_dir : path
-            A folder written by :func:`crane_cosim.master.sweep.execute_run` (``run.json`` and
+            A folder written by :func:`crane_cosim.app.sweep.execute_run` (``run.json`` and
             the scenario).
         timeout : float
             Wall-time limit [s]; the worker is killed when it is exceeded.
@@ -429,10 +429,10 @@ def shared_pool() -> WarmPool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m crane_cosim.master.warm --serve`` (the worker; see :func:`serve`)."""
+    """``python -m crane_cosim.app.warm --serve`` (the worker; see :func:`serve`)."""
     args = sys.argv[1:] if argv is None else argv
     if args != ["--serve"]:
-        print("usage: python -m crane_cosim.master.warm --serve", file=sys.stderr)
+        print("usage: python -m crane_cosim.app.warm --serve", file=sys.stderr)
         return 2
     return serve()
 

@@ -1,7 +1,7 @@
 """The honest outcome of a crane transport (issue 13): success, strict arrival, bounds.
 
 Computed from the recorded signals alone, like the rest of ``summary.json``
-(:mod:`crane_cosim.master.summary`):
+(:mod:`crane_cosim.app.summary`):
 
 - **strict arrival**: the first sample from which the load's rest position (the
   suspension point ``(x_t, y_t)`` at the load height) stays within the goal
@@ -324,7 +324,7 @@ def outcome_figures(
     plant, planner : str
         Instance names (planner may be None).
     goal, goal_tol, load_radius, load_height, workspace
-        As in :class:`crane_cosim.master.summary.TransportLayout` [m].
+        As in :class:`crane_cosim.app.summary.TransportLayout` [m].
     latched_s : float
         ``transport_time_s`` of the latched rule [s] (NaN: none).
     residual_from_s : float

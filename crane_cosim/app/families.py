@@ -6,7 +6,7 @@ on the paper's workspace (1.2 x 0.75 x 0.35 m) with the paper's start
 draws its own goal inside the pocket. The families (:data:`FAMILIES`):
 
 ``random``
-    Today's :func:`crane_cosim.master.layouts.random_layout`: 1-4 small boxes near the line.
+    Today's :func:`crane_cosim.app.layouts.random_layout`: 1-4 small boxes near the line.
 ``wall``
     One or two tall walls across the workspace (x = const, full y span), each
     with one gap 0.22-0.32 m wide at a random place.
@@ -34,7 +34,7 @@ Rules that every family keeps (``tests/test_families.py`` checks them):
 - the load column at start and goal overlaps no box, and no footprint comes
   within ``load radius + planner margin`` (93 mm) of the start or the goal;
 - the start zone of the guarded planner policy is left empty as in
-  :func:`~crane_cosim.master.layouts.random_layout` (no footprint within 0.17 m of the
+  :func:`~crane_cosim.app.layouts.random_layout` (no footprint within 0.17 m of the
   start, nothing taller than 0.15 m within 0.29 m);
 - gaps are drawn wider than the 185 mm the load and the planner's margin
   need (most seeds have 20-70 mm to spare), but whether a route exists is
@@ -63,7 +63,7 @@ WALL_HEIGHT = (0.33, 0.35)
 #: Clearance every footprint keeps from start and goal in X-Y [m]: load radius
 #: + the planner's margin (42.7 mm), rounded up.
 END_CLEAR = 0.095
-#: The guarded policy's start rules (see crane_cosim.master.layouts): pad, zone, zone height [m].
+#: The guarded policy's start rules (see crane_cosim.app.layouts): pad, zone, zone height [m].
 START_PAD, START_ZONE, START_ZONE_HEIGHT = 0.17, 0.29, 0.15
 _TRIES = 200
 
@@ -116,7 +116,7 @@ def _wall_with_gap(
 
 
 def random_family(seed: int) -> Layout:
-    """Today's random layouts (:func:`crane_cosim.master.layouts.random_layout`)."""
+    """Today's random layouts (:func:`crane_cosim.app.layouts.random_layout`)."""
     return Layout(random_layout(seed), PAPER_START, PAPER_GOAL, WS, f"random:{seed}")
 
 
