@@ -35,7 +35,7 @@ def test_run_bar_counts_simulated_seconds_on_a_terminal(monkeypatch: pytest.Monk
 
 
 def test_sweep_bar_counts_runs_and_statuses(monkeypatch: pytest.MonkeyPatch) -> None:
-    from crane_cosim.master.sweep import _Bar
+    from crane_cosim.app.sweep import _Bar
 
     def make() -> None:
         b = _Bar(3, 1, True)  # one run resumed from the journal

@@ -27,7 +27,7 @@ from matplotlib.patches import Rectangle
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
-from crane_cosim.master.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
+from crane_cosim.app.scenario import PAPER_GOAL, PAPER_LAYOUT, PAPER_START  # noqa: E402
 
 MM = 1e3
 RUNS = (

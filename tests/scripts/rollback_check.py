@@ -18,10 +18,10 @@ INPUT = {"plant": "u_x", "sensor": "x_t", "planner": "x_t", "controller": "x_n"}
 def main() -> None:
     """Check every adapter; print one line per adapter."""
     sys.argv = ["x"]
-    from crane_cosim.master.scenario import CraneScenario, crane_system
     from crane_cosim.master.ssp import write_ssp
 
     from benchmarks.cosim_speed import _adapters
+    from crane_cosim.app.scenario import CraneScenario, crane_system
 
     d = Path(tempfile.mkdtemp())
     scenario = CraneScenario(stop_time=1.0, sensor_noise_std=0.01, dropout_prob=0.2)
