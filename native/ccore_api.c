@@ -1,0 +1,204 @@
+/*
+ * ccore_api.c -- a flat C interface to the plant and controller cores for Python.
+ *
+ * Written for crane-cosim. crane_components/ccore.py compiles this file with
+ * crane_model.c and controller_core.c into one shared library (no FMI layer) and
+ * calls it through ctypes. Every object lives in a buffer Python allocates (size
+ * from ccp_size / ccc_size, plain data, saved and restored by copying bytes).
+ *
+ * The step-size dependent coefficients of the plant and the design of the
+ * controller (LQR gains, notch, exact ZOH of the reference model) are computed by
+ * the Python cores, the reference implementation, and copied in here: the C code
+ * performs the per-step arithmetic only, with the same operations in the same
+ * order, so both give the same doubles.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "controller_core.h"
+#include "crane_model.h"
+
+/* ------------------------------------------------------------------ plant */
+typedef struct {
+    CmModel mdl;
+    CmState st;
+    CmOutputs out; /* the outputs of st, refreshed after every change of st */
+} CcPlant;
+
+size_t ccp_size(void) { return sizeof(CcPlant); }
+
+/* Byte offsets of the state (10 doubles, CmState order) and of the outputs
+ * (12 doubles, CmOutputs order) inside a CcPlant. */
+void ccp_offsets(size_t *state, size_t *outputs) {
+    *state = offsetof(CcPlant, st);
+    *outputs = offsetof(CcPlant, out);
+}
+
+/* p: K_x K_y T_x T_y K_z T_z D_x D_y L0 L_min g m load_radius load_height x0 y0 z0
+ * max_substep (checked by the caller). */
+void ccp_init(CcPlant *c, const double *p, int linear) {
+    CmParams q;
+    q.K_x = p[0];
+    q.K_y = p[1];
+    q.T_x = p[2];
+    q.T_y = p[3];
+    q.K_z = p[4];
+    q.T_z = p[5];
+    q.D_x = p[6];
+    q.D_y = p[7];
+    q.L0 = p[8];
+    q.L_min = p[9];
+    q.g = p[10];
+    q.m = p[11];
+    q.load_radius = p[12];
+    q.load_height = p[13];
+    q.x0 = p[14];
+    q.y0 = p[15];
+    q.z0 = p[16];
+    q.max_substep = p[17];
+    q.linear = linear ? 1 : 0;
+    cm_init(&c->mdl, &q);
+    cm_reset(&c->mdl, &c->st);
+    cm_outputs(&c->mdl, &c->st, &c->out);
+}
+
+/* Recompute the outputs after the state was written from Python. */
+void ccp_refresh(CcPlant *c) { cm_outputs(&c->mdl, &c->st, &c->out); }
+
+/* Coefficients of the step size h: linear, the 12 ZOH coefficients per axis. */
+void ccp_set_linear(CcPlant *c, double h, const double *cx, const double *cy) {
+    memcpy(c->mdl.coef.cx, cx, sizeof c->mdl.coef.cx);
+    memcpy(c->mdl.coef.cy, cy, sizeof c->mdl.coef.cy);
+    c->mdl.coef.h = h;
+}
+
+/* Nonlinear: n RK4 sub-steps of s, per axis exp(-s/2T), exp(-s/T), -T expm1(-s/T). */
+void ccp_set_nonlinear(CcPlant *c, double h, long n, double s, const double *ex,
+                       const double *ey) {
+    memcpy(c->mdl.coef.ex, ex, sizeof c->mdl.coef.ex);
+    memcpy(c->mdl.coef.ey, ey, sizeof c->mdl.coef.ey);
+    c->mdl.coef.n = n;
+    c->mdl.coef.s = s;
+    c->mdl.coef.h = h;
+}
+
+/* One step with the voltages held. Returns 0; 1, 2, 3 if u_x, u_y, u_z is not
+ * finite; 4 if h is not the step size of the coefficients set (state unchanged). */
+int ccp_step(CcPlant *c, double h, double u_x, double u_y, double u_z) {
+    if (!isfinite(u_x)) return 1;
+    if (!isfinite(u_y)) return 2;
+    if (!isfinite(u_z)) return 3;
+    if (!(h == c->mdl.coef.h)) return 4;
+    if (cm_step(&c->mdl, &c->st, h, u_x, u_y, u_z) != 0) return 4;
+    cm_outputs(&c->mdl, &c->st, &c->out);
+    return 0;
+}
+
+/* ------------------------------------------------------------------ controller */
+typedef struct {
+    AcController ctl;
+    double out[8]; /* u_x u_y u_z, then the reference x_r y_r z_r vx_r vy_r */
+} CcController;
+
+size_t ccc_size(void) { return sizeof(CcController); }
+
+size_t ccc_out_offset(void) { return offsetof(CcController, out); }
+
+/* r: K_x K_y T_x T_y K_z T_z D_x D_y L0 g m Q1 Q2 Q3 Q4 R v_max_x v_max_y v_max_z a_max
+ * a_max_z u_max h. Returns 0, or -1 with "NAME = value: reason" in why. */
+int ccc_init(CcController *c, const double *r, int mode, int notch, char *why, size_t n) {
+    AcParams p;
+    int i;
+    p.K_x = r[0];
+    p.K_y = r[1];
+    p.T_x = r[2];
+    p.T_y = r[3];
+    p.K_z = r[4];
+    p.T_z = r[5];
+    p.D_x = r[6];
+    p.D_y = r[7];
+    p.L0 = r[8];
+    p.g = r[9];
+    p.m = r[10];
+    for (i = 0; i < 4; i++) p.Q[i] = r[11 + i];
+    p.R = r[15];
+    p.v_max_x = r[16];
+    p.v_max_y = r[17];
+    p.v_max_z = r[18];
+    p.a_max = r[19];
+    p.a_max_z = r[20];
+    p.u_max = r[21];
+    p.h = r[22];
+    p.mode = mode;
+    p.notch = notch;
+    memset(c->out, 0, sizeof c->out);
+    return ac_init(&c->ctl, &p, why, n);
+}
+
+/* The design of one axis (0 x, 1 y) from the reference implementation, v: F1..F4,
+ * notch b0 b1 b2 a1 a2, ZOH a01 b0 a11 b1 a21 a22 a23 b2 a31 a32 a33 b3. */
+void ccc_set_axis(CcController *c, int which, const double *v) {
+    AcAxis *ax = which ? &c->ctl.y : &c->ctl.x;
+    memcpy(ax->F, v, sizeof ax->F);
+    ax->nb0 = v[4];
+    ax->nb1 = v[5];
+    ax->nb2 = v[6];
+    ax->na1 = v[7];
+    ax->na2 = v[8];
+    ax->a01 = v[9];
+    ax->b0 = v[10];
+    ax->a11 = v[11];
+    ax->b1 = v[12];
+    ax->a21 = v[13];
+    ax->a22 = v[14];
+    ax->a23 = v[15];
+    ax->b2 = v[16];
+    ax->a31 = v[17];
+    ax->a32 = v[18];
+    ax->a33 = v[19];
+    ax->b3 = v[20];
+}
+
+void ccc_set_hoist(CcController *c, double z_gain, double kz_inv, double umax) {
+    c->ctl.z_gain = z_gain;
+    c->ctl.kz_inv = kz_inv;
+    c->ctl.umax = umax;
+}
+
+static void publish(CcController *c) {
+    memcpy(c->out, c->ctl.u, 3 * sizeof(double));
+    ac_reference(&c->ctl, c->out + 3);
+}
+
+void ccc_reset(CcController *c) {
+    ac_reset(&c->ctl);
+    publish(c);
+}
+
+/* One tick. in: target x y z, then x_t y_t vx_t vy_t alpha beta dalpha dbeta z_load.
+ * Returns 0 and writes out, or 1 + the index of the first input that is not finite
+ * (nothing changed). */
+int ccc_step(CcController *c, const double *in) {
+    AcMeas m;
+    int i;
+    for (i = 0; i < 12; i++)
+        if (!isfinite(in[i])) return i + 1;
+    m.x_t = in[3];
+    m.y_t = in[4];
+    m.vx_t = in[5];
+    m.vy_t = in[6];
+    m.alpha = in[7];
+    m.beta = in[8];
+    m.dalpha = in[9];
+    m.dbeta = in[10];
+    m.z_load = in[11];
+    ac_step(&c->ctl, in, &m);
+    publish(c);
+    return 0;
+}
+
+/* 1 when the three trapezoidal references rest at their targets. */
+int ccc_profile_done(const CcController *c) {
+    return c->ctl.x.traj.done && c->ctl.y.traj.done && c->ctl.z.done;
+}
