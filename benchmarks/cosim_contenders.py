@@ -443,7 +443,7 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
     if case == "shares":
         job = {**job, "csv": os.devnull}
         t0 = time.perf_counter()
-        res = drive_direct(job, shares=True)
+        res = drive_direct(job, shares=True, core=job.get("core", 0))
         res["total_s"] = time.perf_counter() - t0
         return res
     if c == "direct" and case == "chain":

@@ -17,6 +17,9 @@ Cases
     - ``direct``: the same ``crane_components`` cores, built by the adapters'
       own code, called in one Python loop with the same Jacobi semantics and
       the same recording, no FMI at all (the floor);
+    - ``direct_native``: the same loop with the plant and the controller on their
+      compiled C cores (``crane_components.ccore``; same numbers, the difference
+      is reported);
     - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
       ``AntiSwayControllerNative.fmu``, built by ``fmus.native``) swapped in;
     - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
@@ -25,8 +28,10 @@ Cases
     Every contender records every output every 50 ms to a CSV file, and is
     timed inside its process from before its FMUs are loaded to after the
     last row is written (interpreter start and the import of numpy, scipy and
-    python-control, shared by all, excluded). The table gives the median and
-    the ratios to ours.
+    python-control, shared by all, excluded). The table gives the medians of
+    CPU and wall time, their ratios to ours, and the CPU ratios the targets of
+    issue 17 are stated in (ours/direct, libcosim/ours, Ecos/ours,
+    direct/direct_native, ours/native).
 ``--chain``
     N trivial FMUs (``benchmarks/chain_fmus``, ``y = u + 1``) in a chain,
     N = 2, 4, 8, 16, 10 s at 1 ms, in ours, libcosim and Ecos (pinned), and a
@@ -40,7 +45,8 @@ Cases
     One hour of simulated time at 1 ms in our master, all outputs streamed to
     disk every 10 ms: peak resident memory (``ru_maxrss``) and its growth.
 ``--shares``
-    Where the time of the direct floor goes: each block's share.
+    Where the time of the direct floor goes: each block's share, with the Python
+    cores and with the native plant and controller cores.
 
 Usage::
 
@@ -474,9 +480,11 @@ def _render(report: dict[str, Any]) -> str:
         for k in ("plant", "controller"):
             a, c = hk.get(f"{k}_adapter_us", math.nan), hk.get(f"{k}_core_us", math.nan)
             lines.append(f"| {k} | {a:.2f} | {c:.2f} |")
-    if "shares" in report:
-        s = report["shares"]
-        lines += ["", f"Direct floor, {s['stop_time_s']:g} s: share of each block", ""]
+    for key, cores in (("shares", "Python"), ("shares_native", "native plant and controller")):
+        if key not in report:
+            continue
+        s = report[key]
+        lines += ["", f"Direct floor ({cores} cores), {s['stop_time_s']:g} s: each block", ""]
         lines += ["| block | time [s] | share |", "|---|---:|---:|"]
         for k, v in s["blocks_s"].items():
             lines.append(f"| {k} | {v:.3f} | {100 * v / s['total_s']:.1f} % |")
@@ -537,12 +545,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             report["hooks"] = _child(
                 {"case": "hooks", "contender": "adapters", "ssp": str(ssp)}, work, args.timeout
             )
-        if args.shares:
-            report["shares"] = _child(
-                {"case": "shares", "contender": "direct", "ssp": str(ssp), **sig},
-                work,
-                args.timeout,
-            )
+        if args.shares:  # the Python cores, then the native plant and controller cores
+            for key, core in (("shares", 0), ("shares_native", 1)):
+                job = {"case": "shares", "contender": "direct", "core": core, "ssp": str(ssp)}
+                report[key] = _child({**job, **sig}, work, args.timeout)
         if args.memory:
             mem_ssp = work / "memory.ssp"
             _repack(ssp, mem_ssp, args.memory_stop)
