@@ -36,11 +36,11 @@ def _preload() -> None:
 
 
 def _drive_ours_timed(job: dict[str, Any]) -> dict[str, Any]:
-    """``master.othertools._drive_ours``, plus loop and per-component wall times."""
-    from master.engine import Execution
-    from master.engine.fmpy_slave import FmpySlave
-    from master.observers import CsvObserver
-    from master.othertools import _load
+    """``crane_cosim.master.othertools._drive_ours``, plus loop and per-component wall times."""
+    from crane_cosim.master.engine import Execution
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
+    from crane_cosim.master.observers import CsvObserver
+    from crane_cosim.master.othertools import _load
 
     t0 = time.perf_counter()
     with _load(job["ssp"]) as loaded:
@@ -65,11 +65,11 @@ def _drive_ours_timed(job: dict[str, Any]) -> dict[str, Any]:
 def _adapters(ssp: Any) -> tuple[dict[str, Any], Any]:
     """The four adapters of the SSP's system (a path, or its ``SystemSpec``), initialised
     as the engine would (no FMI)."""
-    from fmus.anti_sway_controller import AntiSwayController
-    from fmus.crane_plant import CranePlant
-    from fmus.path_planner import PathPlanner
-    from fmus.ultrasonic_sensor import UltrasonicSensor
-    from master.othertools import _load
+    from crane_cosim.fmus.anti_sway_controller import AntiSwayController
+    from crane_cosim.fmus.crane_plant import CranePlant
+    from crane_cosim.fmus.path_planner import PathPlanner
+    from crane_cosim.fmus.ultrasonic_sensor import UltrasonicSensor
+    from crane_cosim.master.othertools import _load
 
     classes = {
         "plant": CranePlant,
@@ -108,7 +108,7 @@ def _adapters(ssp: Any) -> tuple[dict[str, Any], Any]:
 def _drive_adapters(job: dict[str, Any]) -> dict[str, Any]:
     """The four adapters (``fmus/*.py``) driven from Python, no FMI: the engine's schedule
     and batched get/set by value reference, called as plain methods."""
-    from master.engine.schedule import Clock
+    from crane_cosim.master.engine.schedule import Clock
 
     sl, spec = _adapters(job["ssp"])
     clock = Clock(spec.start_time, spec.base_step)
@@ -225,7 +225,7 @@ def _drive_hooks(job: dict[str, Any]) -> dict[str, Any]:
 
 def native_cores(sl: dict[str, Any]) -> None:
     """Swap the plant and controller adapters' cores for the compiled ones (same state)."""
-    from crane_components.ccore import NativeAntiSwayController, NativeCranePlant
+    from crane_cosim.crane_components.ccore import NativeAntiSwayController, NativeCranePlant
 
     py_plant, py_ctrl = sl["plant"].core, sl["controller"].core
     plant = NativeCranePlant(py_plant.params, py_plant.linear, py_plant.max_substep)
@@ -244,8 +244,7 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
     ``core`` 1: the plant and the controller run their compiled C cores.
     """
     import numpy as np
-
-    from master.engine.schedule import Clock
+    from crane_cosim.master.engine.schedule import Clock
 
     sl, spec = _adapters(job["ssp"])
     if core:
@@ -344,9 +343,8 @@ def _drive_calls(job: dict[str, Any]) -> dict[str, Any]:
     import timeit
 
     import numpy as np
+    from crane_cosim.master.engine.fmpy_slave import FmpySlave
     from fmpy.fmi2 import fmi2Real, fmi2ValueReference
-
-    from master.engine.fmpy_slave import FmpySlave
 
     s = FmpySlave(job["fmu"], "link")
     try:
@@ -400,9 +398,9 @@ def _drive_memory(job: dict[str, Any]) -> dict[str, Any]:
     """Our master on a long run, all outputs streamed every ``interval``: peak RSS."""
     import resource
 
-    from master.engine import Execution
-    from master.observers import CallbackObserver, CsvObserver
-    from master.othertools import _load
+    from crane_cosim.master.engine import Execution
+    from crane_cosim.master.observers import CallbackObserver, CsvObserver
+    from crane_cosim.master.othertools import _load
 
     page = os.sysconf("SC_PAGE_SIZE")
     samples: list[float] = []
@@ -456,7 +454,7 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
         return _drive_adapters(job)
     if c in ("ours", "native"):  # native: our master with the C plant and controller
         return _drive_ours_timed(job)
-    from master import othertools
+    from crane_cosim.master import othertools
 
     if c == "libcosim":
         return othertools._drive_libcosim(job)
@@ -476,8 +474,8 @@ def _drive(job: dict[str, Any]) -> dict[str, Any]:
 
 def _drive_chain_direct(job: dict[str, Any]) -> dict[str, Any]:
     """The chain's arithmetic in one Python loop (Jacobi: every link reads the old y)."""
-    from master.engine.schedule import Clock
-    from master.othertools import _load
+    from crane_cosim.master.engine.schedule import Clock
+    from crane_cosim.master.othertools import _load
 
     with _load(job["ssp"]) as loaded:
         spec = loaded.spec

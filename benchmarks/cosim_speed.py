@@ -3,15 +3,15 @@
 Cases
 -----
 ``paper`` (default)
-    The paper's 2-DOF experiment (``master.scenario.CraneScenario()``: Case 2,
+    The paper's 2-DOF experiment (``crane_cosim.master.scenario.CraneScenario()``: Case 2,
     60 s, plant and controller at 1 ms, sensor and planner at 50 ms), packed
     once as an SSP, run in one fresh process per contender and run, the
     contenders in alternation (round robin), ``--runs`` times each:
 
-    - ``ours``: our engine through FMPy (what ``master.othertools`` does for
+    - ``ours``: our engine through FMPy (what ``crane_cosim.master.othertools`` does for
       ``ours``, plus the per-component wall times);
-    - ``libcosim``: ``master.othertools._drive_libcosim`` (libcosimpy);
-    - ``ecos_pinned``: ``master.othertools._drive_ecos`` (pinned to one core);
+    - ``libcosim``: ``crane_cosim.master.othertools._drive_libcosim`` (libcosimpy);
+    - ``ecos_pinned``: ``crane_cosim.master.othertools._drive_ecos`` (pinned to one core);
     - ``ecos``: the same driver with the pinning disabled (Ecos as installed:
       its TBB pool steps the instances on parallel threads);
     - ``direct``: the same ``crane_components`` cores, built by the adapters'
@@ -21,7 +21,7 @@ Cases
       compiled C cores (``crane_components.ccore``; same numbers, the difference
       is reported);
     - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
-      ``AntiSwayControllerNative.fmu``, built by ``fmus.native``) swapped in;
+      ``AntiSwayControllerNative.fmu``, built by ``crane_cosim.fmus.native``) swapped in;
     - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
       driven from Python without FMI.
 
@@ -126,7 +126,7 @@ def _versions() -> dict[str, str | None]:
 
 
 def _env(contender: str) -> dict[str, str]:
-    from master.othertools import tool_environment
+    from crane_cosim.master.othertools import tool_environment
 
     return tool_environment("ecos" if contender.startswith("ecos") else "ours")
 
@@ -158,12 +158,12 @@ def _child(job: dict[str, Any], work: Path, timeout: float) -> dict[str, Any]:
 
 
 def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, dict]:
-    from master.crosscheck import _outputs
-    from master.scenario import CraneScenario, crane_system
-    from master.ssp import write_ssp
+    from crane_cosim.master.crosscheck import _outputs
+    from crane_cosim.master.scenario import CraneScenario, crane_system
+    from crane_cosim.master.ssp import write_ssp
 
     if fmu_dir is None:  # build from the current sources: the FMUs measured are the code read
-        from fmus.build import build_all
+        from crane_cosim.fmus.build import build_all
 
         fmu_dir = work / "fmus"
         build_all(fmu_dir)
@@ -177,8 +177,8 @@ def _build_native(work: Path, ssp: Path) -> Path:
     """The paper SSP with the native (C) plant and controller swapped in (``fmus.native``)."""
     from dataclasses import replace
 
-    from fmus.native import build_native_controller, build_native_plant
-    from master.ssp import open_system, write_ssp
+    from crane_cosim.fmus.native import build_native_controller, build_native_plant
+    from crane_cosim.master.ssp import open_system, write_ssp
 
     out = work / "native"
     swap = {"plant": build_native_plant(out), "controller": build_native_controller(out)}
@@ -189,8 +189,8 @@ def _build_native(work: Path, ssp: Path) -> Path:
 
 
 def _build_chain(work: Path, n: int, stop: float, tag: str = "") -> Path:
-    from master.ssp import write_ssp
-    from master.system import Component, Connection, SystemSpec
+    from crane_cosim.master.ssp import write_ssp
+    from crane_cosim.master.system import Component, Connection, SystemSpec
 
     fmu = work / "chain" / "ChainLink.fmu"
     if not fmu.exists():
@@ -575,7 +575,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _repack(ssp: Path, out: Path, stop: float) -> None:
-    from master.ssp import open_system, write_ssp
+    from crane_cosim.master.ssp import open_system, write_ssp
 
     with open_system(ssp, stop_time=stop) as loaded:
         write_ssp(loaded.spec, out)

@@ -16,12 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from crane_components import ccore
-from crane_components.controller import CASE1, AntiSwayController, ControllerConfig
-from crane_components.errors import InputError, ParameterError
-from crane_components.params import DEFAULT_PARAMETERS as P
-from crane_components.plant import CranePlant
+from crane_cosim.crane_components import ccore
+from crane_cosim.crane_components.controller import CASE1, AntiSwayController, ControllerConfig
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
+from crane_cosim.crane_components.plant import CranePlant
 
 ROOT = Path(__file__).resolve().parents[1]
 TOL = 1e-12
@@ -193,8 +192,8 @@ def _paper_run(tmp_path: Path, stop: float, core: int) -> np.ndarray:
         from benchmarks.cosim_contenders import drive_direct
     finally:
         sys.path.remove(str(ROOT))
-    from master.crosscheck import _outputs
-    from master.scenario import CraneScenario, crane_system
+    from crane_cosim.master.crosscheck import _outputs
+    from crane_cosim.master.scenario import CraneScenario, crane_system
 
     spec = crane_system(CraneScenario(stop_time=stop), ROOT / "fmus" / "build")
     signals, _ = _outputs(spec)
