@@ -192,8 +192,8 @@ def _paper_run(tmp_path: Path, stop: float, core: int) -> np.ndarray:
         from benchmarks.cosim_contenders import drive_direct
     finally:
         sys.path.remove(str(ROOT))
-    from crane_cosim.master.crosscheck import _outputs
-    from crane_cosim.master.scenario import CraneScenario, crane_system
+    from crane_cosim.app.crosscheck import _outputs
+    from crane_cosim.app.scenario import CraneScenario, crane_system
 
     spec = crane_system(CraneScenario(stop_time=stop), ROOT / "fmus" / "build")
     signals, _ = _outputs(spec)
