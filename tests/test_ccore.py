@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import math
 import pickle
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -187,11 +186,7 @@ def test_fallback_without_gcc(monkeypatch: pytest.MonkeyPatch, tmp_path: Path, c
 
 
 def _paper_run(tmp_path: Path, stop: float, core: int) -> np.ndarray:
-    sys.path.insert(0, str(ROOT))
-    try:
-        from benchmarks.cosim_contenders import drive_direct
-    finally:
-        sys.path.remove(str(ROOT))
+    from benchmarks.cosim_contenders import drive_direct  # the root: pytest's pythonpath
     from crane_cosim.app.crosscheck import _outputs
     from crane_cosim.app.scenario import CraneScenario, crane_system
 
