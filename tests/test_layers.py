@@ -110,3 +110,22 @@ def test_master_has_no_import_cycle_at_module_level() -> None:
 
     for m in sorted(graph):
         visit(m, [])
+
+
+def test_every_package_folder_is_listed_for_the_wheel() -> None:
+    """``pyproject.toml`` lists the packages explicitly (the folders are mapped): none forgotten."""
+    import tomllib
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["setuptools"]
+    listed = set(cfg["packages"])
+    found = {"crane_cosim"}
+    for folder, name in PACKAGES.items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder)
+            if "build" not in rel.parts:
+                found.add(".".join([name, *rel.parts]))
+    assert found == listed
+    assert cfg["package-dir"] == {
+        "crane_cosim": "crane_cosim",
+        **{n: f for f, n in PACKAGES.items() if not f.startswith("crane_cosim/")},
+    }
