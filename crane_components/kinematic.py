@@ -24,8 +24,9 @@ from .geometry import Box, cylinder_box_clearance
 from .occupancy import OccupancyRecognizer
 from .params import DEFAULT_PARAMETERS, CraneParameters
 from .planner import PlannerConfig, PlanStatus, PlanStep, SrinivasPlanner
+from .recognition import ObstacleRecognizer
 from .route_policy import RouteConfig, RoutePlanner
-from .uss import FanTurret, ObstacleRecognizer, SensorConfig, UltrasonicArray
+from .uss import FanTurret, SensorConfig, UltrasonicArray
 
 __all__ = ["DriveResult", "kinematic_drive", "kinematic_route_drive"]
 

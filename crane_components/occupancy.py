@@ -1,6 +1,6 @@
 """Occupancy recognition that keeps gaps open (issue 13, beyond the paper).
 
-The paper's recognizer (:class:`crane_components.uss.ObstacleRecognizer`)
+The paper's recognizer (:class:`crane_components.recognition.ObstacleRecognizer`)
 marks a whole 0.05 m cell occupied when any part of an echo's cap may lie in
 it, and keeps echoes that the free evidence contradicts: gaps between
 obstacles close. :class:`OccupancyRecognizer` keeps the evidence on fine cells

@@ -12,8 +12,8 @@ from crane_components.grid import MAX_GRID_CELLS, check_grid_size
 from crane_components.occupancy import OccupancyRecognizer
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_components.planner import PlannerConfig, PlanStatus, SrinivasPlanner, grid_from_boxes
+from crane_components.recognition import ObstacleRecognizer
 from crane_components.route_policy import RouteConfig, RoutePlanner
-from crane_components.uss import ObstacleRecognizer
 from fmus._common import crane_parameter_vars
 from fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
 from fmus._slave import CraneSlave, Var

@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 from crane_components.errors import ParameterError
 from crane_components.geometry import Box
 from crane_components.planner import REASON_TEXT, PlanReason
-from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
+from crane_components.recognition import ObstacleRecognizer
+from crane_components.uss import SensorConfig, UltrasonicArray
 from master.summary import TransportLayout, planner_reason, transport_summary
 from master.sweep import RunPoint, RunTask, execute_run
 

@@ -11,11 +11,11 @@ from crane_components.errors import InputError, ParameterError
 from crane_components.geometry import Box, Workspace
 from crane_components.grid import FREE, OCCUPIED, UNKNOWN
 from crane_components.params import DEFAULT_PARAMETERS
+from crane_components.recognition import ObstacleRecognizer
 from crane_components.uss import (
     DENSE_RINGS,
     FREE_RINGS,
     SENSOR_RINGS,
-    ObstacleRecognizer,
     SensorConfig,
     UltrasonicArray,
     cone_directions,

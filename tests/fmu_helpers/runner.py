@@ -32,7 +32,8 @@ from crane_components.geometry import Box, Workspace  # noqa: E402
 from crane_components.params import DEFAULT_PARAMETERS  # noqa: E402
 from crane_components.planner import SrinivasPlanner  # noqa: E402
 from crane_components.plant import CranePlant as PlantCore  # noqa: E402
-from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray  # noqa: E402
+from crane_components.recognition import ObstacleRecognizer  # noqa: E402
+from crane_components.uss import SensorConfig, UltrasonicArray  # noqa: E402
 
 LOG: list[tuple[str, int, str, str]] = []
 BOXES = [Box(0.35, 0.55, 0.0, 0.45, 0.15), Box(0.70, 0.90, 0.30, 0.75, 0.25)]
