@@ -130,6 +130,9 @@ class ObstacleRecognizer:
         self._fine = self.grid.cell / self._k
         self._nxf, self._nyf = self.grid.nx * self._k, self.grid.ny * self._k
         self._dirs_cache: dict[tuple, np.ndarray] = {}
+        self._free_cache: dict[tuple, tuple] = {}
+        self._cap_cache: dict[tuple, tuple] = {}
+        self._free_ref: dict[tuple, tuple] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -142,6 +145,7 @@ class ObstacleRecognizer:
         self.fine_hard = np.full(shape, -np.inf)
         self.updates = 0
         self.silent = np.zeros(self.config.count, dtype=int)
+        self._free_ref = {}  # the references of the creeping shortcut (_free_points)
         self._refresh()
 
     def silent_mask(self, readings: int = 20) -> int:
@@ -217,15 +221,183 @@ class ObstacleRecognizer:
         height = height.reshape(g.nx, k, g.ny, k).max(axis=(1, 3))
         return np.where(occ, height, -np.inf)
 
+    def refresh(self) -> None:
+        """Derive :attr:`grid` anew from the fine evidence arrays, e.g. after editing them.
+
+        :meth:`update` summarises only the cells a reading changed; evidence
+        written into the ``fine_*`` arrays from outside takes effect here.
+        """
+        self._free_ref = {}
+        self._drop_refuted()
+        self._refresh()
+
     def _refresh(self) -> None:
-        lower = self.lower
+        """Summarise every fine cell into :attr:`grid` (after :meth:`reset`)."""
+        self._refresh_cells(np.arange(self.grid.nx * self.grid.ny))
+
+    def _refresh_cells(self, cells: np.ndarray) -> None:
+        """Summarise the fine cells of the grid cells ``cells`` (flat indices) into :attr:`grid`.
+
+        The same operations per cell as the whole-grid :attr:`lower` and
+        :attr:`ceiling` (minima and maxima are exact in any order), applied to the
+        cells whose fine evidence may have changed.
+        """
+        if cells.size == 0:
+            return
+        g, k = self.grid, self._k
+        ci, cj = np.divmod(cells, g.ny)
+
+        def blocks(a: np.ndarray) -> np.ndarray:  # (len(cells), k * k) fine values per cell
+            return a.reshape(g.nx, k, g.ny, k)[ci, :, cj, :].reshape(cells.size, k * k)
+
+        # the cells' fine evidence is already cleared of refuted hypotheses (update)
+        ceil_f = blocks(self.fine_ceiling)
+        hard = blocks(self.fine_hard)
+        occ_h = np.minimum(blocks(self.fine_occ), ceil_f + self.refute_tol)
+        occ = ((occ_h > self.floor_tol) | (hard > self.floor_tol)).any(axis=1)
+        height = np.maximum(np.maximum(blocks(self.fine_soft), occ_h), hard).max(axis=1)
+        lower = np.where(occ, height, -np.inf)
+        ceiling = ceil_f.min(axis=1)
         occ = lower > self.floor_tol
-        free = ~occ & (self.ceiling <= self.floor_tol)
-        self.grid.state[:] = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN))
-        self.grid.height[:] = np.where(occ, lower, 0.0)
+        free = ~occ & (ceiling <= self.floor_tol)
+        g.state.ravel()[cells] = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN))
+        g.height.ravel()[cells] = np.where(occ, lower, 0.0)
         # tallest unseen obstacle per cell: the lowest free ray over it, plus the
         # error of a ray height (an obstacle reaching that ray would have echoed)
-        self.grid.bound[:] = self.ceiling + self.refute_tol
+        g.bound.ravel()[cells] = ceiling + self.refute_tol
+
+    def _drop_refuted_at(self, f: np.ndarray) -> None:
+        """:meth:`_drop_refuted` at the fine cells ``f`` (flat indices) only."""
+        top = self.fine_ceiling.ravel()[f] + self.refute_tol
+        soft, need = self.fine_soft.ravel(), self.fine_need.ravel()
+        soft[f[soft[f] > top]] = -np.inf
+        gone = f[need[f] > top]  # every reflector hypothesis here is refuted
+        need[gone] = np.inf
+        self.fine_occ.ravel()[gone] = -np.inf
+
+    def _free_rays(self, heading: float, b: int, fe: float) -> tuple:
+        """Cached free-ray samples of sensor ``b`` with free length ``fe`` [m].
+
+        The points ``min(t0 + j * step, fe) * d`` of every ray (offsets from the
+        sensors' origin, the same products the whole-fan computation forms), one
+        per ray and ``j`` up to the first that reaches ``fe``; each with the
+        smallest fan-wide ray count ``nj`` that includes it (``j + 1``), its
+        height ``max(z, 0)`` and whether it lies below the workspace top.
+        """
+        key = (heading, b, fe)
+        hit = self._free_cache.get(key)
+        if hit is not None:
+            return hit
+        d = self._directions(heading, FREE_RINGS)[b]  # (n, 3)
+        zmax = self.workspace.z_size + 1e-9
+        t0 = np.zeros(d.shape[0])
+        if self.H > zmax:  # skip the part of each ray above the workspace top
+            down = d[:, 2] < 0.0
+            t0[down] = (zmax - self.H) / d[:, 2][down]
+            t0[~down] = np.inf
+        t0 = np.minimum(t0, fe)
+        span = float(np.max(fe - t0))
+        step = self._fine
+        nj = int(np.ceil(span / step)) + 2
+        while True:
+            t = np.minimum(t0[:, None] + step * np.arange(nj), fe)  # (n, J)
+            if np.all(t[:, -1] == fe):
+                break
+            nj *= 2
+        reach = np.argmax(t == fe, axis=1)  # first j at fe: later ones repeat it
+        jj = np.broadcast_to(np.arange(nj), t.shape)
+        sel = jj <= reach[:, None]
+        td = t[..., None] * d[:, None, :]  # (n, J, 3), as in o + t d
+        z = self.H + td[..., 2]
+        sel &= z <= zmax
+        out = (
+            td[..., 0][sel],
+            td[..., 1][sel],
+            np.maximum(z[sel], 0.0),
+            jj[sel] + 1,
+            span,
+            int(jj[sel].max()) + 1 if np.any(sel) else 0,
+        )
+        if len(self._free_cache) > 4096:
+            self._free_cache.clear()
+        self._free_cache[key] = out
+        return out
+
+    #: Largest shift of the sensors [m] since a reading's free rays were applied in
+    #: full for which only the samples near a cell boundary are applied again.
+    CREEP = 2e-3
+
+    def _free_points(self, key: tuple, part: tuple, nj: int, o0: float, o1: float):
+        """The samples of ``part`` (cached free rays) that can lower a ceiling at (o0, o1).
+
+        A sample whose fine cell (and in-workspace flag) is the one it had when
+        the same rays were last applied in full cannot lower that cell's ceiling
+        again (ceilings only go down): while the sensors creep by less than
+        :attr:`CREEP`, only the samples within the shift (plus 1e-12 m for
+        rounding) of a cell boundary or the workspace edge are taken. Returns
+        an index array or slice into the samples.
+        """
+        if part[5] > nj:  # some samples are left out by the fan's ray count: no reference
+            self._free_ref.pop(key, None)
+            return slice(None)
+        ref = self._free_ref.get(key)
+        if ref is not None:
+            r0, r1, m = ref
+            shift = max(abs(o0 - r0), abs(o1 - r1))
+            if shift < self.CREEP:
+                if m is None:  # creeping: measure each sample's margin once
+                    m = self._margins(r0 + part[0], r1 + part[1])
+                    self._free_ref[key] = (r0, r1, m)
+                return np.flatnonzero(m <= shift + 1e-12)
+        self._free_ref[key] = (o0, o1, None)
+        if len(self._free_ref) > 4096:
+            self._free_ref.clear()
+        return slice(None)
+
+    def _margins(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance of each point to the nearest fine-cell boundary or workspace edge [m]."""
+        c, ws = self._fine, self.workspace
+        qx, qy = x / c, y / c
+        return np.minimum.reduce(
+            [
+                np.abs(qx - np.round(qx)) * c,
+                np.abs(qy - np.round(qy)) * c,
+                np.abs(x),
+                np.abs(x - ws.x_size),
+                np.abs(y),
+                np.abs(y - ws.y_size),
+            ]
+        )
+
+    def __getstate__(self) -> dict:
+        # the caches are pure functions of their keys: not part of the state
+        st = self.__dict__.copy()
+        for name in ("_free_cache", "_cap_cache", "_free_ref", "_dirs_cache"):
+            st[name] = {}
+        return st
+
+    def _cap(self, heading: float, b: int, r: float) -> tuple:
+        """Cached cap of sensor ``b``'s echo at range ``r`` [m]: offsets, z_e, need, in-top mask."""
+        key = (heading, b, r)
+        hit = self._cap_cache.get(key)
+        if hit is not None:
+            return hit
+        off = r * self._directions(heading, DENSE_RINGS)[b]  # (n, 3)
+        z_e = max(self.H - r * self._sin_steep, 0.0)
+        cz = self.H + off[:, 2]
+        out = (off[:, 0], off[:, 1], z_e, np.maximum(cz, z_e), cz <= self.workspace.z_size + 1e-9)
+        if len(self._cap_cache) > 4096:
+            self._cap_cache.clear()
+        self._cap_cache[key] = out
+        return out
+
+    def _flat_index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_index` of the fine grid for coordinates ``x``, ``y`` [m]."""
+        ws, cell, nx, ny = self.workspace, self._fine, self._nxf, self._nyf
+        inside = (x >= 0.0) & (x <= ws.x_size) & (y >= 0.0) & (y <= ws.y_size)
+        i = np.clip(np.floor(x / cell), 0, nx - 1).astype(np.intp)
+        j = np.clip(np.floor(y / cell), 0, ny - 1).astype(np.intp)
+        return i * ny + j, inside
 
     def update(
         self, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None = None
@@ -244,7 +416,16 @@ class ObstacleRecognizer:
         Returns
         -------
         HeightGrid
-            :attr:`grid`, updated in place.
+            :attr:`grid`, updated in place (only the cells whose evidence changed
+            are rewritten; the grid belongs to the recognizer).
+
+        Notes
+        -----
+        The samples of each sensor's free rays and echo cap are cached per
+        bearing and range, as offsets from the sensors' origin; only the cells a
+        reading changed are cleared of refuted hypotheses and summarised again.
+        The result is bit for bit that of the whole-grid rule
+        (``tests/test_recognition.py`` keeps it as the reference).
         """
         c = self.config
         r = np.asarray(ranges, dtype=float)
@@ -256,61 +437,81 @@ class ObstacleRecognizer:
             raise InputError("ranges", ranges, "must be >= 0")
         x_t = finite_input("x_t", x_t)
         y_t = finite_input("y_t", y_t)
-        h = c.heading if heading is None else finite_input("heading", heading)
+        h = float(c.heading if heading is None else finite_input("heading", heading))
         o = _origin(c, self.params, x_t, y_t, h)
-        zmax = self.workspace.z_size + 1e-9
+        o0, o1 = float(o[0]), float(o[1])
 
         echo = r < c.r_max
         self.silent = np.where(echo, 0, self.silent + 1)
         free_end = np.where(echo, r, c.r_max) - self.free_margin
         use_free = (echo | (not self.floor_in_range)) & (free_end > 0.0)
+        ceil = self.fine_ceiling.ravel()
+        changed = []
 
         # --- free volume: lowest height of the free rays over each fine cell
-        if np.any(use_free):
-            d = self._directions(float(h), FREE_RINGS)[use_free]  # (s, n, 3)
-            fe = free_end[use_free][:, None]  # (s, 1)
-            t0 = np.zeros(d.shape[:2])
-            if o[2] > zmax:  # skip the part of each ray above the workspace top
-                down = d[..., 2] < 0.0
-                t0[down] = (zmax - o[2]) / d[..., 2][down]
-                t0[~down] = np.inf
-            t0 = np.minimum(t0, fe)  # (s, n)
-            step = self._fine
-            nj = int(np.ceil(float(np.max(fe - t0)) / step)) + 1
-            t = np.minimum(t0[..., None] + step * np.arange(nj), fe[..., None])  # (s, n, J)
-            pts = o + t[..., None] * d[:, :, None, :]
-            z = pts[..., 2]
-            fidx, inside = self._index(pts, self._fine, self._nxf, self._nyf)
-            keep = inside & (z <= zmax)
-            np.minimum.at(self.fine_ceiling.reshape(-1), fidx[keep], np.maximum(z[keep], 0.0))
-
-        self._drop_refuted()
+        beams = np.flatnonzero(use_free)
+        if beams.size:
+            keys = [(h, int(b), float(free_end[b])) for b in beams]
+            parts = [self._free_rays(*key) for key in keys]
+            # the fan's ray count (as one array over all its rays would take it)
+            nj = int(np.ceil(max(p[4] for p in parts) / self._fine)) + 1
+            sel = [
+                self._free_points(key, p, nj, o0, o1)
+                for key, p in zip(keys, parts, strict=True)
+            ]
+            pairs = list(zip(parts, sel, strict=True))
+            px = np.concatenate([p[0][i] for p, i in pairs])
+            py = np.concatenate([p[1][i] for p, i in pairs])
+            val = np.concatenate([p[2][i] for p, i in pairs])
+            fidx, keep = self._flat_index(o0 + px, o1 + py)
+            if any(p[5] > nj for p in parts):
+                keep &= np.concatenate([p[3][i] for p, i in pairs]) <= nj
+            f, v = fidx[keep], val[keep]
+            before = ceil[f]
+            np.minimum.at(ceil, f, v)
+            f = f[ceil[f] < before]  # the cells whose ceiling went down
+            if f.size:
+                self._drop_refuted_at(f)
+                changed.append(f)
 
         # --- echoes: the lowest possible reflector height on the cap at r, attributed
         #     to every cap point that free evidence does not rule out. A reflector at
         #     cap point p needs a column reaching p's own height at p (its "need"):
         #     a free ray that passed over p lower than that rules p out.
-        if np.any(echo):
-            re = r[echo]
-            z_e = np.maximum(self.H - re * self._sin_steep, 0.0)
-            cap = o + re[:, None, None] * self._directions(float(h), DENSE_RINGS)[echo]
-            z_rep = np.broadcast_to(z_e[:, None], cap.shape[:2])
-            need = np.maximum(cap[..., 2], z_rep)
-            fidx, inside = self._index(cap, self._fine, self._nxf, self._nyf)
-            keep = inside & (cap[..., 2] <= zmax)
-            ceil = self.fine_ceiling.reshape(-1)[fidx]
+        hits = np.flatnonzero(echo)
+        if hits.size:
+            caps = [self._cap(h, int(b), float(r[b])) for b in hits]
+            n = caps[0][0].size
+            cx = np.concatenate([p[0] for p in caps])
+            cy = np.concatenate([p[1] for p in caps])
+            z_rep = np.repeat([p[2] for p in caps], n)
+            need = np.concatenate([p[3] for p in caps])
+            fidx, keep = self._flat_index(o0 + cx, o1 + cy)
+            keep &= np.concatenate([p[4] for p in caps])
+            ce = ceil[fidx]
+            tol = self.refute_tol
             # height layer: a column of height z_e is consistent here
-            fits = keep & (ceil >= z_rep - self.refute_tol)
+            fits = keep & (ce >= z_rep - tol)
             np.maximum.at(self.fine_soft.reshape(-1), fidx[fits], z_rep[fits])
             # occupancy layer: the reflector itself may be here
-            cand = keep & (ceil >= need - self.refute_tol)
+            cand = keep & (ce >= need - tol)
             np.minimum.at(self.fine_need.reshape(-1), fidx[cand], need[cand])
             np.maximum.at(self.fine_occ.reshape(-1), fidx[cand], z_rep[cand])
             # the map contradicts the whole cap: trust the echo for good (hard)
-            hard = keep & (keep.any(axis=1) & ~cand.any(axis=1))[:, None]
+            k2 = keep.reshape(-1, n)
+            hard = (k2 & (k2.any(axis=1) & ~cand.reshape(-1, n).any(axis=1))[:, None]).ravel()
             if np.any(hard):
                 np.maximum.at(self.fine_hard.reshape(-1), fidx[hard], z_rep[hard])
+            f = fidx[keep]
+            self._drop_refuted_at(f)
+            changed.append(f)
 
         self.updates += 1
-        self._refresh()
+        if changed:
+            g, k = self.grid, self._k
+            f = np.concatenate(changed)
+            fi, fj = np.divmod(f, self._nyf)
+            mark = np.zeros(g.nx * g.ny, dtype=bool)
+            mark[(fi // k) * g.ny + fj // k] = True
+            self._refresh_cells(np.flatnonzero(mark))
         return self.grid

@@ -471,6 +471,7 @@ def test_a_refuted_hypothesis_does_not_hide_a_later_consistent_one() -> None:
     c = 0.18
     assert z2 < c < z1 - rec.refute_tol
     rec.fine_ceiling[:] = np.minimum(rec.fine_ceiling, c)
+    rec.refresh()  # evidence written from outside
     g = rec.update(np.array([cfg.r_max]), x1, y_t)  # a lost echo: nothing but a refresh
     assert not np.any(g.state == OCCUPIED)
     # ... and a later echo whose lowest point fits under them is kept at that spot
