@@ -456,8 +456,7 @@ class ObstacleRecognizer:
             # the fan's ray count (as one array over all its rays would take it)
             nj = int(np.ceil(max(p[4] for p in parts) / self._fine)) + 1
             sel = [
-                self._free_points(key, p, nj, o0, o1)
-                for key, p in zip(keys, parts, strict=True)
+                self._free_points(key, p, nj, o0, o1) for key, p in zip(keys, parts, strict=True)
             ]
             pairs = list(zip(parts, sel, strict=True))
             px = np.concatenate([p[0][i] for p, i in pairs])
