@@ -133,6 +133,7 @@ class ObstacleRecognizer:
         self._free_cache: dict[tuple, tuple] = {}
         self._cap_cache: dict[tuple, tuple] = {}
         self._free_ref: dict[tuple, tuple] = {}
+        self._caps_cache: dict[tuple, tuple] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -325,7 +326,7 @@ class ObstacleRecognizer:
 
     #: Largest shift of the sensors [m] since a reading's free rays were applied in
     #: full for which only the samples near a cell boundary are applied again.
-    CREEP = 2e-3
+    CREEP = 1e-4
 
     def _free_points(self, key: tuple, part: tuple, nj: int, o0: float, o1: float):
         """The samples of ``part`` (cached free rays) that can lower a ceiling at (o0, o1).
@@ -372,7 +373,7 @@ class ObstacleRecognizer:
     def __getstate__(self) -> dict:
         # the caches are pure functions of their keys: not part of the state
         st = self.__dict__.copy()
-        for name in ("_free_cache", "_cap_cache", "_free_ref", "_dirs_cache"):
+        for name in ("_free_cache", "_cap_cache", "_caps_cache", "_free_ref", "_dirs_cache"):
             st[name] = {}
         return st
 
@@ -389,6 +390,42 @@ class ObstacleRecognizer:
         if len(self._cap_cache) > 4096:
             self._cap_cache.clear()
         self._cap_cache[key] = out
+        return out
+
+    def _inside_index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fine-cell flat indices of the points inside the workspace, and the inside mask.
+
+        The indices :meth:`_flat_index` gives those points (``floor`` is the
+        truncation for coordinates >= 0; only the far edge needs clipping).
+        """
+        ws, cell = self.workspace, self._fine
+        inside = (x >= 0.0) & (x <= ws.x_size) & (y >= 0.0) & (y <= ws.y_size)
+        i = (x[inside] / cell).astype(np.intp)
+        j = (y[inside] / cell).astype(np.intp)
+        np.minimum(i, self._nxf - 1, out=i)
+        np.minimum(j, self._nyf - 1, out=j)
+        i *= self._nyf
+        i += j
+        return i, inside
+
+    def _caps(self, heading: float, hits: np.ndarray, r: np.ndarray) -> tuple:
+        """The caps of the echoing sensors ``hits`` at ranges ``r[hits]``, as one array each."""
+        key = (heading, hits.tobytes(), r[hits].tobytes())
+        out = self._caps_cache.get(key)
+        if out is None:
+            caps = [self._cap(heading, int(b), float(r[b])) for b in hits]
+            n = caps[0][0].size
+            out = (
+                np.concatenate([p[0] for p in caps]),
+                np.concatenate([p[1] for p in caps]),
+                np.repeat([p[2] for p in caps], n),
+                np.concatenate([p[3] for p in caps]),
+                np.concatenate([p[4] for p in caps]),
+                n,
+            )
+            if len(self._caps_cache) > 1024:
+                self._caps_cache.clear()
+            self._caps_cache[key] = out
         return out
 
     def _flat_index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -462,14 +499,16 @@ class ObstacleRecognizer:
             px = np.concatenate([p[0][i] for p, i in pairs])
             py = np.concatenate([p[1][i] for p, i in pairs])
             val = np.concatenate([p[2][i] for p, i in pairs])
-            fidx, keep = self._flat_index(o0 + px, o1 + py)
+            x, y = o0 + px, o1 + py
             if any(p[5] > nj for p in parts):
-                keep &= np.concatenate([p[3][i] for p, i in pairs]) <= nj
-            f, v = fidx[keep], val[keep]
-            before = ceil[f]
-            np.minimum.at(ceil, f, v)
-            f = f[ceil[f] < before]  # the cells whose ceiling went down
-            if f.size:
+                keep = np.concatenate([p[3][i] for p, i in pairs]) <= nj
+                x, y, val = x[keep], y[keep], val[keep]
+            f, inside = self._inside_index(x, y)
+            v = val[inside]
+            low = v < ceil[f]  # only these samples can lower a ceiling
+            f, v = f[low], v[low]
+            if f.size:  # the cells whose ceiling goes down
+                np.minimum.at(ceil, f, v)
                 self._drop_refuted_at(f)
                 changed.append(f)
 
@@ -479,31 +518,34 @@ class ObstacleRecognizer:
         #     a free ray that passed over p lower than that rules p out.
         hits = np.flatnonzero(echo)
         if hits.size:
-            caps = [self._cap(h, int(b), float(r[b])) for b in hits]
-            n = caps[0][0].size
-            cx = np.concatenate([p[0] for p in caps])
-            cy = np.concatenate([p[1] for p in caps])
-            z_rep = np.repeat([p[2] for p in caps], n)
-            need = np.concatenate([p[3] for p in caps])
+            cx, cy, z_rep, need, top, n = self._caps(h, hits, r)
             fidx, keep = self._flat_index(o0 + cx, o1 + cy)
-            keep &= np.concatenate([p[4] for p in caps])
+            keep &= top
             ce = ceil[fidx]
             tol = self.refute_tol
+            soft, fneed = self.fine_soft.ravel(), self.fine_need.ravel()
+            occ, fhard = self.fine_occ.ravel(), self.fine_hard.ravel()
             # height layer: a column of height z_e is consistent here
             fits = keep & (ce >= z_rep - tol)
-            np.maximum.at(self.fine_soft.reshape(-1), fidx[fits], z_rep[fits])
             # occupancy layer: the reflector itself may be here
             cand = keep & (ce >= need - tol)
-            np.minimum.at(self.fine_need.reshape(-1), fidx[cand], need[cand])
-            np.maximum.at(self.fine_occ.reshape(-1), fidx[cand], z_rep[cand])
             # the map contradicts the whole cap: trust the echo for good (hard)
             k2 = keep.reshape(-1, n)
             hard = (k2 & (k2.any(axis=1) & ~cand.reshape(-1, n).any(axis=1))[:, None]).ravel()
-            if np.any(hard):
-                np.maximum.at(self.fine_hard.reshape(-1), fidx[hard], z_rep[hard])
-            f = fidx[keep]
-            self._drop_refuted_at(f)
-            changed.append(f)
+            # only the samples that raise (lower) a layer's value change anything
+            up_soft = fits & (z_rep > soft[fidx])
+            down_need = cand & (need < fneed[fidx])
+            up_occ = cand & (z_rep > occ[fidx])
+            up_hard = hard & (z_rep > fhard[fidx])
+            moved = up_soft | down_need | up_occ | up_hard
+            if np.any(moved):
+                np.maximum.at(soft, fidx[up_soft], z_rep[up_soft])
+                np.minimum.at(fneed, fidx[down_need], need[down_need])
+                np.maximum.at(occ, fidx[up_occ], z_rep[up_occ])
+                np.maximum.at(fhard, fidx[up_hard], z_rep[up_hard])
+                f = fidx[moved]
+                self._drop_refuted_at(f)
+                changed.append(f)
 
         self.updates += 1
         if changed:

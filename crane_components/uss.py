@@ -393,6 +393,7 @@ class UltrasonicArray:
         self.obstacles = boxes
         self._lo, self._hi = boxes_array(boxes)
         self._dirs_cache: dict[float, np.ndarray] = {}
+        self._fan_cache: dict[float, tuple] = {}
         # the last pose cast and its true ranges (read-only): :meth:`measure` reuses
         # them while the trolley stands still; the noise is drawn anew at every reading
         self._last_pose: tuple[float, float, float | None] | None = None
@@ -423,19 +424,60 @@ class UltrasonicArray:
         h = float(self.config.heading if heading is None else heading)
         return _origin(self.config, self.params, x_t, y_t, h)
 
+    def _fan(self, heading: float | None) -> tuple:
+        """Per bearing: the rays (count, m, 3), the fan's per-sensor floor ranges [m], and
+        per sensor the box around its rays' segments up to the floor (offsets from the
+        sensors' origin [m]; None when some ray does not reach the floor)."""
+        h = float(self.config.heading if heading is None else heading)
+        fan = self._fan_cache.get(h)
+        if fan is None:
+            d = self.directions(h)
+            n, m, _ = d.shape
+            o = self.origin(0.0, 0.0, h)  # the floor term depends on the height only
+            empty = np.zeros((0, 3))
+            t_floor = first_hits(o, d.reshape(n * m, 3), empty, empty).reshape(n, m)
+            hull = None
+            if np.all(np.isfinite(t_floor)):
+                ends = t_floor[..., None] * d  # (n, m, 3): each ray's floor point
+                hull = (np.minimum(ends.min(axis=1), 0.0), np.maximum(ends.max(axis=1), 0.0))
+            fan = (d, t_floor.min(axis=1), hull)
+            if len(self._fan_cache) > 64:
+                self._fan_cache.clear()
+            self._fan_cache[h] = fan
+        return fan
+
     def true_ranges(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
         """Exact first-echo distance of each sampled cone [m] (``inf``: nothing hit).
 
-        No range limits, quantisation, noise or dropouts.
+        No range limits, quantisation, noise or dropouts. A sensor's rays are
+        cast only against the boxes that meet the box around its rays' segments
+        up to the floor (1e-9 m wider); the others cannot be hit before the
+        floor, so the result is the cast against every box, to the last bit.
         """
         x_t = finite_input("x_t", x_t)
         y_t = finite_input("y_t", y_t)
         if heading is not None:
             heading = finite_input("heading", heading)
-        d = self.directions(heading)
+        d, floor_ranges, hull = self._fan(heading)
         n, m, _ = d.shape
-        t = first_hits(self.origin(x_t, y_t, heading), d.reshape(n * m, 3), self._lo, self._hi)
-        return t.reshape(n, m).min(axis=1)
+        o = self.origin(x_t, y_t, heading)
+        lo, hi = self._lo, self._hi
+        if not lo.shape[0]:
+            return floor_ranges.copy()
+        if hull is None:  # some ray misses the floor: every ray against every box
+            return first_hits(o, d.reshape(n * m, 3), lo, hi).reshape(n, m).min(axis=1)
+        s_lo, s_hi = o + hull[0] - 1e-9, o + hull[1] + 1e-9  # (n, 3)
+        meets = np.all(
+            (s_lo[:, None, :] <= hi[None, :, :]) & (s_hi[:, None, :] >= lo[None, :, :]), axis=2
+        )  # (n, boxes)
+        sensors = meets.any(axis=1)
+        out = floor_ranges.copy()
+        if np.any(sensors):
+            boxes = meets[sensors].any(axis=0)
+            rays = d[sensors].reshape(-1, 3)
+            t = first_hits(o, rays, lo[boxes], hi[boxes])
+            out[sensors] = t.reshape(-1, m).min(axis=1)
+        return out
 
     def measure(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
         """One reading of every sensor [m], shape (count,).
