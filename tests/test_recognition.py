@@ -13,13 +13,18 @@ import pickle
 
 import numpy as np
 import pytest
-
-from crane_components._checks import finite_input
-from crane_components.errors import InputError
-from crane_components.geometry import Box, Workspace
-from crane_components.grid import FREE, OCCUPIED, UNKNOWN
-from crane_components.recognition import ObstacleRecognizer
-from crane_components.uss import DENSE_RINGS, FREE_RINGS, SensorConfig, UltrasonicArray, _origin
+from crane_cosim.crane_components._checks import finite_input
+from crane_cosim.crane_components.errors import InputError
+from crane_cosim.crane_components.geometry import Box, Workspace
+from crane_cosim.crane_components.grid import FREE, OCCUPIED, UNKNOWN
+from crane_cosim.crane_components.recognition import ObstacleRecognizer
+from crane_cosim.crane_components.uss import (
+    DENSE_RINGS,
+    FREE_RINGS,
+    SensorConfig,
+    UltrasonicArray,
+    _origin,
+)
 
 _ARRAYS = ("fine_ceiling", "fine_soft", "fine_need", "fine_occ", "fine_hard")
 

@@ -7,9 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
-from crane_components.geometry import Box
-from crane_components.uss import SensorConfig, UltrasonicArray, first_hits
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray, first_hits
 
 
 def _plain(arr: UltrasonicArray, x: float, y: float, h: float | None) -> np.ndarray:
