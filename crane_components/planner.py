@@ -163,6 +163,7 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
         self._cost = math.inf
         self._start = None if self._start0 is None else self._start0.copy()
         self._eff_cache: tuple[tuple, HeightGrid] | None = None
+        self._col_cache: tuple[tuple, tuple[np.ndarray, np.ndarray]] | None = None
         self._last_eff: HeightGrid | None = None
         self._look: np.ndarray | None = None
         self._t0: float | None = None
@@ -236,43 +237,6 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
             raise InputError("grid", type(grid).__name__, "must be a HeightGrid")
         if grid.workspace != self.workspace:
             raise InputError("grid", grid.workspace, "workspace differs from the planner's")
-
-    # ------------------------------------------------------------------ geometry
-    def _obstacles(
-        self, T: np.ndarray, grid: HeightGrid
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Gaps [m] and separation normals of the load to every obstacle column, and O."""
-        lo, hi = grid.occupied_columns(self._unknown_h)
-        if lo.shape[0] == 0:
-            return np.zeros(0), np.zeros((0, 3)), None
-        gap, n = load_clearance(T, lo, hi, self.params.load_radius, self.params.load_height)
-        c = T + self._half_h
-        q = np.clip(c, lo, hi)
-        d2 = np.einsum("ij,ij->i", q - c, q - c)
-        return gap, n, q[int(np.argmin(d2))].copy()
-
-    def clearance(self, T: np.ndarray, grid: HeightGrid) -> tuple[float, np.ndarray | None]:
-        """Clearance of the load at T to the recognised obstacles, and the point O.
-
-        Parameters
-        ----------
-        T : ndarray, shape (3,)
-            Load position [m].
-        grid : HeightGrid
-            Recognised obstacles.
-
-        Returns
-        -------
-        clearance : float
-            Smallest gap between the load column and an obstacle column [m]
-            (``inf`` if none).
-        O : ndarray, shape (3,), or None
-            Nearest obstacle point to the load's centre [m] (None if none).
-        """
-        T = self._check_T(T)
-        self._check_grid(grid)
-        gap, _, obs = self._obstacles(T, self._effective(grid))
-        return (float(gap.min()) if gap.size else math.inf), obs
 
     # ------------------------------------------------------------------ one step
     def next_position(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
@@ -518,7 +482,7 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
             )
         t_now = None if t is None else float(finite_input("t", t))
         if rest is not None:
-            gap, _ = self.clearance(T, grid)
+            gap = self._contact_gap(T, grid)  # clearance(T, grid)[0]
             if gap <= 0.0:
                 return self._finish(
                     PlanStep(

@@ -1,6 +1,8 @@
-"""Steps of the Srinivas planner inside the free polytope: clipping, escape, sliding, hand-over.
+"""Obstacle geometry of the Srinivas planner and its steps inside the free polytope.
 
-A mixin of :class:`crane_components.planner.SrinivasPlanner`. The free
+A mixin of :class:`crane_components.planner.SrinivasPlanner`: the gaps and
+separation directions of the load to the recognised columns, the point O, and
+the steps taken in the free polytope (clipping, escape, sliding, hand-over). The free
 polytope around the load is the intersection of the half-spaces that keep it
 ``margin`` from every recognised column and inside the reachable box; the
 sliding step, the local-minimum escape, the re-plan test and the continuous
@@ -16,6 +18,7 @@ import numpy as np
 
 from .grid import HeightGrid
 from .plan_types import PlanReason, PlanStatus, PlanStep
+from .srinivas import load_clearance, load_gaps
 
 __all__ = ["PolytopeSteps"]
 
@@ -30,6 +33,64 @@ class PolytopeSteps:
     goal: np.ndarray
     lower_bound: np.ndarray
     upper_bound: np.ndarray
+    params: Any
+    _unknown_h: float | None
+    _half_h: np.ndarray
+    _col_cache: Any
+
+    # ------------------------------------------------------------------ geometry
+    def _obstacles(
+        self, T: np.ndarray, grid: HeightGrid
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Gaps [m] and separation normals of the load to every obstacle column, and O."""
+        lo, hi = self._columns(grid)
+        if lo.shape[0] == 0:
+            return np.zeros(0), np.zeros((0, 3)), None
+        gap, n = load_clearance(T, lo, hi, self.params.load_radius, self.params.load_height)
+        c = T + self._half_h
+        q = np.clip(c, lo, hi)
+        d2 = np.einsum("ij,ij->i", q - c, q - c)
+        return gap, n, q[int(np.argmin(d2))].copy()
+
+    def _columns(self, grid: HeightGrid) -> tuple[np.ndarray, np.ndarray]:
+        """``grid.occupied_columns``, kept while the grid's cells are unchanged."""
+        key = (grid.state.tobytes(), grid.height.tobytes(), grid.cell, grid.workspace)
+        hit = self._col_cache
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        cols = grid.occupied_columns(self._unknown_h)
+        self._col_cache = (key, cols)
+        return cols
+
+    def _contact_gap(self, T: np.ndarray, grid: HeightGrid) -> float:
+        """Smallest gap of the load column at T to the (planning) grid's columns [m]."""
+        lo, hi = self._columns(self._effective(grid))
+        if lo.shape[0] == 0:
+            return math.inf
+        return float(load_gaps(T, lo, hi, self.params.load_radius, self.params.load_height).min())
+
+    def clearance(self, T: np.ndarray, grid: HeightGrid) -> tuple[float, np.ndarray | None]:
+        """Clearance of the load at T to the recognised obstacles, and the point O.
+
+        Parameters
+        ----------
+        T : ndarray, shape (3,)
+            Load position [m].
+        grid : HeightGrid
+            Recognised obstacles.
+
+        Returns
+        -------
+        clearance : float
+            Smallest gap between the load column and an obstacle column [m]
+            (``inf`` if none).
+        O : ndarray, shape (3,), or None
+            Nearest obstacle point to the load's centre [m] (None if none).
+        """
+        T = self._check_T(T)
+        self._check_grid(grid)
+        gap, _, obs = self._obstacles(T, self._effective(grid))
+        return (float(gap.min()) if gap.size else math.inf), obs
 
     def _clip_step(self, T: np.ndarray, target: np.ndarray, r: float) -> np.ndarray:
         """Clip ``target`` into the reachable box, never further than r from T."""

@@ -17,7 +17,13 @@ from .errors import InputError, ParameterError
 from .geometry import Box, Workspace
 from .grid import FREE, OCCUPIED, HeightGrid
 
-__all__ = ["grid_from_boxes", "load_clearance", "srinivas_direction", "srinivas_objective"]
+__all__ = [
+    "grid_from_boxes",
+    "load_clearance",
+    "load_gaps",
+    "srinivas_direction",
+    "srinivas_objective",
+]
 
 
 def grid_from_boxes(
@@ -85,16 +91,7 @@ def load_clearance(
     normal : ndarray, shape (n, 3)
         Unit separation directions, obstacle -> load.
     """
-    cx, cy, cz = float(T[0]), float(T[1]), float(T[2])
-    ex = np.where(cx > upper[:, 0], cx - upper[:, 0], np.minimum(cx - lower[:, 0], 0.0))
-    ey = np.where(cy > upper[:, 1], cy - upper[:, 1], np.minimum(cy - lower[:, 1], 0.0))
-    rho = np.hypot(ex, ey)
-    horiz = rho - radius
-    above = cz - upper[:, 2]
-    below = lower[:, 2] - (cz + height)
-    vert = np.maximum(above, below)
-    both = (horiz > 0.0) & (vert > 0.0)
-    gap = np.where(both, np.hypot(horiz, vert), np.maximum(horiz, vert))
+    ex, ey, rho, horiz, above, below, vert, gap = _gap_terms(T, lower, upper, radius, height)
     # separation vector: horizontal part along (ex, ey), vertical part up or down
     with np.errstate(invalid="ignore", divide="ignore"):
         ux = np.where(rho > 0.0, ex / rho, 0.0)
@@ -110,6 +107,29 @@ def load_clearance(
     nn = np.hypot(np.hypot(n[:, 0], n[:, 1]), n[:, 2])  # no underflow for tiny gaps
     n = n / np.where(nn > 0.0, nn, 1.0)[:, None]
     return gap, n
+
+
+def load_gaps(
+    T: np.ndarray, lower: np.ndarray, upper: np.ndarray, radius: float, height: float
+) -> np.ndarray:
+    """The gaps of :func:`load_clearance` alone [m], shape (n,) (no separation directions)."""
+    return _gap_terms(T, lower, upper, radius, height)[-1]
+
+
+def _gap_terms(
+    T: np.ndarray, lower: np.ndarray, upper: np.ndarray, radius: float, height: float
+) -> tuple[np.ndarray, ...]:
+    cx, cy, cz = float(T[0]), float(T[1]), float(T[2])
+    ex = np.where(cx > upper[:, 0], cx - upper[:, 0], np.minimum(cx - lower[:, 0], 0.0))
+    ey = np.where(cy > upper[:, 1], cy - upper[:, 1], np.minimum(cy - lower[:, 1], 0.0))
+    rho = np.hypot(ex, ey)
+    horiz = rho - radius
+    above = cz - upper[:, 2]
+    below = lower[:, 2] - (cz + height)
+    vert = np.maximum(above, below)
+    both = (horiz > 0.0) & (vert > 0.0)
+    gap = np.where(both, np.hypot(horiz, vert), np.maximum(horiz, vert))
+    return ex, ey, rho, horiz, above, below, vert, gap
 
 
 def srinivas_objective(
