@@ -134,6 +134,7 @@ class ObstacleRecognizer:
         self._cap_cache: dict[tuple, tuple] = {}
         self._free_ref: dict[tuple, tuple] = {}
         self._caps_cache: dict[tuple, tuple] = {}
+        self._fan_cache: dict[tuple, tuple] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -158,8 +159,7 @@ class ObstacleRecognizer:
         """
         if not self.floor_in_range:
             return 0
-        bits = np.flatnonzero(self.silent >= readings)
-        return int(sum(1 << int(k) for k in bits))
+        return sum(1 << k for k, n in enumerate(self.silent.tolist()) if n >= readings)
 
     def _directions(self, heading: float, rings: tuple[tuple[float, int], ...]) -> np.ndarray:
         key = (heading, rings)
@@ -328,32 +328,52 @@ class ObstacleRecognizer:
     #: full for which only the samples near a cell boundary are applied again.
     CREEP = 1e-4
 
-    def _free_points(self, key: tuple, part: tuple, nj: int, o0: float, o1: float):
-        """The samples of ``part`` (cached free rays) that can lower a ceiling at (o0, o1).
+    def _fan_rays(
+        self, key: tuple, heading: float, beams: np.ndarray, free_end: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The free-ray samples of the sensors ``beams`` with free lengths ``free_end`` [m].
+
+        Offsets x, y from the sensors' origin and heights ``max(z, 0)``, those of
+        :meth:`_free_rays` for each sensor, less the samples beyond the fan's ray
+        count (the count one array over all the fan's rays would take).
+        """
+        fan = self._fan_cache.get(key)
+        if fan is None:
+            parts = [self._free_rays(heading, int(b), float(free_end[b])) for b in beams]
+            nj = int(np.ceil(max(p[4] for p in parts) / self._fine)) + 1
+            cols = [np.concatenate([p[k] for p in parts]) for k in range(4)]
+            if any(p[5] > nj for p in parts):
+                keep = cols[3] <= nj
+                cols = [c[keep] for c in cols]
+            fan = (cols[0], cols[1], cols[2])
+            if len(self._fan_cache) > 1024:
+                self._fan_cache.clear()
+            self._fan_cache[key] = fan
+        return fan
+
+    def _free_points(self, key: tuple, fan: tuple, o0: float, o1: float) -> np.ndarray | None:
+        """The samples of ``fan`` (:meth:`_fan_rays`) that can lower a ceiling at (o0, o1).
 
         A sample whose fine cell (and in-workspace flag) is the one it had when
-        the same rays were last applied in full cannot lower that cell's ceiling
-        again (ceilings only go down): while the sensors creep by less than
-        :attr:`CREEP`, only the samples within the shift (plus 1e-12 m for
+        the same samples were last applied in full cannot lower that cell's
+        ceiling again (ceilings only go down): while the sensors creep by less
+        than :attr:`CREEP`, only the samples within the shift (plus 1e-12 m for
         rounding) of a cell boundary or the workspace edge are taken. Returns
-        an index array or slice into the samples.
+        their indices, or None for all.
         """
-        if part[5] > nj:  # some samples are left out by the fan's ray count: no reference
-            self._free_ref.pop(key, None)
-            return slice(None)
         ref = self._free_ref.get(key)
         if ref is not None:
             r0, r1, m = ref
             shift = max(abs(o0 - r0), abs(o1 - r1))
             if shift < self.CREEP:
                 if m is None:  # creeping: measure each sample's margin once
-                    m = self._margins(r0 + part[0], r1 + part[1])
+                    m = self._margins(r0 + fan[0], r1 + fan[1])
                     self._free_ref[key] = (r0, r1, m)
                 return np.flatnonzero(m <= shift + 1e-12)
-        self._free_ref[key] = (o0, o1, None)
-        if len(self._free_ref) > 4096:
+        if len(self._free_ref) > 1024:
             self._free_ref.clear()
-        return slice(None)
+        self._free_ref[key] = (o0, o1, None)
+        return None
 
     def _margins(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Distance of each point to the nearest fine-cell boundary or workspace edge [m]."""
@@ -373,7 +393,14 @@ class ObstacleRecognizer:
     def __getstate__(self) -> dict:
         # the caches are pure functions of their keys: not part of the state
         st = self.__dict__.copy()
-        for name in ("_free_cache", "_cap_cache", "_caps_cache", "_free_ref", "_dirs_cache"):
+        for name in (
+            "_free_cache",
+            "_cap_cache",
+            "_caps_cache",
+            "_fan_cache",
+            "_free_ref",
+            "_dirs_cache",
+        ):
             st[name] = {}
         return st
 
@@ -488,21 +515,12 @@ class ObstacleRecognizer:
         # --- free volume: lowest height of the free rays over each fine cell
         beams = np.flatnonzero(use_free)
         if beams.size:
-            keys = [(h, int(b), float(free_end[b])) for b in beams]
-            parts = [self._free_rays(*key) for key in keys]
-            # the fan's ray count (as one array over all its rays would take it)
-            nj = int(np.ceil(max(p[4] for p in parts) / self._fine)) + 1
-            sel = [
-                self._free_points(key, p, nj, o0, o1) for key, p in zip(keys, parts, strict=True)
-            ]
-            pairs = list(zip(parts, sel, strict=True))
-            px = np.concatenate([p[0][i] for p, i in pairs])
-            py = np.concatenate([p[1][i] for p, i in pairs])
-            val = np.concatenate([p[2][i] for p, i in pairs])
+            key = (h, use_free.tobytes(), free_end.tobytes())
+            px, py, val = fan = self._fan_rays(key, h, beams, free_end)
+            sel = self._free_points(key, fan, o0, o1)
+            if sel is not None:
+                px, py, val = px[sel], py[sel], val[sel]
             x, y = o0 + px, o1 + py
-            if any(p[5] > nj for p in parts):
-                keep = np.concatenate([p[3][i] for p, i in pairs]) <= nj
-                x, y, val = x[keep], y[keep], val[keep]
             f, inside = self._inside_index(x, y)
             v = val[inside]
             low = v < ceil[f]  # only these samples can lower a ceiling

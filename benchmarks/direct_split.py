@@ -1,0 +1,139 @@
+"""CPU of the direct floor of the paper run and its split by block, for one or two source trees.
+
+Run by hand. Each run starts a fresh interpreter with the given source tree on
+``PYTHONPATH`` and drives that tree's own direct floor
+(``benchmarks/cosim_speed.py``'s ``_drive_direct``: the cores in one Python
+loop, no FMI) over the paper SSP twice: once plain, for the CPU time of the
+loop, and once with its block timers switched to process CPU time, for the
+split (the timers add their own cost, about 0.1 us per call, to that run).
+With ``--tree NAME=PATH`` given twice the trees run in alternation, so that
+both see the same load; the report holds medians over ``--runs``.
+
+Usage::
+
+    .venv/bin/python benchmarks/direct_split.py --runs 3 --json
+    .venv/bin/python benchmarks/direct_split.py --tree before=/tmp/main --tree after=. --runs 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+_ROOT = Path(__file__).resolve().parents[1]
+_BLOCKS = ("plant", "controller", "sensor", "planner", "recording")
+
+
+def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
+    """In the fresh interpreter: both drives of the direct floor, timed in CPU."""
+    sys.path.insert(0, str(Path(tree) / "benchmarks"))
+    import cosim_speed as cs
+
+    cs._preload()
+    job = {"ssp": ssp, "csv": csv, **json.loads(Path(sig).read_text())}
+    c0 = time.process_time()
+    cs._drive_direct(job)
+    cpu = time.process_time() - c0
+    with open(csv, "rb") as f:
+        data = f.read()
+    cs.time.perf_counter = time.process_time  # the block timers count CPU now
+    res = cs._drive_direct(job, shares=True)
+    import hashlib
+
+    return {
+        "cpu_s": cpu,
+        "blocks_cpu_s": res["blocks_s"],
+        "sha256": hashlib.sha256(data).hexdigest(),
+    }
+
+
+def _run(tree: Path, ssp: Path, sig: Path, work: Path) -> dict[str, Any]:
+    out = work / "child.json"
+    code = (
+        "import json,sys; sys.path.insert(0, sys.argv[1]); "
+        "import importlib.util as u; s=u.spec_from_file_location('ds', sys.argv[2]); "
+        "m=u.module_from_spec(s); s.loader.exec_module(m); "
+        "open(sys.argv[6],'w').write(json.dumps(m._child(*sys.argv[1:2], *sys.argv[3:6])))"
+    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(tree),
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+    }
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            code,
+            str(tree),
+            __file__,
+            str(ssp),
+            str(sig),
+            str(work / "d.csv"),
+            str(out),
+        ],
+        env=env,
+        check=True,
+    )
+    return json.loads(out.read_text())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3, help="runs per tree (default 3)")
+    ap.add_argument("--tree", action="append", default=[], help="NAME=PATH of a source tree")
+    ap.add_argument(
+        "--fmu-dir", type=Path, default=None, help="crane FMUs for the SSP (default: build)"
+    )
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    trees = dict(t.split("=", 1) for t in args.tree) or {"this": str(_ROOT)}
+    trees = {k: Path(v).resolve() for k, v in trees.items()}
+    sys.path.insert(0, str(_ROOT / "benchmarks"))
+    import cosim_speed as cs
+
+    report: dict[str, Any] = {"runs": args.runs, "load_average_1min": [os.getloadavg()[0]]}
+    with tempfile.TemporaryDirectory(prefix="direct-split-") as tmp:
+        work = Path(tmp)
+        ssp, sig = cs._build_crane(work, args.fmu_dir, 60.0)
+        sig_path = work / "sig.json"
+        sig_path.write_text(json.dumps(sig))
+        runs: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
+        for i in range(args.runs):
+            for name, tree in trees.items():
+                runs[name].append(_run(tree, ssp, sig_path, work))
+                print(
+                    f"  run {i + 1}/{args.runs} {name}: {runs[name][-1]['cpu_s']:.3f} s CPU",
+                    file=sys.stderr,
+                )
+    report["load_average_1min"].append(os.getloadavg()[0])
+    for name, rs in runs.items():
+        med = {b: statistics.median(r["blocks_cpu_s"][b] for r in rs) for b in _BLOCKS}
+        total = statistics.median(r["cpu_s"] for r in rs)
+        report[name] = {
+            "cpu_median_s": total,
+            "cpu_all_s": [r["cpu_s"] for r in rs],
+            "blocks_cpu_median_s": med,
+            "sha256": sorted({r["sha256"] for r in rs}),
+        }
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for name in runs:
+            r = report[name]
+            split = ", ".join(f"{b} {v:.3f}" for b, v in r["blocks_cpu_median_s"].items())
+            print(f"{name}: {r['cpu_median_s']:.3f} s CPU (median of {args.runs}); {split}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
