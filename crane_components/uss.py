@@ -398,6 +398,8 @@ class UltrasonicArray:
         # them while the trolley stands still; the noise is drawn anew at every reading
         self._last_pose: tuple[float, float, float | None] | None = None
         self._last_ranges = np.empty(0)
+        dead = self.config.dead  # the config is frozen: its dead sensors are fixed
+        self._dead = dead if np.any(dead) else None
         self.reset()
 
     def reset(self) -> None:
@@ -525,8 +527,8 @@ class UltrasonicArray:
             hit &= fake < c.r_max
             out = np.where(hit, fake, out)
             valid = valid | hit
-        dead = c.dead
-        if np.any(dead):
+        dead = self._dead
+        if dead is not None:
             out = np.where(dead, c.r_max, out)
             valid = valid & ~dead
         self.valid = valid
