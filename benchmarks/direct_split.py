@@ -2,8 +2,8 @@
 
 Run by hand. Each run starts a fresh interpreter with the given source tree on
 ``PYTHONPATH`` and drives that tree's own direct floor
-(``benchmarks/cosim_speed.py``'s ``_drive_direct``: the cores in one Python
-loop, no FMI) over the paper SSP twice: once plain, for the CPU time of the
+(``benchmarks/cosim_contenders.py``'s ``drive_direct``: the cores in one
+Python loop, no FMI) over the paper SSP twice: once plain, for the CPU time of the
 loop, and once with its block timers switched to process CPU time, for the
 split (the timers add their own cost, about 0.1 us per call, to that run).
 With ``--tree NAME=PATH`` given twice the trees run in alternation, so that
@@ -34,19 +34,26 @@ _BLOCKS = ("plant", "controller", "sensor", "planner", "recording")
 
 def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
     """In the fresh interpreter: both drives of the direct floor, timed in CPU."""
-    sys.path.insert(0, str(Path(tree) / "benchmarks"))
-    import cosim_speed as cs
+    import hashlib
 
+    sys.path[:0] = [str(Path(tree)), str(Path(tree) / "benchmarks")]
+    try:  # the contenders' own module (benchmarks/cosim_contenders.py), or the older layout
+        from benchmarks import cosim_contenders as cs
+
+        drive = cs.drive_direct
+    except ImportError:
+        import cosim_speed as cs  # type: ignore[no-redef]
+
+        drive = cs._drive_direct
     cs._preload()
     job = {"ssp": ssp, "csv": csv, **json.loads(Path(sig).read_text())}
     c0 = time.process_time()
-    cs._drive_direct(job)
+    drive(job)
     cpu = time.process_time() - c0
     with open(csv, "rb") as f:
         data = f.read()
-    cs.time.perf_counter = time.process_time  # the block timers count CPU now
-    res = cs._drive_direct(job, shares=True)
-    import hashlib
+    time.perf_counter = time.process_time  # the block timers count CPU now
+    res = drive(job, shares=True)
 
     return {
         "cpu_s": cpu,
@@ -98,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     trees = dict(t.split("=", 1) for t in args.tree) or {"this": str(_ROOT)}
     trees = {k: Path(v).resolve() for k, v in trees.items()}
-    sys.path.insert(0, str(_ROOT / "benchmarks"))
+    sys.path[:0] = [str(_ROOT), str(_ROOT / "benchmarks")]
     import cosim_speed as cs
 
     report: dict[str, Any] = {"runs": args.runs, "load_average_1min": [os.getloadavg()[0]]}
