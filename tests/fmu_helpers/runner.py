@@ -20,7 +20,8 @@ from crane_cosim.crane_components.geometry import Box, Workspace
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.planner import SrinivasPlanner
 from crane_cosim.crane_components.plant import CranePlant as PlantCore
-from crane_cosim.crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
+from crane_cosim.crane_components.recognition import ObstacleRecognizer
+from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
