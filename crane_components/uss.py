@@ -17,7 +17,7 @@ of 0.05 m cells. Everything else is a reconstruction, documented in
   points at bearing ``heading + (k - (count - 1) / 2) * spacing`` and is
   depressed by ``depression_deg`` (55°) below the horizontal, so its cone
   meets the floor 0.35 .. 0.51 m ahead of the trolley.
-* **Recognition**: see :class:`ObstacleRecognizer`.
+* **Recognition**: see :class:`crane_components.recognition.ObstacleRecognizer`.
 
 The floor is the infinite plane z = 0 (the lab floor continues beyond the
 workspace); the rope, the load and the crane frame are not reflectors.
@@ -34,7 +34,6 @@ import numpy as np
 from ._checks import finite, finite_input, nonnegative, positive
 from .errors import InputError, ParameterError
 from .geometry import Box, Workspace, boxes_array
-from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
 from .params import DEFAULT_PARAMETERS, CraneParameters
 
 __all__ = [
@@ -42,7 +41,6 @@ __all__ = [
     "FREE_RINGS",
     "SENSOR_RINGS",
     "FanTurret",
-    "ObstacleRecognizer",
     "SensorConfig",
     "UltrasonicArray",
     "cone_directions",
@@ -395,10 +393,13 @@ class UltrasonicArray:
         self.obstacles = boxes
         self._lo, self._hi = boxes_array(boxes)
         self._dirs_cache: dict[float, np.ndarray] = {}
+        self._fan_cache: dict[float, tuple] = {}
         # the last pose cast and its true ranges (read-only): :meth:`measure` reuses
         # them while the trolley stands still; the noise is drawn anew at every reading
         self._last_pose: tuple[float, float, float | None] | None = None
         self._last_ranges = np.empty(0)
+        dead = self.config.dead  # the config is frozen: its dead sensors are fixed
+        self._dead = dead if np.any(dead) else None
         self.reset()
 
     def reset(self) -> None:
@@ -425,19 +426,60 @@ class UltrasonicArray:
         h = float(self.config.heading if heading is None else heading)
         return _origin(self.config, self.params, x_t, y_t, h)
 
+    def _fan(self, heading: float | None) -> tuple:
+        """Per bearing: the rays (count, m, 3), the fan's per-sensor floor ranges [m], and
+        per sensor the box around its rays' segments up to the floor (offsets from the
+        sensors' origin [m]; None when some ray does not reach the floor)."""
+        h = float(self.config.heading if heading is None else heading)
+        fan = self._fan_cache.get(h)
+        if fan is None:
+            d = self.directions(h)
+            n, m, _ = d.shape
+            o = self.origin(0.0, 0.0, h)  # the floor term depends on the height only
+            empty = np.zeros((0, 3))
+            t_floor = first_hits(o, d.reshape(n * m, 3), empty, empty).reshape(n, m)
+            hull = None
+            if np.all(np.isfinite(t_floor)):
+                ends = t_floor[..., None] * d  # (n, m, 3): each ray's floor point
+                hull = (np.minimum(ends.min(axis=1), 0.0), np.maximum(ends.max(axis=1), 0.0))
+            fan = (d, t_floor.min(axis=1), hull)
+            if len(self._fan_cache) > 64:
+                self._fan_cache.clear()
+            self._fan_cache[h] = fan
+        return fan
+
     def true_ranges(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
         """Exact first-echo distance of each sampled cone [m] (``inf``: nothing hit).
 
-        No range limits, quantisation, noise or dropouts.
+        No range limits, quantisation, noise or dropouts. A sensor's rays are
+        cast only against the boxes that meet the box around its rays' segments
+        up to the floor (1e-9 m wider); the others cannot be hit before the
+        floor, so the result is the cast against every box, to the last bit.
         """
         x_t = finite_input("x_t", x_t)
         y_t = finite_input("y_t", y_t)
         if heading is not None:
             heading = finite_input("heading", heading)
-        d = self.directions(heading)
+        d, floor_ranges, hull = self._fan(heading)
         n, m, _ = d.shape
-        t = first_hits(self.origin(x_t, y_t, heading), d.reshape(n * m, 3), self._lo, self._hi)
-        return t.reshape(n, m).min(axis=1)
+        o = self.origin(x_t, y_t, heading)
+        lo, hi = self._lo, self._hi
+        if not lo.shape[0]:
+            return floor_ranges.copy()
+        if hull is None:  # some ray misses the floor: every ray against every box
+            return first_hits(o, d.reshape(n * m, 3), lo, hi).reshape(n, m).min(axis=1)
+        s_lo, s_hi = o + hull[0] - 1e-9, o + hull[1] + 1e-9  # (n, 3)
+        meets = np.all(
+            (s_lo[:, None, :] <= hi[None, :, :]) & (s_hi[:, None, :] >= lo[None, :, :]), axis=2
+        )  # (n, boxes)
+        sensors = meets.any(axis=1)
+        out = floor_ranges.copy()
+        if np.any(sensors):
+            boxes = meets[sensors].any(axis=0)
+            rays = d[sensors].reshape(-1, 3)
+            t = first_hits(o, rays, lo[boxes], hi[boxes])
+            out[sensors] = t.reshape(-1, m).min(axis=1)
+        return out
 
     def measure(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
         """One reading of every sensor [m], shape (count,).
@@ -485,303 +527,9 @@ class UltrasonicArray:
             hit &= fake < c.r_max
             out = np.where(hit, fake, out)
             valid = valid | hit
-        dead = c.dead
-        if np.any(dead):
+        dead = self._dead
+        if dead is not None:
             out = np.where(dead, c.r_max, out)
             valid = valid & ~dead
         self.valid = valid
         return out
-
-
-class ObstacleRecognizer:
-    """Fuses range readings and trolley poses into a :class:`HeightGrid`.
-
-    Fusion rule (conservative; details and numbers in ``docs/model/uss.md``).
-    Evidence is kept on a fine grid (``cell / fine_factor``, 1 cm by default)
-    and summarised into the 0.05 m cells of :attr:`grid`:
-
-    * **Free volume**: the whole cone is empty up to ``r - free_margin``.
-      ``fine_ceiling`` holds the lowest height at which a free ray passed over
-      each fine cell: no column there reaches that high.
-    * **Echo** (``r < r_max``): a surface lies somewhere on the cone's
-      cross-section (the spherical cap) at distance ``r``. Its height is at
-      least ``z_e = max(0, H - r sin(depression + beam/2))``, the height of the
-      steepest ray at ``r``; this is exact for a flat top or the floor under the
-      cone's near edge. A reflector at cap point p needs a column reaching p's
-      own height ``p_z`` there (its *need*). Cap points (up to the workspace
-      top) whose fine cell a free ray has not passed lower than
-      ``p_z - refute_tol`` are reflector candidates: they mark the fine cell
-      occupied with height ``z_e`` (``fine_need``, ``fine_occ``). Cap points
-      whose fine cell no free ray has passed lower than ``z_e - refute_tol``
-      also carry ``z_e`` as a consistent height (``fine_soft``), which sets the
-      height of a cell occupied by some candidate. If the free evidence rules
-      out the whole cap, the echo is trusted anyway and stored for good
-      (``fine_hard``): unexplained echoes err on the side of "occupied".
-    * **No echo** (``r >= r_max``): if the cone would meet the floor within
-      ``r_max`` the reading contradicts the floor and is a lost echo (dropout):
-      ignored. Otherwise the cone is free up to ``r_max - free_margin``.
-    * **Refutation**: a fine cell's candidates are dropped for good when a
-      later free ray passes over it lower than their smallest need minus
-      ``refute_tol`` (then none of them can be the reflector), its consistent
-      heights when a free ray passes lower than their largest minus
-      ``refute_tol``. Ceilings only go down, so dropped evidence never comes
-      back, and hypotheses that arrive later are judged on their own. Hard
-      echoes are never dropped.
-    * **Cell state**: ``OCCUPIED`` with height ``lower`` (the largest height
-      over its fine cells) where some fine cell holds a candidate or a hard
-      echo higher than ``floor_tol``; else ``FREE`` where some free ray passed
-      over it at ``<= floor_tol`` (seen down to the floor); else ``UNKNOWN``.
-      Occupation wins over free evidence.
-
-    Parameters
-    ----------
-    workspace : Workspace, optional
-        The transfer space.
-    cell : float, optional
-        Grid cell edge [m] (paper: 0.05).
-    config : SensorConfig, optional
-        The sensors' configuration (must match the array that produced the readings).
-    params : CraneParameters, optional
-        Crane parameters (mounting height).
-    free_margin : float, optional
-        Length cut from the end of each free ray [m]; default
-        ``resolution + 4 * noise_std``.
-    floor_tol : float, optional
-        Heights up to this are floor [m]; default ``0.01 + resolution + 5 * noise_std``.
-        Obstacles lower than this are not recognised.
-    fine_factor : int, optional
-        Fine evidence cells per grid cell edge (default 5: 1 cm).
-    refute_tol : float, optional
-        Height by which a free ray must pass below a hypothesis to refute it [m];
-        default ``resolution + 5 * noise_std`` (the error of an echo height).
-
-    Attributes
-    ----------
-    grid : HeightGrid
-        The recognised grid (updated in place; copy it to keep a snapshot).
-    fine_ceiling, fine_soft, fine_need, fine_occ, fine_hard : ndarray, shape (nx * k, ny * k)
-        Fine evidence [m]: lowest free-beam height (``inf``: none); largest
-        consistent echo height (``-inf``: none); smallest need and largest echo
-        height of the reflector candidates (``inf`` / ``-inf``: none); hard
-        echo heights. :attr:`lower` and :attr:`ceiling` summarise them per grid
-        cell.
-    """
-
-    def __init__(
-        self,
-        workspace: Workspace | None = None,
-        cell: float = 0.05,
-        config: SensorConfig | None = None,
-        params: CraneParameters = DEFAULT_PARAMETERS,
-        free_margin: float | None = None,
-        floor_tol: float | None = None,
-        fine_factor: int = 5,
-        refute_tol: float | None = None,
-    ) -> None:
-        self.workspace = workspace or Workspace()
-        self.config = c = config or SensorConfig()
-        self.params = params
-        self.grid = HeightGrid(self.workspace, cell)
-        if free_margin is None:
-            free_margin = c.resolution + 4.0 * c.noise_std
-        if floor_tol is None:
-            floor_tol = 0.01 + c.resolution + 5.0 * c.noise_std
-        self.free_margin = nonnegative("free_margin", free_margin)
-        self.floor_tol = nonnegative("floor_tol", floor_tol)
-        if refute_tol is None:
-            refute_tol = c.resolution + 5.0 * c.noise_std
-        self.refute_tol = nonnegative("refute_tol", refute_tol)
-        self.H = c.height(params)
-        self._sin_steep = math.sin(c.steepest)
-        # the (sampled) cone reaches the floor within r_max: "no echo" is impossible
-        self.floor_in_range = self._sin_steep > 0.0 and self.H / self._sin_steep <= c.r_max
-        self._k = int(fine_factor)
-        if self._k != fine_factor or self._k < 1:
-            raise ParameterError("fine_factor", fine_factor, "must be an integer >= 1")
-        self._fine = self.grid.cell / self._k
-        self._nxf, self._nyf = self.grid.nx * self._k, self.grid.ny * self._k
-        self._dirs_cache: dict[tuple, np.ndarray] = {}
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget everything: all cells UNKNOWN."""
-        shape = (self._nxf, self._nyf)
-        self.fine_ceiling = np.full(shape, np.inf)
-        self.fine_soft = np.full(shape, -np.inf)
-        self.fine_need = np.full(shape, np.inf)
-        self.fine_occ = np.full(shape, -np.inf)
-        self.fine_hard = np.full(shape, -np.inf)
-        self.updates = 0
-        self.silent = np.zeros(self.config.count, dtype=int)
-        self._refresh()
-
-    def silent_mask(self, readings: int = 20) -> int:
-        """Bitmask of the sensors that have read "no echo" ``readings`` times in a row.
-
-        With the floor in range (:attr:`floor_in_range`) a working sensor always
-        has an echo, so such a sensor is dead or blinded (bit k: sensor k + 1).
-        Without the floor in range "no echo" is normal and the mask is 0.
-        """
-        if not self.floor_in_range:
-            return 0
-        bits = np.flatnonzero(self.silent >= readings)
-        return int(sum(1 << int(k) for k in bits))
-
-    def _directions(self, heading: float, rings: tuple[tuple[float, int], ...]) -> np.ndarray:
-        key = (heading, rings)
-        d = self._dirs_cache.get(key)
-        if d is None:
-            c = self.config
-            d = cone_directions(
-                c.bearings(heading), math.radians(c.depression_deg), c.half_angle, rings
-            )
-            if len(self._dirs_cache) > 64:
-                self._dirs_cache.clear()
-            self._dirs_cache[key] = d
-        return d
-
-    def _index(
-        self, pts: np.ndarray, cell: float, nx: int, ny: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Flat cell index of points (clipped to the grid) and the in-footprint mask."""
-        ws = self.workspace
-        x, y = pts[..., 0], pts[..., 1]
-        inside = (x >= 0.0) & (x <= ws.x_size) & (y >= 0.0) & (y <= ws.y_size)
-        i = np.clip(np.floor(x / cell), 0, nx - 1).astype(np.intp)
-        j = np.clip(np.floor(y / cell), 0, ny - 1).astype(np.intp)
-        return i * ny + j, inside
-
-    @property
-    def ceiling(self) -> np.ndarray:
-        """Lowest free-beam height over any part of each cell [m], shape (nx, ny)."""
-        g, k = self.grid, self._k
-        return self.fine_ceiling.reshape(g.nx, k, g.ny, k).min(axis=(1, 3))
-
-    def _drop_refuted(self) -> None:
-        """Forget the soft evidence that free rays have refuted (for good: ceilings
-        only go down), so that each fine cell aggregates consistent hypotheses only."""
-        top = self.fine_ceiling + self.refute_tol
-        gone = self.fine_soft > top
-        self.fine_soft[gone] = -np.inf
-        gone = self.fine_need > top  # every reflector hypothesis here is refuted
-        self.fine_need[gone] = np.inf
-        self.fine_occ[gone] = -np.inf
-
-    def _fine_evidence(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per fine cell: occupied (a reflector hypothesis or hard echo) and height [m]."""
-        self._drop_refuted()
-        occ_h = np.minimum(self.fine_occ, self.fine_ceiling + self.refute_tol)
-        occ = (occ_h > self.floor_tol) | (self.fine_hard > self.floor_tol)
-        height = np.maximum(np.maximum(self.fine_soft, occ_h), self.fine_hard)
-        return occ, height
-
-    @property
-    def lower(self) -> np.ndarray:
-        """Recognised height of each cell's top [m] (``-inf``: not occupied).
-
-        The highest echo height consistent with the free evidence over the cell,
-        where some echo's reflector may lie in the cell.
-        """
-        g, k = self.grid, self._k
-        occ, height = self._fine_evidence()
-        occ = occ.reshape(g.nx, k, g.ny, k).any(axis=(1, 3))
-        height = height.reshape(g.nx, k, g.ny, k).max(axis=(1, 3))
-        return np.where(occ, height, -np.inf)
-
-    def _refresh(self) -> None:
-        lower = self.lower
-        occ = lower > self.floor_tol
-        free = ~occ & (self.ceiling <= self.floor_tol)
-        self.grid.state[:] = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN))
-        self.grid.height[:] = np.where(occ, lower, 0.0)
-        # tallest unseen obstacle per cell: the lowest free ray over it, plus the
-        # error of a ray height (an obstacle reaching that ray would have echoed)
-        self.grid.bound[:] = self.ceiling + self.refute_tol
-
-    def update(
-        self, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None = None
-    ) -> HeightGrid:
-        """Fuse one reading of all sensors taken at trolley position ``(x_t, y_t)``.
-
-        Parameters
-        ----------
-        ranges : ndarray, shape (count,)
-            Ranges [m] as produced by :meth:`UltrasonicArray.measure`.
-        x_t, y_t : float
-            Trolley position at the time of the reading [m].
-        heading : float, optional
-            Bearing of the middle sensor [rad]; defaults to ``config.heading``.
-
-        Returns
-        -------
-        HeightGrid
-            :attr:`grid`, updated in place.
-        """
-        c = self.config
-        r = np.asarray(ranges, dtype=float)
-        if r.shape != (c.count,):
-            raise InputError("ranges", r.shape, f"must have shape ({c.count},)")
-        if not np.all(np.isfinite(r)):
-            raise InputError("ranges", ranges, "must be finite")
-        if np.any(r < 0.0):
-            raise InputError("ranges", ranges, "must be >= 0")
-        x_t = finite_input("x_t", x_t)
-        y_t = finite_input("y_t", y_t)
-        h = c.heading if heading is None else finite_input("heading", heading)
-        o = _origin(c, self.params, x_t, y_t, h)
-        zmax = self.workspace.z_size + 1e-9
-
-        echo = r < c.r_max
-        self.silent = np.where(echo, 0, self.silent + 1)
-        free_end = np.where(echo, r, c.r_max) - self.free_margin
-        use_free = (echo | (not self.floor_in_range)) & (free_end > 0.0)
-
-        # --- free volume: lowest height of the free rays over each fine cell
-        if np.any(use_free):
-            d = self._directions(float(h), FREE_RINGS)[use_free]  # (s, n, 3)
-            fe = free_end[use_free][:, None]  # (s, 1)
-            t0 = np.zeros(d.shape[:2])
-            if o[2] > zmax:  # skip the part of each ray above the workspace top
-                down = d[..., 2] < 0.0
-                t0[down] = (zmax - o[2]) / d[..., 2][down]
-                t0[~down] = np.inf
-            t0 = np.minimum(t0, fe)  # (s, n)
-            step = self._fine
-            nj = int(np.ceil(float(np.max(fe - t0)) / step)) + 1
-            t = np.minimum(t0[..., None] + step * np.arange(nj), fe[..., None])  # (s, n, J)
-            pts = o + t[..., None] * d[:, :, None, :]
-            z = pts[..., 2]
-            fidx, inside = self._index(pts, self._fine, self._nxf, self._nyf)
-            keep = inside & (z <= zmax)
-            np.minimum.at(self.fine_ceiling.reshape(-1), fidx[keep], np.maximum(z[keep], 0.0))
-
-        self._drop_refuted()
-
-        # --- echoes: the lowest possible reflector height on the cap at r, attributed
-        #     to every cap point that free evidence does not rule out. A reflector at
-        #     cap point p needs a column reaching p's own height at p (its "need"):
-        #     a free ray that passed over p lower than that rules p out.
-        if np.any(echo):
-            re = r[echo]
-            z_e = np.maximum(self.H - re * self._sin_steep, 0.0)
-            cap = o + re[:, None, None] * self._directions(float(h), DENSE_RINGS)[echo]
-            z_rep = np.broadcast_to(z_e[:, None], cap.shape[:2])
-            need = np.maximum(cap[..., 2], z_rep)
-            fidx, inside = self._index(cap, self._fine, self._nxf, self._nyf)
-            keep = inside & (cap[..., 2] <= zmax)
-            ceil = self.fine_ceiling.reshape(-1)[fidx]
-            # height layer: a column of height z_e is consistent here
-            fits = keep & (ceil >= z_rep - self.refute_tol)
-            np.maximum.at(self.fine_soft.reshape(-1), fidx[fits], z_rep[fits])
-            # occupancy layer: the reflector itself may be here
-            cand = keep & (ceil >= need - self.refute_tol)
-            np.minimum.at(self.fine_need.reshape(-1), fidx[cand], need[cand])
-            np.maximum.at(self.fine_occ.reshape(-1), fidx[cand], z_rep[cand])
-            # the map contradicts the whole cap: trust the echo for good (hard)
-            hard = keep & (keep.any(axis=1) & ~cand.any(axis=1))[:, None]
-            if np.any(hard):
-                np.maximum.at(self.fine_hard.reshape(-1), fidx[hard], z_rep[hard])
-
-        self.updates += 1
-        self._refresh()
-        return self.grid

@@ -16,7 +16,8 @@ import pytest
 from crane_cosim.crane_components.errors import ParameterError
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.planner import REASON_TEXT, PlanReason
-from crane_cosim.crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
+from crane_cosim.crane_components.recognition import ObstacleRecognizer
+from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
