@@ -65,7 +65,7 @@ def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
 def _run(tree: Path, ssp: Path, sig: Path, work: Path) -> dict[str, Any]:
     out = work / "child.json"
     code = (
-        "import json,sys; sys.path.insert(0, sys.argv[1]); "
+        "import json,sys; "
         "import importlib.util as u; s=u.spec_from_file_location('ds', sys.argv[2]); "
         "m=u.module_from_spec(s); s.loader.exec_module(m); "
         "open(sys.argv[6],'w').write(json.dumps(m._child(*sys.argv[1:2], *sys.argv[3:6])))"
@@ -88,6 +88,7 @@ def _run(tree: Path, ssp: Path, sig: Path, work: Path) -> dict[str, Any]:
             str(work / "d.csv"),
             str(out),
         ],
+        cwd=tree,  # the tree first on the module path (cwd, then PYTHONPATH)
         env=env,
         check=True,
     )
