@@ -27,6 +27,7 @@ from .errors import (
     OutputError,
 )
 from .numbers import plain_text
+from .system import ALGORITHMS
 
 __all__ = ["main"]
 
@@ -290,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
     r.add_argument("--out", metavar="DIR", help="output folder (default: results/<scenario>)")
-    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), help="override")
+    r.add_argument("--algorithm", choices=ALGORITHMS, help="override")
     r.add_argument(
         "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
     )

@@ -15,7 +15,8 @@ Tools
     Our engine with the multi-rate publication rule of Ecos 0.7.2 emulated:
     a component slower than the base step publishes the outputs of its step
     right after that step, at ``t_n + base``, not at the end of the step
-    ``t_n + k * base`` (see :class:`EarlyPublication`). Only used as the
+    ``t_n + k * base`` (the engine's ``"jacobi-early"`` algorithm,
+    :class:`master.engine.algorithms.EarlyPublication`). Only used as the
     like-for-like reference of Ecos on multi-rate systems.
 ``libcosim``
     OSP libcosim through libcosimpy: ``CosimExecution.from_ssp_file`` (applies
@@ -44,18 +45,16 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .engine.slave import Slave
 from .errors import ConfigError, MasterError
 
 __all__ = [
     "TOOLS",
-    "EarlyPublication",
     "ToolRun",
     "main",
     "run_tool",
@@ -271,28 +270,21 @@ def _load(ssp: str) -> Any:
 
 
 def _drive_ours(job: dict[str, Any], early: bool) -> dict[str, Any]:
-    from .engine import Execution
+    from .engine import Execution, ExecutionConfig
     from .engine.fmpy_slave3 import open_fmu_slave
     from .observers import CsvObserver
 
     with _load(job["ssp"]) as loaded:
         spec = loaded.spec
-        factory = None
-        if early:
-            ks = _ticks_per_step(spec)
-            factory = _early_factory(ks)
-            spec = replace(
-                spec, components=tuple(replace(c, step_size=None) for c in spec.components)
-            )
-        else:
 
-            def factory(c: Any) -> Any:
-                return open_fmu_slave(c.fmu, c.name)
+        def factory(c: Any) -> Any:
+            return open_fmu_slave(c.fmu, c.name)
 
         obs = CsvObserver(
             job["csv"], job["signals"], decimation=job["interval_ticks"], flush_every=1000
         )
-        with Execution.from_spec(spec, observers=[obs], slave_factory=factory) as ex:
+        config = ExecutionConfig.from_spec(spec, algorithm="jacobi-early" if early else None)
+        with Execution.from_spec(spec, config, observers=[obs], slave_factory=factory) as ex:
             result = ex.run()
         return {
             "rows": obs.rows,
@@ -300,96 +292,6 @@ def _drive_ours(job: dict[str, Any], early: bool) -> dict[str, Any]:
             "init_settled": result.init_settled,
             "steps": {n: s.steps for n, s in result.components.items()},
         }
-
-
-def _ticks_per_step(spec: Any) -> dict[str, int]:
-    from .engine.schedule import Clock
-
-    clock = Clock(spec.start_time, spec.base_step)
-    return {
-        c.name: 1 if c.step_size is None else clock.ticks(c.step_size, f"{c.name} step")
-        for c in spec.components
-    }
-
-
-def _early_factory(ks: Mapping[str, int]) -> Any:
-    from .engine.fmpy_slave3 import open_fmu_slave
-
-    def factory(c: Any) -> Any:
-        inner = open_fmu_slave(c.fmu, c.name)
-        k = ks[c.name]
-        return inner if k == 1 else EarlyPublication(inner, k)
-
-    return factory
-
-
-class EarlyPublication(Slave):
-    """A slave stepped every base tick that really steps only every ``k`` ticks.
-
-    Wraps a slave of step ``k * base``. Declared to the engine at the base
-    step, it forwards every ``k``-th ``do_step(t, base)`` as
-    ``do_step(t, k * base)`` and ignores the others. Its outputs are read
-    after every tick, so the result of a step becomes visible at
-    ``t + base``; its inputs are written every tick, and the inner step uses
-    the values written at its start ``t``. This is what Ecos 0.7.2 does with
-    a decimated instance (``simulation.cpp``: all connections transferred
-    after every base step; ``fixed_step_algorithm.cpp``: outputs read right
-    after the instance's step).
-
-    Parameters
-    ----------
-    inner : Slave
-        The real slave.
-    k : int
-        Its step in base ticks (>= 1).
-    """
-
-    def __init__(self, inner: Any, k: int) -> None:
-        if int(k) != k or k < 1:
-            raise ConfigError(f"EarlyPublication: k = {k!r} must be a whole number >= 1")
-        self.inner = inner
-        self.name = inner.name
-        self.k = int(k)
-        self._calls = 0
-
-    @property
-    def variables(self) -> Any:
-        return self.inner.variables
-
-    def direct_feedthrough(self, output: str) -> bool | None:
-        return self.inner.direct_feedthrough(output)
-
-    def reader(self, kind: str, references: Any, out: Any) -> Any:
-        return self.inner.reader(kind, references, out)
-
-    def writer(self, kind: str, references: Any, values: Any) -> Any:
-        return self.inner.writer(kind, references, values)
-
-    def set_string(self, references: Any, values: Any) -> None:
-        self.inner.set_string(references, values)
-
-    def setup(self, start: float, stop: float | None) -> None:
-        self.inner.setup(start, stop)
-
-    def enter_initialization(self) -> None:
-        self.inner.enter_initialization()
-
-    def exit_initialization(self) -> None:
-        self.inner.exit_initialization()
-
-    def do_step(self, t: float, h: float) -> int:
-        due = self._calls % self.k == 0
-        self._calls += 1
-        return self.inner.do_step(t, h * self.k) if due else 0
-
-    def terminate(self) -> None:
-        self.inner.terminate()
-
-    def free(self) -> None:
-        self.inner.free()
-
-    def get_log(self) -> list[str]:
-        return self.inner.get_log()
 
 
 def _signal_parts(signals: Sequence[str], instances: Sequence[str]) -> list[tuple[str, str]]:

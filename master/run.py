@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .engine import Execution, RunResult, Slave
+from .engine import Execution, ExecutionConfig, RunResult, Slave
 from .errors import ConfigError, MasterError, OutputError, ValidationError
 from .generic_report import generic_summary
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
@@ -419,12 +419,14 @@ def _run_in_folder(
         pacer = _pacer(opts)
         has_planner = any(c.name == "planner" for c in spec.components)
         try:
+            config = ExecutionConfig.from_spec(
+                spec, on_discard=opts.on_discard, strict_order=opts.strict_order
+            )
             ex = Execution.from_spec(
                 spec,
+                config,
                 observers=[csv] if pacer is None else [csv, pacer],  # the pacer last
                 slave_factory=make,
-                on_discard=opts.on_discard,
-                strict_order=opts.strict_order,
             )
         except MasterError as exc:
             ex, error, ended = None, exc, "error"

@@ -42,10 +42,11 @@ from typing import Any
 
 from lxml import etree
 
+from .clock import TICK_TOLERANCE, Clock
 from .errors import ConfigError, SystemFileError, ValidationError
 from .numbers import xs_double, xs_int
 from .safezip import MAX_TOTAL_BYTES, archive_problem
-from .system import Component, Connection, ParameterValue, SystemSpec
+from .system import ALGORITHMS, Component, Connection, ParameterValue, SystemSpec
 from .units import unit_difference, unit_table
 
 __all__ = [
@@ -81,15 +82,12 @@ ANNOTATION_TYPE = "org.crane-cosim"
 OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 #: Name of the parameter set written for every component (Ecos applies sets by name).
 DEFAULT_PARAMETER_SET = "default"
-#: Orchestration algorithms the engine knows.
-ALGORITHMS = ("jacobi", "gauss-seidel")
-
 FMU_MIME = "application/x-fmu-sharedlibrary"
 SSV_MIME = "application/x-ssp-parameter-set"
 SSD_NAME = "SystemStructure.ssd"
 
-#: Relative tolerance of the step-multiple test (integer tick arithmetic).
-STEP_RTOL = 1e-9
+#: Relative tolerance of the step-multiple test (the engine clock's).
+STEP_RTOL = TICK_TOLERANCE
 #: Largest total uncompressed size of an archive that is extracted [bytes] (master.safezip).
 MAX_ARCHIVE_BYTES = MAX_TOTAL_BYTES
 #: Largest number of base ticks in a run or a component step (a signed 64-bit count).
@@ -997,15 +995,13 @@ def _tick_range(duration: float | Fraction, base: float) -> str:
 def _ticks(duration: float, base: float) -> int | None:
     """``duration / base`` as a positive integer, or None if not a whole multiple.
 
-    Both numbers are read as the exact decimals they print as (``repr``), and
-    the quotient may miss an integer ``n`` by ``STEP_RTOL * max(1, n)`` ticks:
-    the same rule as the engine's clock (``master.engine.schedule``).
+    The engine's own rule (:meth:`master.clock.Clock.whole_ticks`), bounded by
+    :data:`MAX_TICK_COUNT`.
     """
-    q = _exact(duration) / _exact(base)
-    n = round(q)
-    if n < 1 or n > MAX_TICK_COUNT or abs(q - n) > STEP_RTOL * max(1, n):
+    n = Clock(0.0, base).whole_ticks(duration)
+    if n is None or n < 1 or n > MAX_TICK_COUNT:
         return None
-    return int(n)
+    return n
 
 
 def step_factors(spec: SystemSpec) -> dict[str, dict[str, int | None]]:

@@ -9,9 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Component", "Connection", "ParameterValue", "SystemSpec"]
+__all__ = ["ALGORITHMS", "Component", "Connection", "ParameterValue", "SystemSpec"]
 
 ParameterValue = float | int | bool | str
+
+#: Names of the co-simulation algorithms (the one list: SSP checks, CLI, and the
+#: engine's implementations in :mod:`master.engine.algorithms`).
+ALGORITHMS = ("jacobi", "gauss-seidel", "jacobi-early")
 
 
 @dataclass(frozen=True)
@@ -66,8 +70,8 @@ class SystemSpec:
         Experiment interval [s].
     base_step : float
         Base tick [s]; every component step is an integer multiple of it.
-    algorithm : {"jacobi", "gauss-seidel"}
-        Orchestration algorithm.
+    algorithm : str
+        Orchestration algorithm, one of :data:`ALGORITHMS`.
     source : Path or None
         The file the system was read from (for error messages).
     """

@@ -29,7 +29,8 @@ from master.crosscheck import (
 from master.engine import Execution
 from master.engine.slave import MockSlave
 from master.errors import ConfigError
-from master.othertools import EarlyPublication, tool_environment, tool_missing
+from master.othertools import tool_environment, tool_missing
+from master.system import Connection
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
@@ -172,18 +173,18 @@ def _clock_slave(name: str) -> MockSlave:
 @pytest.mark.parametrize("early", [False, True])
 def test_early_publication_shows_a_slow_step_one_base_tick_after_its_start(early):
     # base 0.1 s, slow step 0.5 s (k = 5). Our rule: the result of the step that
-    # starts at tick m (a multiple of 5) is visible from tick m + 5. Ecos's rule:
-    # from tick m + 1.
+    # starts at tick m (a multiple of 5) is visible from tick m + 5. Ecos's rule
+    # (algorithm "jacobi-early"): from tick m + 1.
     k, base = 5, 0.1
     slow = _clock_slave("slow")
-    slave = EarlyPublication(slow, k) if early else slow
     ex = Execution(
-        [slave],
+        [slow],
         [],
         start_time=0.0,
         stop_time=2.0,
         base_step=base,
-        step_sizes={"slow": base if early else k * base},
+        step_sizes={"slow": k * base},
+        algorithm="jacobi-early" if early else "jacobi",
     )
     seen = []
     with ex:
@@ -191,15 +192,33 @@ def test_early_publication_shows_a_slow_step_one_base_tick_after_its_start(early
         for _ in range(12):
             ex.step(1)
             seen.append(ex.get("slow", "y"))
+        steps = ex.result().components["slow"].steps
     n = np.arange(1, 13)
     expect = k * base * (np.ceil(n / k) if early else np.floor(n / k))
     np.testing.assert_allclose(seen, expect, atol=1e-12)
-    assert slow.steps == 3  # at ticks 0, 5 and 10 either way
+    assert slow.steps == 3 and steps == 3  # at ticks 0, 5 and 10 either way
 
 
-def test_early_publication_rejects_bad_factor():
-    with pytest.raises(ConfigError, match="k"):
-        EarlyPublication(_clock_slave("s"), 0)
+def _chain(name_a: str, name_b: str) -> tuple[list[MockSlave], list[Connection]]:
+    a = MockSlave(name_a, outputs={"y": 0.0}, output=lambda t, s, u, p: {"y": t * t})
+    b = MockSlave(
+        name_b, inputs={"u": 0.0}, outputs={"y": 0.0}, output=lambda t, s, u, p: {"y": 2 * u["u"]}
+    )
+    return [a, b], [Connection(name_a, "y", name_b, "u")]
+
+
+def test_early_publication_is_jacobi_when_every_component_steps_every_tick():
+    seen = {}
+    for alg in ("jacobi", "jacobi-early"):
+        slaves, conns = _chain("a", "b")
+        with Execution(slaves, conns, stop_time=1.0, base_step=0.1, algorithm=alg) as ex:
+            rows = []
+            for _ in range(10):
+                ex.step(1)
+                rows.append((ex.get("a", "y"), ex.get("b", "y")))
+        seen[alg] = rows
+    assert seen["jacobi"] == seen["jacobi-early"]
+    assert seen["jacobi"][-1][1] != 0.0  # the chain carried something
 
 
 def _need(tool: str) -> None:

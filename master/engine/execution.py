@@ -1,250 +1,54 @@
-"""The execution: owns the clock, the slaves and the loop; algorithms and observers.
+"""The execution: owns the clock, the slaves, the exchange buffers and the loop.
 
-See ``docs/master.md`` for the semantics. In short:
-
-- Time is an integer tick count (:class:`~master.engine.schedule.Clock`). A run
-  from ``start`` to ``stop`` is exactly ``N = (stop - start) / base_step``
-  ticks; a component with step ``k * base_step`` steps at every tick ``n`` with
-  ``n % k == 0``, from ``t_n`` to ``t_{n+k}``.
-- Initialisation: setup, parameters, enter initialisation mode, exchange
-  outputs in rounds until they settle, exit initialisation mode, read outputs.
-- ``"jacobi"``: the components due at a tick take their inputs from one
-  snapshot of the published outputs; a component's new outputs are published
-  when the clock reaches the end of its step. Every connection therefore
-  carries exactly one step of delay of its source.
-- ``"gauss-seidel"``: the components due at a tick step one after the other
-  in dependency order; each takes the outputs as they are when its turn comes
-  and publishes its own right after its step. Only the connections that
-  close a loop (:attr:`Execution.delayed_connections`) carry a delay.
-- A status worse than warning stops the run cleanly: observers are finished
-  (files flushed and closed), every slave that did not fail is terminated,
-  every slave is freed. ``on_discard="continue"`` logs an ``fmi2Discard`` of
-  ``fmi2DoStep`` as a warning and goes on.
+:class:`Execution` builds the wiring once (:mod:`.wiring`), lets its
+algorithm (:mod:`.algorithms`) advance one base tick at a time and calls the
+observers (:mod:`.observers`) after every tick; :func:`run_system` runs a
+:class:`~master.system.SystemSpec` to its stop time into ``results.csv``.
+Time is an integer tick count (:class:`~master.engine.schedule.Clock`).
+A status worse than warning stops the run cleanly: observers are finished
+(files flushed and closed), every slave that did not fail is terminated,
+every slave is freed. Semantics: ``docs/master.md``.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from time import perf_counter
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from master.errors import ConfigError, FmuError, MasterError
 from master.system import Component, Connection, ParameterValue, SystemSpec
 
-from .schedule import Clock, gauss_seidel_order
-from .slave import BUFFER_DTYPES, Slave, Variable
+from .algorithms import ALGORITHMS, Algorithm, Node, make_algorithm
+from .config import ExecutionConfig
+from .observers import Observer
+from .results import ComponentStats, Probe, RunResult
+from .schedule import Clock
+from .slave import Slave, Variable
+from .wiring import (
+    KINDS,
+    bind_exchange,
+    coerce,
+    resolve_links,
+    resolve_observed,
+    resolve_parameters,
+)
 
 __all__ = [
     "ALGORITHMS",
     "ComponentStats",
     "Execution",
-    "ObserverLike",
+    "ExecutionConfig",
     "Probe",
     "RunResult",
-    "run_system",
 ]
 
 _log = logging.getLogger("master.engine")
-
-#: Orchestration algorithms understood by :class:`Execution`.
-ALGORITHMS = ("jacobi", "gauss-seidel")
-
-_KINDS = ("real", "integer", "boolean")
-_SCHEDULE_LIMIT = 100_000  # precompute the due lists when lcm(k) is at most this
-
-
-class ObserverLike(Protocol):
-    """What the execution needs of an observer (see :mod:`master.observers`)."""
-
-    variables: Sequence[str] | None
-
-    def start(self, execution: Execution) -> None: ...
-
-    def observe(self, execution: Execution, tick: int, time: float) -> None: ...
-
-    def finish(self, execution: Execution, error: BaseException | None) -> None: ...
-
-
-@dataclass(frozen=True)
-class ComponentStats:
-    """Per-component counters of a run.
-
-    Parameters
-    ----------
-    steps : int
-        Completed ``do_step`` calls (discarded steps included).
-    step_size : float
-        Communication step [s].
-    ticks_per_step : int
-        Step size in base ticks (the ``k`` of the multi-rate schedule).
-    wall_time : float
-        Cumulative wall-clock time spent in ``do_step`` [s].
-    warnings, discards : int
-        Steps that returned ``fmi2Warning`` / (tolerated) ``fmi2Discard``.
-    """
-
-    steps: int
-    step_size: float
-    ticks_per_step: int
-    wall_time: float
-    warnings: int
-    discards: int
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """Summary of a run (also of a run stopped by an error).
-
-    Parameters
-    ----------
-    time : float
-        Simulation time reached [s].
-    ticks : int
-        Base ticks completed.
-    algorithm : str
-        ``"jacobi"`` or ``"gauss-seidel"``.
-    order : tuple of str
-        Stepping order of the components.
-    delayed_connections : tuple of Connection
-        Connections carrying one step of delay (all of them for Jacobi, the
-        loop-closing ones for Gauss-Seidel).
-    init_rounds : int
-        Output exchange rounds used in initialisation.
-    init_settled : bool
-        Whether the initial outputs settled within the allowed rounds.
-    components : dict of str to ComponentStats
-    wall_time : float
-        Wall-clock time of the stepping loop [s].
-    real_time_factor : float
-        Simulated time / wall time of the stepping loop (inf if no wall time).
-    results : Path or None
-        The results file, when written by :func:`run_system`.
-    error : MasterError or None
-        The error that stopped the run, if any.
-    """
-
-    time: float
-    ticks: int
-    algorithm: str
-    order: tuple[str, ...]
-    delayed_connections: tuple[Connection, ...]
-    init_rounds: int
-    init_settled: bool
-    components: dict[str, ComponentStats]
-    wall_time: float
-    real_time_factor: float
-    results: Path | None = None
-    error: MasterError | None = None
-
-
-class Probe:
-    """Reads a fixed list of published values into a float64 row (no allocation).
-
-    Obtained from :meth:`Execution.probe`. Integers and booleans are read as
-    floats (exact below 2**53).
-    """
-
-    def __init__(self, names: Sequence[str], kinds: Sequence[str], parts: list[tuple]) -> None:
-        self.names: tuple[str, ...] = tuple(names)
-        self.kinds: tuple[str, ...] = tuple(kinds)
-        self._parts = parts
-        n = len(self.names)
-        self._fast = (
-            len(parts) == 1
-            and parts[0][3].dtype == np.float64
-            and np.array_equal(parts[0][2], np.arange(n))
-        )
-
-    def read(self, out: np.ndarray) -> None:
-        """Fill ``out`` (float64, length ``len(names)``) with the current values."""
-        if self._fast:
-            src, idx, _, _ = self._parts[0]
-            np.take(src, idx, out=out, mode="clip")
-            return
-        for src, idx, pos, tmp in self._parts:
-            np.take(src, idx, out=tmp, mode="clip")
-            out[pos] = tmp
-
-
-class _Node:
-    """Run-time record of one slave (internal)."""
-
-    __slots__ = (
-        "discards",
-        "failed",
-        "gathers",
-        "h",
-        "index",
-        "k",
-        "name",
-        "readers",
-        "slave",
-        "steps",
-        "wall",
-        "warnings",
-        "writers",
-    )
-
-    def __init__(self, index: int, slave: Slave, k: int, h: float) -> None:
-        self.index = index
-        self.slave = slave
-        self.name = slave.name
-        self.k = k
-        self.h = h
-        self.gathers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self.writers: list[Callable[[], None]] = []
-        self.readers: list[Callable[[], None]] = []
-        self.steps = 0
-        self.wall = 0.0
-        self.warnings = 0
-        self.discards = 0
-        self.failed = False
-
-
-def _coerce(value: Any, var: Variable, where: str) -> Any:
-    """Convert a parameter/input value to the variable's kind (ConfigError if impossible)."""
-    kind = var.kind
-    bad = ConfigError(f"{where}: value {value!r} does not fit {kind} variable {var.name!r}")
-    if kind == "string":
-        if not isinstance(value, str):
-            raise bad
-        return value
-    if isinstance(value, str):
-        raise bad
-    if kind == "boolean":
-        if isinstance(value, bool) or value in (0, 1):
-            return bool(value)
-        raise bad
-    if kind == "integer":
-        if isinstance(value, bool):
-            raise bad
-        if isinstance(value, float) and not value.is_integer():
-            raise bad
-        iv = int(value)
-        if not -(2**31) <= iv < 2**31:
-            raise bad
-        return iv
-    if isinstance(value, bool):
-        raise bad
-    fv = float(value)
-    if not math.isfinite(fv):
-        raise bad
-    return fv
-
-
-def _normalise_algorithm(name: str) -> str:
-    alg = str(name).strip().lower().replace("_", "-").replace(" ", "-")
-    if alg == "gaussseidel":
-        alg = "gauss-seidel"
-    if alg not in ALGORITHMS:
-        raise ConfigError(f"unknown algorithm {name!r}; use one of {', '.join(ALGORITHMS)}")
-    return alg
 
 
 class Execution:
@@ -264,76 +68,40 @@ class Execution:
         The simulators, in declaration order (ties of the ordering are broken by it).
     connections : sequence of Connection
         Output-to-input links between them.
-    start_time, stop_time : float
-        Experiment interval [s]; ``stop - start`` must be a whole number of
-        every component's step.
-    base_step : float
-        Base tick [s].
-    step_sizes : mapping of str to float or None, optional
-        Communication step per component [s]; missing or None: ``base_step``.
-    parameters : mapping of str to mapping, optional
-        ``{component: {variable: value}}`` applied after setup, before
-        initialisation mode.
-    algorithm : {"jacobi", "gauss-seidel"}
+    config : ExecutionConfig, optional
+        Interval, steps, parameters, algorithm and failure handling
+        (default ``ExecutionConfig()``).
     observers : sequence of Observer, optional
-    on_discard : {"stop", "continue"}
-        What an ``fmi2Discard`` from ``fmi2DoStep`` does.
-    strict_order : bool
-        Gauss-Seidel only: an algebraic loop (all its links from outputs with
-        direct feedthrough, or undeclared) is a ConfigError instead of being
-        cut before its first-declared component.
-    max_init_rounds : int, optional
-        Bound of the initial exchange rounds (default ``max(10, 2 n + 2)``
-        for ``n`` components).
-    init_tolerance : float
-        Outputs settle when no value changes by more than
-        ``init_tolerance * (1 + |value|)`` in a round (default 0: exact).
+        Called after initialisation and after every tick
+        (:class:`~master.engine.observers.Observer`).
+    **options
+        Fields of :class:`~master.engine.config.ExecutionConfig` that replace
+        those of ``config`` (``start_time=``, ``stop_time=``, ``base_step=``,
+        ``step_sizes=``, ``parameters=``, ``algorithm=``, ``on_discard=``,
+        ``strict_order=``, ``max_init_rounds=``, ``init_tolerance=``).
     """
 
     def __init__(
         self,
         slaves: Sequence[Slave],
         connections: Sequence[Connection],
+        config: ExecutionConfig | None = None,
         *,
-        start_time: float = 0.0,
-        stop_time: float = 1.0,
-        base_step: float = 1e-3,
-        step_sizes: Mapping[str, float | None] | None = None,
-        parameters: Mapping[str, Mapping[str, ParameterValue]] | None = None,
-        algorithm: str = "jacobi",
-        observers: Sequence[ObserverLike] = (),
-        on_discard: str = "stop",
-        strict_order: bool = False,
-        max_init_rounds: int | None = None,
-        init_tolerance: float = 0.0,
+        observers: Sequence[Observer] = (),
+        **options: Any,
     ) -> None:
         self._closed = False
         self._initialized = False
-        self._nodes: list[_Node] = []
+        self._nodes: list[Node] = []
         self._slaves = list(slaves)
-        self._observers: list[ObserverLike] = list(observers)
+        self._observers: list[Observer] = list(observers)
         self._error: MasterError | None = None
         try:
-            self._build(
-                connections,
-                start_time,
-                stop_time,
-                base_step,
-                dict(step_sizes or {}),
-                dict(parameters or {}),
-                algorithm,
-                on_discard,
-                strict_order,
-                max_init_rounds,
-                init_tolerance,
-            )
+            self.config = (config or ExecutionConfig()).with_options(**options)
+            self._build(connections, self.config)
         except BaseException:
             self._closed = True
-            for s in self._slaves:
-                try:
-                    s.free()
-                except Exception as exc:
-                    _log.warning("component %r: free failed: %s", s.name, exc)
+            _free_all(self._slaves)
             raise
 
     # ------------------------------------------------------------------
@@ -343,30 +111,34 @@ class Execution:
     def from_spec(
         cls,
         spec: SystemSpec,
+        config: ExecutionConfig | None = None,
         *,
-        algorithm: str | None = None,
-        observers: Sequence[ObserverLike] = (),
+        observers: Sequence[Observer] = (),
         slave_factory: Callable[[Component], Slave] | None = None,
-        on_discard: str = "stop",
-        strict_order: bool = False,
-        max_init_rounds: int | None = None,
-        init_tolerance: float = 0.0,
+        **options: Any,
     ) -> Execution:
         """Build an execution from a :class:`~master.system.SystemSpec`.
 
         Parameters
         ----------
         spec : SystemSpec
-        algorithm : str, optional
-            Overrides ``spec.algorithm``.
+        config : ExecutionConfig, optional
+            Default: :meth:`ExecutionConfig.from_spec` of ``spec``.
         observers : sequence of Observer, optional
         slave_factory : callable, optional
             ``factory(component) -> Slave``; default:
             :func:`~master.engine.fmpy_slave3.open_fmu_slave` of ``component.fmu``
             (an ``FmpySlave`` for FMI 2.0, an ``Fmpy3Slave`` for FMI 3.0).
-        on_discard, strict_order, max_init_rounds, init_tolerance
-            As for :class:`Execution`.
+        **options
+            Fields of :class:`ExecutionConfig` replacing those of ``config``
+            (``algorithm=None`` keeps it).
         """
+        if config is None:
+            config = ExecutionConfig.from_spec(spec, **options)
+        else:
+            if options.get("algorithm", "") is None:
+                del options["algorithm"]
+            config = config.with_options(**options)
         if slave_factory is None:
             from .fmpy_slave3 import open_fmu_slave  # FMI 2.0 or 3.0
 
@@ -383,46 +155,15 @@ class Execution:
                         f"slave factory returned {slave.name!r} for component {comp.name!r}"
                     )
         except BaseException:
-            for s in slaves:
-                try:
-                    s.free()
-                except Exception as exc:
-                    _log.warning("component %r: free failed: %s", s.name, exc)
+            _free_all(slaves)
             raise
-        return cls(
-            slaves,
-            spec.connections,
-            start_time=spec.start_time,
-            stop_time=spec.stop_time,
-            base_step=spec.base_step,
-            step_sizes={c.name: c.step_size for c in spec.components},
-            parameters={c.name: c.parameters for c in spec.components},
-            algorithm=spec.algorithm if algorithm is None else algorithm,
-            observers=observers,
-            on_discard=on_discard,
-            strict_order=strict_order,
-            max_init_rounds=max_init_rounds,
-            init_tolerance=init_tolerance,
-        )
+        return cls(slaves, spec.connections, config, observers=observers)
 
-    def _build(
-        self,
-        connections: Sequence[Connection],
-        start: float,
-        stop: float,
-        base: float,
-        step_sizes: dict[str, float | None],
-        parameters: dict[str, Mapping[str, ParameterValue]],
-        algorithm: str,
-        on_discard: str,
-        strict_order: bool,
-        max_init_rounds: int | None,
-        init_tolerance: float,
-    ) -> None:
-        self.algorithm = _normalise_algorithm(algorithm)
-        if on_discard not in ("stop", "continue"):
-            raise ConfigError(f"on_discard = {on_discard!r}; use 'stop' or 'continue'")
-        self._on_discard = on_discard
+    def _build(self, connections: Sequence[Connection], config: ExecutionConfig) -> None:
+        self._algorithm: Algorithm = make_algorithm(config.algorithm, config.on_discard)
+        self.algorithm = config.algorithm
+        step_sizes = config.step_sizes
+        parameters = config.parameters
         if not self._slaves:
             raise ConfigError("a system needs at least one component")
         problems: list[str] = []
@@ -437,7 +178,8 @@ class Execution:
         if problems:
             raise ConfigError(problems[0], problems)
 
-        clock = Clock(start, base)
+        start, stop = config.start_time, config.stop_time
+        clock = Clock(start, config.base_step)
         self._clock = clock
         self.start_time = clock.start
         self.base_step = clock.base_step
@@ -447,7 +189,7 @@ class Execution:
         self._n_end = n_end
         self.stop_time = clock.time(n_end)
 
-        nodes: list[_Node] = []
+        nodes: list[Node] = []
         for i, s in enumerate(self._slaves):
             ss = step_sizes.get(s.name)
             k = 1 if ss is None else clock.ticks(ss, f"step_size of component {s.name!r}")
@@ -458,78 +200,22 @@ class Execution:
                     f"stop_time - start_time = {n_end} base steps is not a multiple of the "
                     f"step of component {s.name!r} ({k} base steps = {ss!r} s)"
                 )
-            nodes.append(_Node(i, s, k, clock.duration(k)))
+            nodes.append(Node(i, s, k, clock.duration(k)))
         self._nodes = nodes
         self._by_name = {n.name: n for n in nodes}
         self._tick = 0
 
         # -- connections ----------------------------------------------------
         self._connections = tuple(connections)
-        links: list[tuple[_Node, Variable, _Node, Variable]] = []
-        sources_of: dict[tuple[str, str], Connection] = {}
-        for c in self._connections:
-            src = self._by_name.get(c.start_component)
-            dst = self._by_name.get(c.end_component)
-            if src is None or dst is None:
-                missing = c.start_component if src is None else c.end_component
-                problems.append(f"connection {c}: no component {missing!r}")
-                continue
-            sv = src.slave.variables.get(c.start_variable)
-            dv = dst.slave.variables.get(c.end_variable)
-            if sv is None:
-                problems.append(
-                    f"connection {c}: {src.name!r} has no variable {c.start_variable!r}"
-                )
-            if dv is None:
-                problems.append(f"connection {c}: {dst.name!r} has no variable {c.end_variable!r}")
-            if sv is None or dv is None:
-                continue
-            if sv.causality not in ("output", "local", "parameter", "calculatedParameter"):
-                problems.append(f"connection {c}: start has causality {sv.causality!r}")
-            if dv.causality != "input":
-                problems.append(f"connection {c}: end has causality {dv.causality!r}, not input")
-            if sv.kind != dv.kind:
-                problems.append(f"connection {c}: {sv.kind} output to {dv.kind} input")
-            elif sv.kind not in _KINDS:
-                problems.append(f"connection {c}: {sv.kind} variables cannot be connected")
-            key = (dst.name, dv.name)
-            if key in sources_of:
-                problems.append(f"connection {c}: input already fed by {sources_of[key]}")
-            sources_of[key] = c
-            links.append((src, sv, dst, dv))
+        links, sources_of = resolve_links(self._by_name, self._connections, problems)
         self._connected_inputs = set(sources_of)
 
         # -- parameters -----------------------------------------------------
-        self._params: list[tuple[_Node, Variable, Any]] = []
-        for cname, values in parameters.items():
-            node = self._by_name[cname]
-            for vname, value in values.items():
-                var = node.slave.variables.get(vname)
-                if var is None:
-                    problems.append(f"parameter {cname}.{vname}: no such variable")
-                    continue
-                try:
-                    self._params.append((node, var, _coerce(value, var, f"parameter {cname}")))
-                except ConfigError as exc:
-                    problems.append(exc.message)
-        self._pending: list[tuple[_Node, Variable, Any]] = []
+        self._params = resolve_parameters(self._by_name, parameters, problems)
+        self._pending: list[tuple[Node, Variable, Any]] = []
 
         # -- observed variables -------------------------------------------
-        observed: list[tuple[_Node, Variable]] = []
-        for obs in self._observers:
-            names = getattr(obs, "variables", None)
-            if names is None:
-                continue
-            for full in names:
-                try:
-                    node, var = self._resolve(full)
-                except ConfigError as exc:
-                    problems.append(exc.message)
-                    continue
-                if var.kind not in _KINDS:
-                    problems.append(f"variable {full!r}: {var.kind} variables cannot be observed")
-                    continue
-                observed.append((node, var))
+        observed = resolve_observed(self._observers, self._resolve, problems)
         if problems:
             raise ConfigError(
                 f"{len(problems)} problem(s): {problems[0]}"
@@ -537,97 +223,24 @@ class Execution:
                 problems,
             )
 
-        # -- read lists and published buffers ------------------------------
-        reads: dict[int, dict[str, list[Variable]]] = {
-            n.index: {k: [] for k in _KINDS} for n in nodes
-        }
-
-        def want(node: _Node, var: Variable) -> None:
-            lst = reads[node.index][var.kind]
-            if var not in lst:
-                lst.append(var)
-
-        for n in nodes:
-            for var in n.slave.variables.values():
-                if var.causality == "output" and var.kind in _KINDS:
-                    want(n, var)
-        for src, sv, _, _ in links:
-            want(src, sv)
-        for node, var in observed:
-            want(node, var)
-        self._out: dict[str, np.ndarray] = {}
-        self._index: dict[tuple[str, str], tuple[str, int]] = {}
-        for kind in _KINDS:
-            total = sum(len(reads[n.index][kind]) for n in nodes)
-            self._out[kind] = np.zeros(total, dtype=BUFFER_DTYPES[kind])
-            pos = 0
-            for n in nodes:
-                vlist = reads[n.index][kind]
-                if not vlist:
-                    continue
-                view = self._out[kind][pos : pos + len(vlist)]
-                n.readers.append(n.slave.reader(kind, [v.reference for v in vlist], view))
-                for j, v in enumerate(vlist):
-                    self._index[(n.name, v.name)] = (kind, pos + j)
-                pos += len(vlist)
-
-        # -- input gathers and writers ------------------------------------
-        for n in nodes:
-            for kind in _KINDS:
-                mine = [(s, sv, dv) for s, sv, d, dv in links if d is n and dv.kind == kind]
-                if not mine:
-                    continue
-                idx = np.array([self._index[(s.name, sv.name)][1] for s, sv, _ in mine], np.intp)
-                buf = np.zeros(len(mine), dtype=BUFFER_DTYPES[kind])
-                n.gathers.append((self._out[kind], idx, buf))
-                n.writers.append(n.slave.writer(kind, [dv.reference for _, _, dv in mine], buf))
+        # -- published buffers, bound readers, input gathers and writers ---
+        self._out, self._index = bind_exchange(nodes, links, observed)
 
         # -- order, delayed links, schedule --------------------------------
-        names = [n.name for n in nodes]
-        if self.algorithm == "gauss-seidel":
-            flinks = []
-            for src, sv, dst, _ in links:
-                ft = src.slave.direct_feedthrough(sv.name) if sv.causality == "output" else False
-                flinks.append((src.name, dst.name, ft is not False))
-            order = gauss_seidel_order(names, flinks, strict=strict_order)
-            pos = {nm: i for i, nm in enumerate(order)}
-            delayed = tuple(
-                c for c in self._connections if pos[c.start_component] >= pos[c.end_component]
-            )
-        else:
-            order = names
-            delayed = self._connections
-        self.order: tuple[str, ...] = tuple(order)
-        self.delayed_connections: tuple[Connection, ...] = delayed
-        self._ordered = [self._by_name[nm] for nm in order]
-        self._gauss_seidel = self.algorithm == "gauss-seidel"
-        period = math.lcm(*(n.k for n in nodes))
-        if period <= _SCHEDULE_LIMIT:
-            self._schedule = [
-                tuple(n for n in self._ordered if r % n.k == 0) for r in range(period)
-            ]
-        else:  # pragma: no cover - exotic step ratios
-            self._schedule = []
-        for c in delayed if self._gauss_seidel else ():
-            _log.info("Gauss-Seidel: connection %s closes a loop: one step of delay", c)
-
-        if max_init_rounds is None:
-            max_init_rounds = max(10, 2 * len(nodes) + 2)
-        if int(max_init_rounds) < 1:
-            raise ConfigError(f"max_init_rounds = {max_init_rounds!r} must be >= 1")
-        self._max_init_rounds = int(max_init_rounds)
-        if not (init_tolerance >= 0.0 and math.isfinite(init_tolerance)):
-            raise ConfigError(f"init_tolerance = {init_tolerance!r} must be finite and >= 0")
-        self._init_tolerance = float(init_tolerance)
+        alg = self._algorithm
+        alg.prepare(nodes, links, self._connections, strict_order=config.strict_order)
+        self.order: tuple[str, ...] = alg.order
+        self.delayed_connections: tuple[Connection, ...] = alg.delayed_connections
+        self._max_init_rounds = config.init_rounds_for(len(nodes))
+        self._init_tolerance = config.init_tolerance
         self.init_rounds = 0
         self.init_settled = False
         self._loop_wall = 0.0
-        self._plans: list[tuple] | None = None  # built by the first _advance
 
     # ------------------------------------------------------------------
     # names and values
     # ------------------------------------------------------------------
-    def _resolve(self, full: str) -> tuple[_Node, Variable]:
+    def _resolve(self, full: str) -> tuple[Node, Variable]:
         """``"instance.variable"`` -> (node, variable); the longest instance prefix wins."""
         best = None
         for name, node in self._by_name.items():
@@ -641,7 +254,7 @@ class Execution:
             raise ConfigError(f"variable {full!r}: component {best.name!r} has no {vname!r}")
         return best, var
 
-    def _lookup(self, instance: str, variable: str) -> tuple[_Node, Variable]:
+    def _lookup(self, instance: str, variable: str) -> tuple[Node, Variable]:
         node = self._by_name.get(instance)
         if node is None:
             raise ConfigError(f"no component {instance!r}")
@@ -659,7 +272,7 @@ class Execution:
         """The slave of ``instance``."""
         return self._lookup_node(instance).slave
 
-    def _lookup_node(self, instance: str) -> _Node:
+    def _lookup_node(self, instance: str) -> Node:
         node = self._by_name.get(instance)
         if node is None:
             raise ConfigError(f"no component {instance!r}")
@@ -671,7 +284,7 @@ class Execution:
             f"{n.name}.{v.name}"
             for n in self._nodes
             for v in n.slave.variables.values()
-            if v.causality == "output" and v.kind in _KINDS
+            if v.causality == "output" and v.kind in KINDS
         ]
 
     def probe(self, names: Sequence[str]) -> Probe:
@@ -680,30 +293,16 @@ class Execution:
         Only outputs, connected sources and variables requested by an observer's
         ``variables`` at construction are published.
         """
-        kinds: list[str] = []
-        groups: dict[str, tuple[list[int], list[int]]] = {}
-        for i, full in enumerate(names):
+        located = []
+        for full in names:
             node, var = self._resolve(full)
             key = (node.name, var.name)
             if key not in self._index:
                 raise ConfigError(
                     f"variable {full!r} is not published; list it in an observer's variables"
                 )
-            kind, j = self._index[key]
-            kinds.append(kind)
-            g = groups.setdefault(kind, ([], []))
-            g[0].append(j)
-            g[1].append(i)
-        parts = [
-            (
-                self._out[kind],
-                np.array(idx, np.intp),
-                np.array(pos, np.intp),
-                np.zeros(len(idx), BUFFER_DTYPES[kind]),
-            )
-            for kind, (idx, pos) in groups.items()
-        ]
-        return Probe(names, kinds, parts)
+            located.append(self._index[key])
+        return Probe.over(self._out, names, located)
 
     def ticks(self, duration: float, what: str = "interval") -> int:
         """Whole number of base ticks in ``duration`` [s] (ConfigError if not whole)."""
@@ -775,7 +374,7 @@ class Execution:
         node, var = self._lookup(instance, variable)
         if (node.name, var.name) in self._connected_inputs:
             raise ConfigError(f"{instance}.{variable} is a connected input; it cannot be set")
-        v = _coerce(value, var, f"set {instance}")
+        v = coerce(value, var, f"set {instance}")
         if not self._initialized:
             self._pending.append((node, var, v))
             return
@@ -901,141 +500,33 @@ class Execution:
         self.step(self._n_end - self._tick)
         return self.result()
 
-    def _step_node(self, node: _Node, t: float) -> None:
-        """Step one node, with its counters (the loop inlines the successful path)."""
-        t0 = perf_counter()
-        try:
-            status = node.slave.do_step(t, node.h)
-        except FmuError as exc:
-            self._step_failed(node, exc, t0, t)
-            return
-        node.wall += perf_counter() - t0
-        node.steps += 1
-        if status == 1:
-            self._step_warning(node, t)
-
-    def _step_failed(self, node: _Node, exc: FmuError, t0: float, t: float) -> None:
-        """A ``do_step`` raised: count a tolerated discard, else mark the node and re-raise."""
-        node.wall += perf_counter() - t0
-        if exc.status in ("fmi2Discard", "fmi3Discard") and self._on_discard == "continue":
-            node.discards += 1
-            node.steps += 1
-            _log.warning("%s (continuing: on_discard='continue')", exc)
-            return
-        node.failed = True
-        raise exc
-
-    def _step_warning(self, node: _Node, t: float) -> None:
-        node.warnings += 1
-        log = node.slave.get_log()
-        _log.warning(
-            "component %r at t=%.9g s: fmi2DoStep returned fmi2Warning%s",
-            node.name,
-            t,
-            f": {log[-1]}" if log else "",
-        )
-
-    def _due(self, n: int) -> tuple[_Node, ...]:  # pragma: no cover - exotic step ratios
-        return tuple(node for node in self._ordered if n % node.k == 0)
-
-    def _plan(self, n: int) -> tuple:
-        """What tick ``n`` does, flattened (cached per slot of the schedule's period).
-
-        Jacobi: ``(gathers, writers, steps, readers)`` with the gathers and writers
-        of every node due at ``n``, ``(node, do_step, h)`` of each, and the readers
-        of the nodes due at ``n + 1`` (whose step ends at ``n + 1``). Gauss-Seidel:
-        one ``(gathers, writers, (node, do_step, h), readers)`` per due node, in order.
-        """
-        sched = self._schedule
-        period = len(sched)
-        due = sched[n % period] if period else self._due(n)
-        if self._gauss_seidel:
-            return tuple(
-                (tuple(d.gathers), tuple(d.writers), (d, d.slave.do_step, d.h), tuple(d.readers))
-                for d in due
-            )
-        after = sched[(n + 1) % period] if period else self._due(n + 1)
-        return (
-            tuple(g for d in due for g in d.gathers),
-            tuple(w for d in due for w in d.writers),
-            tuple((d, d.slave.do_step, d.h) for d in due),
-            tuple(r for d in after for r in d.readers),
-        )
-
     def _advance(self, count: int) -> None:
-        """The loop: ``count`` ticks (no allocation beyond the time floats).
+        """The loop: ``count`` ticks of the algorithm, observers after each.
 
-        Everything that does not change from tick to tick is resolved once: the
-        plan of each slot of the schedule (:meth:`_plan`: the numpy gathers, the
-        bound ``fmi2Set*`` writers, the ``do_step`` methods, the bound ``fmi2Get*``
-        readers), so that a tick is a few flat loops of calls.
+        Everything that does not change from tick to tick is resolved once by
+        the algorithm (:meth:`~master.engine.algorithms.Algorithm.prepare`), so
+        that a tick is a few flat loops of calls.
         """
-        sched = self._schedule
-        period = len(sched)
-        plans = self._plans
-        if plans is None:
-            plans = self._plans = [self._plan(r) for r in range(period)] if period else []
         observers = tuple(self._observers)
-        take = np.take
-        gauss_seidel = self._gauss_seidel
+        step = self._algorithm.step
         time_of = self._clock.time
-        pc = perf_counter
         n = self._tick
         end = n + count
         t = time_of(n)
-        wall0 = pc()
-        node = None
+        wall0 = perf_counter()
         try:
             while n < end:
-                plan = plans[n % period] if period else self._plan(n)
-                if gauss_seidel:
-                    for gathers, writers, (node, do_step, h), readers in plan:
-                        for src, idx, buf in gathers:
-                            take(src, idx, out=buf, mode="clip")
-                        for write in writers:
-                            write()
-                        t0 = pc()
-                        try:
-                            status = do_step(t, h)
-                        except FmuError as exc:
-                            self._step_failed(node, exc, t0, t)
-                            status = 0
-                        else:
-                            node.wall += pc() - t0
-                            node.steps += 1
-                        if status:
-                            self._step_warning(node, t)
-                        for read in readers:
-                            read()
-                else:
-                    gathers, writers, steps, readers = plan
-                    for src, idx, buf in gathers:
-                        take(src, idx, out=buf, mode="clip")
-                    for write in writers:
-                        write()
-                    for node, do_step, h in steps:
-                        t0 = pc()
-                        try:
-                            status = do_step(t, h)
-                        except FmuError as exc:
-                            self._step_failed(node, exc, t0, t)
-                            continue
-                        node.wall += pc() - t0
-                        node.steps += 1
-                        if status:
-                            self._step_warning(node, t)
-                    for read in readers:
-                        read()
+                step(n, t)
                 n += 1
                 self._tick = n
                 t = time_of(n)
                 for obs in observers:
                     obs.observe(self, n, t)
         except BaseException as exc:
-            self._loop_wall += pc() - wall0
+            self._loop_wall += perf_counter() - wall0
             self._shutdown(exc)
             raise
-        self._loop_wall += pc() - wall0
+        self._loop_wall += perf_counter() - wall0
 
     # ------------------------------------------------------------------
     # results and shutdown
@@ -1109,64 +600,10 @@ class Execution:
         self._shutdown(exc)
 
 
-def run_system(
-    spec: SystemSpec,
-    out_dir: str | Path,
-    *,
-    algorithm: str | None = None,
-    variables: Sequence[str] | None = None,
-    interval: float | None = None,
-    observers: Sequence[ObserverLike] = (),
-    slave_factory: Callable[[Component], Slave] | None = None,
-    on_discard: str = "stop",
-    strict_order: bool = False,
-    raise_errors: bool = True,
-) -> RunResult:
-    """Run ``spec`` from start to stop, streaming ``out_dir/results.csv``.
-
-    Parameters
-    ----------
-    spec : SystemSpec
-    out_dir : str or Path
-        Created if missing; receives ``results.csv``.
-    algorithm : str, optional
-        Overrides ``spec.algorithm``.
-    variables : sequence of str, optional
-        ``"instance.variable"`` columns; default: every output.
-    interval : float, optional
-        Recording interval [s] (a whole number of base steps); default: every tick.
-    observers : sequence of Observer, optional
-        Further observers.
-    slave_factory : callable, optional
-        As for :meth:`Execution.from_spec` (default: FMUs through FMPy).
-    on_discard, strict_order
-        As for :class:`Execution`.
-    raise_errors : bool
-        If False, a :class:`~master.errors.MasterError` raised during the run
-        is returned in ``RunResult.error`` instead of raised (the results file
-        holds every row up to the failure either way).
-
-    Returns
-    -------
-    RunResult
-    """
-    from master.observers import CsvObserver
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    csv = CsvObserver(out / "results.csv", variables, interval=interval)
-    ex = Execution.from_spec(
-        spec,
-        algorithm=algorithm,
-        observers=[csv, *observers],
-        slave_factory=slave_factory,
-        on_discard=on_discard,
-        strict_order=strict_order,
-    )
-    with ex:
+def _free_all(slaves: Sequence[Slave]) -> None:
+    """Free every slave, logging (not raising) a failure."""
+    for s in slaves:
         try:
-            ex.run()
-        except MasterError:
-            if raise_errors:
-                raise
-    return ex.result(results=csv.path)
+            s.free()
+        except Exception as exc:
+            _log.warning("component %r: free failed: %s", s.name, exc)

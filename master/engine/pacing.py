@@ -1,9 +1,9 @@
 """Real-time pacing: an observer that holds an execution to the wall clock.
 
 :class:`Pacer` is an ordinary observer (``start`` / ``observe`` / ``finish``,
-see :mod:`master.observers`) that knows nothing of the system it paces. Put it
-LAST in the observer list, so that the work of the other observers (writing
-``results.csv``) counts as part of the tick.
+the :class:`~master.engine.observers.Observer` interface) that knows nothing
+of the system it paces. Put it LAST in the observer list, so that the work of
+the other observers (writing ``results.csv``) counts as part of the tick.
 
 The schedule is absolute: tick ``n`` (simulation time ``t_n``) is due at the
 wall time ``w_0 + (t_n - t_0) / factor``, where ``w_0`` is the wall time at
@@ -32,6 +32,8 @@ from typing import TYPE_CHECKING, Any
 
 from master.errors import ConfigError
 
+from .observers import Observer
+
 if TYPE_CHECKING:
     from .execution import Execution
 
@@ -43,7 +45,7 @@ _log = logging.getLogger("master.engine")
 DEFAULT_TOLERANCE = 0.1
 
 
-class Pacer:
+class Pacer(Observer):
     """Pace an execution to ``factor`` times the wall clock (1 = real time).
 
     Parameters
