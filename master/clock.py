@@ -7,7 +7,7 @@ floats) are read as exact fractions, so ``0.3 / 0.1`` is exactly 3 ticks and
 relative tolerance of :data:`TICK_TOLERANCE`). The time of tick ``n`` is
 ``(S + n B) / D`` in integer arithmetic, a correctly rounded float.
 
-The engine (:mod:`master.engine`), the SSP checks and the cross-check drivers
+The engine (:mod:`crane_cosim.master.engine`), the SSP checks and the cross-check drivers
 all use :class:`Clock`; this module imports nothing else of the master.
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
-from master.errors import ConfigError
+from crane_cosim.master.errors import ConfigError
 
 __all__ = ["TICK_TOLERANCE", "Clock", "exact"]
 

@@ -1,4 +1,4 @@
-"""Observers of an execution (the engine's :mod:`master.engine.observers`, re-exported).
+"""Observers of an execution (the engine's :mod:`crane_cosim.master.engine.observers`, re-exported).
 
 The observer interface (:class:`Observer`, a Protocol) and the observers that
 ship with the master live in the engine package, so that the engine imports
@@ -7,6 +7,11 @@ nothing above it; this module keeps the short import path.
 
 from __future__ import annotations
 
-from master.engine.observers import CallbackObserver, CsvObserver, LastValueObserver, Observer
+from crane_cosim.master.engine.observers import (
+    CallbackObserver,
+    CsvObserver,
+    LastValueObserver,
+    Observer,
+)
 
 __all__ = ["CallbackObserver", "CsvObserver", "LastValueObserver", "Observer"]

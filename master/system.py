@@ -14,7 +14,7 @@ __all__ = ["ALGORITHMS", "Component", "Connection", "ParameterValue", "SystemSpe
 ParameterValue = float | int | bool | str
 
 #: Names of the co-simulation algorithms (the one list: SSP checks, CLI, and the
-#: engine's implementations in :mod:`master.engine.algorithms`).
+#: engine's implementations in :mod:`crane_cosim.master.engine.algorithms`).
 ALGORITHMS = ("jacobi", "gauss-seidel", "jacobi-early")
 
 

@@ -14,13 +14,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from master.engine.schedule import _sccs
+from crane_cosim.master.engine.schedule import _sccs
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTER = ROOT / "master"
 
 #: Modules whose imports may not take part in any cycle.
-ENGINE_SIDE = ("master.engine", "master.observers", "master.clock", "master.system")
+ENGINE_SIDE = tuple(f"crane_cosim.master.{m}" for m in ("engine", "observers", "clock", "system"))
 
 
 def _modules() -> dict[str, Path]:
@@ -29,7 +29,7 @@ def _modules() -> dict[str, Path]:
         parts = list(p.relative_to(ROOT).with_suffix("").parts)
         if parts[-1] == "__init__":
             parts = parts[:-1]
-        out[".".join(parts)] = p
+        out["crane_cosim." + ".".join(parts)] = p
     return out
 
 
@@ -107,14 +107,15 @@ def test_no_import_cycle_runs_through_the_engine():
 
 
 def test_engine_modules_import_alone_in_a_fresh_interpreter():
-    names = [
-        m for m in _modules() if any(m == e or m.startswith(e + ".") for e in ENGINE_SIDE)
-    ]
-    assert "master.engine.algorithms" in names and "master.engine.execution" in names
+    names = [m for m in _modules() if any(m == e or m.startswith(e + ".") for e in ENGINE_SIDE)]
+    assert (
+        "crane_cosim.master.engine.algorithms" in names
+        and "crane_cosim.master.engine.execution" in names
+    )
     script = (
         "import importlib, sys\n"
         f"for name in {names!r}:\n"
-        "    for m in [m for m in sys.modules if m == 'master' or m.startswith('master.')]:\n"
+        "    for m in [m for m in sys.modules if m.startswith(('master', 'crane_cosim'))]:\n"
         "        del sys.modules[m]\n"
         "    importlib.import_module(name)\n"
         "print('ok')\n"

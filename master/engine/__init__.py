@@ -8,7 +8,7 @@
   :class:`Jacobi`, :class:`GaussSeidel` and :class:`EarlyPublication`.
 - :mod:`.config`: :class:`ExecutionConfig`, the options of one execution.
 - :mod:`.observers`: the :class:`Observer` interface (a Protocol) and the CSV,
-  last-value and callback observers (re-exported by :mod:`master.observers`).
+  last-value and callback observers (re-exported by :mod:`crane_cosim.master.observers`).
 - :mod:`.wiring`: connections, published buffers and bound exchange calls.
 - :mod:`.results`: :class:`RunResult`, :class:`ComponentStats`, :class:`Probe`.
 - :mod:`.fmpy_slave3`: :class:`~.fmpy_slave3.Fmpy3Slave` (FMI 3.0) and

@@ -10,7 +10,7 @@ One interface, :class:`Algorithm`, and its implementations, selected by name
     carries one step of its source's delay.
 ``"gauss-seidel"`` (:class:`GaussSeidel`)
     The components due at a tick step one after the other in dependency order
-    (:func:`~master.engine.schedule.gauss_seidel_order`); each takes the
+    (:func:`~crane_cosim.master.engine.schedule.gauss_seidel_order`); each takes the
     outputs as they are when its turn comes and publishes its own right after
     its step. Only the loop-closing connections carry a delay.
 ``"jacobi-early"`` (:class:`EarlyPublication`)
@@ -38,9 +38,8 @@ from time import perf_counter
 from typing import Any, ClassVar
 
 import numpy as np
-
-from master.errors import ConfigError, FmuError
-from master.system import ALGORITHMS, Connection
+from crane_cosim.master.errors import ConfigError, FmuError
+from crane_cosim.master.system import ALGORITHMS, Connection
 
 from .schedule import gauss_seidel_order
 from .slave import Slave, Variable
@@ -57,7 +56,7 @@ __all__ = [
     "normalise_algorithm",
 ]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 _SCHEDULE_LIMIT = 100_000  # precompute the due lists when lcm(k) is at most this
 
 
@@ -358,7 +357,7 @@ class GaussSeidel(Algorithm):
                 read()
 
 
-#: The implementation of each name of :data:`master.system.ALGORITHMS`.
+#: The implementation of each name of :data:`crane_cosim.master.system.ALGORITHMS`.
 _REGISTRY: dict[str, type[Algorithm]] = dict(
     zip(ALGORITHMS, (Jacobi, GaussSeidel, EarlyPublication), strict=True)
 )

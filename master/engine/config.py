@@ -1,8 +1,8 @@
 """The options of one execution, in one frozen dataclass.
 
-:class:`ExecutionConfig` holds what :class:`~master.engine.execution.Execution`,
-:meth:`~master.engine.execution.Execution.from_spec` and
-:func:`~master.engine.execution.run_system` need to know about a run besides
+:class:`ExecutionConfig` holds what :class:`~crane_cosim.master.engine.execution.Execution`,
+:meth:`~crane_cosim.master.engine.execution.Execution.from_spec` and
+:func:`~crane_cosim.master.engine.execution.run_system` need to know about a run besides
 the slaves, the connections and the observers: the experiment interval, the
 steps, the parameters, the algorithm and how failures and the initial
 exchange are handled. It is built once (usually by
@@ -17,8 +17,8 @@ from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
 from typing import Any
 
-from master.errors import ConfigError
-from master.system import ParameterValue, SystemSpec
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.system import ParameterValue, SystemSpec
 
 from .algorithms import normalise_algorithm
 
@@ -49,7 +49,7 @@ class ExecutionConfig:
         ``{component: {variable: value}}`` applied after setup, before
         initialisation mode.
     algorithm : str
-        One of :data:`~master.engine.algorithms.ALGORITHMS` (normalised:
+        One of :data:`~crane_cosim.master.engine.algorithms.ALGORITHMS` (normalised:
         ``"Gauss_Seidel"`` is ``"gauss-seidel"``).
     on_discard : {"stop", "continue"}
         What an ``fmi2Discard`` from ``fmi2DoStep`` does.
@@ -100,7 +100,7 @@ class ExecutionConfig:
 
     @classmethod
     def from_spec(cls, spec: SystemSpec, **overrides: Any) -> ExecutionConfig:
-        """The configuration a :class:`~master.system.SystemSpec` states, with ``overrides``.
+        """The configuration a :class:`~crane_cosim.master.system.SystemSpec` states, overridden.
 
         Parameters
         ----------

@@ -3,8 +3,8 @@
 :class:`Execution` builds the wiring once (:mod:`.wiring`), lets its
 algorithm (:mod:`.algorithms`) advance one base tick at a time and calls the
 observers (:mod:`.observers`) after every tick; :func:`run_system` runs a
-:class:`~master.system.SystemSpec` to its stop time into ``results.csv``.
-Time is an integer tick count (:class:`~master.engine.schedule.Clock`).
+:class:`~crane_cosim.master.system.SystemSpec` to its stop time into ``results.csv``.
+Time is an integer tick count (:class:`~crane_cosim.master.engine.schedule.Clock`).
 A status worse than warning stops the run cleanly: observers are finished
 (files flushed and closed), every slave that did not fail is terminated,
 every slave is freed. Semantics: ``docs/master.md``.
@@ -20,9 +20,8 @@ from time import perf_counter
 from typing import Any
 
 import numpy as np
-
-from master.errors import ConfigError, FmuError, MasterError
-from master.system import Component, Connection, ParameterValue, SystemSpec
+from crane_cosim.master.errors import ConfigError, FmuError, MasterError
+from crane_cosim.master.system import Component, Connection, ParameterValue, SystemSpec
 
 from .algorithms import ALGORITHMS, Algorithm, Node, make_algorithm
 from .config import ExecutionConfig
@@ -48,7 +47,7 @@ __all__ = [
     "RunResult",
 ]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
 
 class Execution:
@@ -73,9 +72,9 @@ class Execution:
         (default ``ExecutionConfig()``).
     observers : sequence of Observer, optional
         Called after initialisation and after every tick
-        (:class:`~master.engine.observers.Observer`).
+        (:class:`~crane_cosim.master.engine.observers.Observer`).
     **options
-        Fields of :class:`~master.engine.config.ExecutionConfig` that replace
+        Fields of :class:`~crane_cosim.master.engine.config.ExecutionConfig` that replace
         those of ``config`` (``start_time=``, ``stop_time=``, ``base_step=``,
         ``step_sizes=``, ``parameters=``, ``algorithm=``, ``on_discard=``,
         ``strict_order=``, ``max_init_rounds=``, ``init_tolerance=``).
@@ -117,7 +116,7 @@ class Execution:
         slave_factory: Callable[[Component], Slave] | None = None,
         **options: Any,
     ) -> Execution:
-        """Build an execution from a :class:`~master.system.SystemSpec`.
+        """Build an execution from a :class:`~crane_cosim.master.system.SystemSpec`.
 
         Parameters
         ----------
@@ -127,7 +126,7 @@ class Execution:
         observers : sequence of Observer, optional
         slave_factory : callable, optional
             ``factory(component) -> Slave``; default:
-            :func:`~master.engine.fmpy_slave3.open_fmu_slave` of ``component.fmu``
+            :func:`~crane_cosim.master.engine.fmpy_slave3.open_fmu_slave` of ``component.fmu``
             (an ``FmpySlave`` for FMI 2.0, an ``Fmpy3Slave`` for FMI 3.0).
         **options
             Fields of :class:`ExecutionConfig` replacing those of ``config``
@@ -504,7 +503,7 @@ class Execution:
         """The loop: ``count`` ticks of the algorithm, observers after each.
 
         Everything that does not change from tick to tick is resolved once by
-        the algorithm (:meth:`~master.engine.algorithms.Algorithm.prepare`), so
+        the algorithm (:meth:`~crane_cosim.master.engine.algorithms.Algorithm.prepare`), so
         that a tick is a few flat loops of calls.
         """
         observers = tuple(self._observers)

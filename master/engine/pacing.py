@@ -1,7 +1,7 @@
 """Real-time pacing: an observer that holds an execution to the wall clock.
 
 :class:`Pacer` is an ordinary observer (``start`` / ``observe`` / ``finish``,
-the :class:`~master.engine.observers.Observer` interface) that knows nothing
+the :class:`~crane_cosim.master.engine.observers.Observer` interface) that knows nothing
 of the system it paces. Put it LAST in the observer list, so that the work of
 the other observers (writing ``results.csv``) counts as part of the tick.
 
@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from master.errors import ConfigError
+from crane_cosim.master.errors import ConfigError
 
 from .observers import Observer
 
@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 
 __all__ = ["DEFAULT_TOLERANCE", "Pacer"]
 
-_log = logging.getLogger("master.engine")
+_log = logging.getLogger("crane_cosim.master.engine")
 
 #: Largest lateness of a tick [s] for which a run still counts as keeping up.
 DEFAULT_TOLERANCE = 0.1

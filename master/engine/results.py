@@ -7,9 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from master.errors import MasterError
-from master.system import Connection
+from crane_cosim.master.errors import MasterError
+from crane_cosim.master.system import Connection
 
 from .slave import BUFFER_DTYPES
 
@@ -53,7 +52,7 @@ class RunResult:
     ticks : int
         Base ticks completed.
     algorithm : str
-        One of :data:`~master.engine.algorithms.ALGORITHMS`.
+        One of :data:`~crane_cosim.master.engine.algorithms.ALGORITHMS`.
     order : tuple of str
         Stepping order of the components.
     delayed_connections : tuple of Connection

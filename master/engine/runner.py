@@ -6,8 +6,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from master.errors import MasterError
-from master.system import Component, SystemSpec
+from crane_cosim.master.errors import MasterError
+from crane_cosim.master.system import Component, SystemSpec
 
 from .config import ExecutionConfig
 from .execution import Execution
@@ -48,7 +48,7 @@ def run_system(
     slave_factory : callable, optional
         As for :meth:`Execution.from_spec` (default: FMUs through FMPy).
     raise_errors : bool
-        If False, a :class:`~master.errors.MasterError` raised during the run
+        If False, a :class:`~crane_cosim.master.errors.MasterError` raised during the run
         is returned in ``RunResult.error`` instead of raised (the results file
         holds every row up to the failure either way).
     **options

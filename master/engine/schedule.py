@@ -1,6 +1,6 @@
-"""Integer time (:class:`~master.clock.Clock`, re-exported) and the Gauss-Seidel order.
+"""Integer time (:class:`~crane_cosim.master.clock.Clock`, re-exported) and the Gauss-Seidel order.
 
-The clock lives in :mod:`master.clock`, a module that imports nothing of the
+The clock lives in :mod:`crane_cosim.master.clock`, a module that imports nothing of the
 master, so that the SSP reader checks step sizes with the engine's own rule.
 """
 
@@ -9,14 +9,15 @@ from __future__ import annotations
 import heapq
 from collections.abc import Iterable, Sequence
 
-from master.clock import TICK_TOLERANCE, Clock
-from master.errors import ConfigError
+from crane_cosim.master.clock import TICK_TOLERANCE, Clock
+from crane_cosim.master.errors import ConfigError
 
 __all__ = [
     "TICK_TOLERANCE",
     "Clock",
     "gauss_seidel_order",
 ]
+
 
 def _sccs(nodes: Sequence[str], succ: dict[str, list[str]]) -> list[list[str]]:
     """Strongly connected components (Tarjan), each as a list of nodes."""
@@ -110,7 +111,7 @@ def gauss_seidel_order(
         (True also when undeclared).
     strict : bool
         If True, a loop made only of feedthrough links (an algebraic loop) is
-        a :class:`~master.errors.ConfigError`; otherwise it is broken before the
+        a :class:`~crane_cosim.master.errors.ConfigError`; otherwise it is broken before the
         first-declared component of the loop.
 
     Returns

@@ -1,6 +1,6 @@
 """Wiring of an execution: resolved connections, published buffers, bound exchange calls.
 
-Built once when an :class:`~master.engine.execution.Execution` is made:
+Built once when an :class:`~crane_cosim.master.engine.execution.Execution` is made:
 
 - :func:`resolve_links` checks every connection against the slaves' variables;
 - :func:`resolve_parameters` checks and converts the parameter values;
@@ -19,9 +19,8 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-
-from master.errors import ConfigError
-from master.system import Connection
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.system import Connection
 
 from .algorithms import Link, Node
 from .slave import BUFFER_DTYPES, Variable
