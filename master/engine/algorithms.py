@@ -37,7 +37,6 @@ from collections.abc import Callable, Sequence
 from time import perf_counter
 from typing import Any, ClassVar
 
-import numpy as np
 from crane_cosim.master.errors import ConfigError, FmuError
 from crane_cosim.master.system import ALGORITHMS, Connection
 
@@ -96,8 +95,8 @@ class Node:
         self.name = slave.name
         self.k = k
         self.h = h
-        #: ``(published buffer, indices, input buffer)`` per kind: ``np.take`` of the inputs.
-        self.gathers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        #: Calls that copy the node's inputs from the published buffers into its input buffers.
+        self.gathers: list[Callable[[], object]] = []
         #: Bound batched ``fmi2Set*`` calls from the input buffers.
         self.writers: list[Callable[[], None]] = []
         #: Bound batched ``fmi2Get*`` calls into this node's slice of the published buffers.
@@ -264,9 +263,8 @@ class Jacobi(Algorithm):
         """Gather, write, step every due node, read those whose step ends now."""
         period = self._period
         gathers, writers, steps, readers = self._plans[n % period] if period else self._plan(n)
-        take = np.take
-        for src, idx, buf in gathers:
-            take(src, idx, out=buf, mode="clip")
+        for gather in gathers:
+            gather()
         for write in writers:
             write()
         pc = perf_counter
@@ -335,11 +333,10 @@ class GaussSeidel(Algorithm):
         """Per due node in order: gather, write, step, read."""
         period = self._period
         plan = self._plans[n % period] if period else self._plan(n)
-        take = np.take
         pc = perf_counter
         for gathers, writers, (node, do_step, h), readers in plan:
-            for src, idx, buf in gathers:
-                take(src, idx, out=buf, mode="clip")
+            for gather in gathers:
+                gather()
             for write in writers:
                 write()
             t0 = pc()

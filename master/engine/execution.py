@@ -399,8 +399,8 @@ class Execution:
 
     def _exchange_all(self) -> None:
         for n in self._nodes:
-            for src, idx, buf in n.gathers:
-                np.take(src, idx, out=buf, mode="clip")
+            for gather in n.gathers:
+                gather()
             for write in n.writers:
                 write()
 

@@ -197,39 +197,8 @@ class FmpySlave(Slave):
         logging_on: bool = True,
         log_size: int = 100,
     ) -> None:
-        self.name = name
-        self.fmu_path = Path(fmu)
-        self._log: deque[tuple[int, str]] = deque(maxlen=log_size)
-        self._count = 0  # messages received so far
-        self._mark = 0  # value of _count when the current FMI call started
-        self._unzipdir: str | None = None
-        self._fmu: FMU2Slave | None = None
-        self._instantiated = False
-        self._fatal = False  # an FMI call returned fmi2Fatal
-        self._time = 0.0
+        self._open(fmu, name, log_size, "2.0", FMU2Slave, _KINDS)
         try:
-            md = read_fmu_description(self.fmu_path, name, "2.0")
-            self.model_description = md
-            self._vars = {
-                v.name: Variable(
-                    v.name,
-                    _KINDS.get(v.type, v.type.lower()),
-                    v.causality or "local",
-                    v.variability or "continuous",
-                    int(v.valueReference),
-                    v.start,
-                )
-                for v in md.modelVariables
-            }
-            self._feedthrough: dict[str, bool | None] = {}
-            for unknown in md.outputs:
-                deps = unknown.dependencies
-                self._feedthrough[unknown.variable.name] = (
-                    None if deps is None else any(d.causality == "input" for d in deps)
-                )
-            self._fmu = self._load_binary(FMU2Slave, md)
-            self._env = next(_IDS)
-            _SLAVES[self._env] = self
             # the FMU keeps a pointer to this struct: it lives as long as self
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _LOGGER
@@ -261,6 +230,63 @@ class FmpySlave(Slave):
         except BaseException:
             self.free()
             raise
+
+    def _open(
+        self,
+        fmu: str | Path,
+        name: str,
+        log_size: int,
+        version: str,
+        fmu_class: type,
+        kinds: Mapping[str, str],
+    ) -> Any:
+        """Set the fields, read the interface, load the binary, register for logging.
+
+        Shared by the FMI 2.0 and 3.0 slaves (``version``, FMPy's ``fmu_class``,
+        ``kinds``: the FMI type names that map to engine kinds). Frees what was
+        made before a failure. Returns the model description.
+        """
+        self.name = name
+        self.fmu_path = Path(fmu)
+        self._log: deque[tuple[int, str]] = deque(maxlen=log_size)
+        self._count = 0  # messages received so far
+        self._mark = 0  # value of _count when the current FMI call started
+        self._unzipdir: str | None = None
+        self._fmu: Any = None
+        self._instantiated = False
+        self._fatal = False  # an FMI call returned fmi2Fatal / fmi3Fatal
+        self._time = 0.0
+        try:
+            md = read_fmu_description(self.fmu_path, name, version)
+            self.model_description = md
+            self._read_interface(md, kinds)
+            self._fmu = self._load_binary(fmu_class, md)
+            self._env = next(_IDS)
+            _SLAVES[self._env] = self
+        except BaseException:
+            self.free()
+            raise
+        return md
+
+    def _read_interface(self, md: Any, kinds: Mapping[str, str]) -> None:
+        """The variables (engine kinds from ``kinds``) and the outputs' feedthrough."""
+        self._vars = {
+            v.name: Variable(
+                v.name,
+                kinds.get(v.type, v.type.lower()),
+                v.causality or "local",
+                v.variability or "continuous",
+                int(v.valueReference),
+                v.start,
+            )
+            for v in md.modelVariables
+        }
+        self._feedthrough: dict[str, bool | None] = {}
+        for unknown in md.outputs:
+            deps = unknown.dependencies
+            self._feedthrough[unknown.variable.name] = (
+                None if deps is None else any(d.causality == "input" for d in deps)
+            )
 
     def _load_binary(self, fmu_class: type, md: Any) -> Any:
         """Extract the archive into a temporary folder and load its library (FMPy class).
@@ -338,37 +364,24 @@ class FmpySlave(Slave):
 
     def reader(self, kind: str, references: Sequence[int], out: np.ndarray) -> Callable[[], None]:
         """One batched ``fmi2Get<kind>`` into ``out`` (pointers resolved now)."""
-        n = len(references)
-        self._check_buffer(kind, n, out)
-        vr = (fmi2ValueReference * n)(*references)
-        ctype = ctypes.POINTER(_CTYPES[kind])
-        ptr = out.ctypes.data_as(ctype)
-        call = f"fmi2Get{kind.capitalize()}"
-        f = self._c_function(
-            call, [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t, ctype]
-        )
-        comp = ctypes.c_void_p(self._fmu.component)
-        nvr = ctypes.c_size_t(n)
-        failed = self._failed
-
-        def read() -> None:
-            status = f(comp, vr, nvr, ptr)
-            if status > _WARNING:
-                raise failed(status, call)
-
-        read.keep = (vr, out)  # the arrays must outlive the call
-        return read
+        return self._accessor("Get", kind, references, out)
 
     def writer(
         self, kind: str, references: Sequence[int], values: np.ndarray
     ) -> Callable[[], None]:
         """One batched ``fmi2Set<kind>`` from ``values`` (pointers resolved now)."""
+        return self._accessor("Set", kind, references, values)
+
+    def _accessor(
+        self, direction: str, kind: str, references: Sequence[int], buf: np.ndarray
+    ) -> Callable[[], None]:
+        """``fmi2<direction><kind>`` of ``references`` on ``buf``, bound to a ctypes pointer."""
         n = len(references)
-        self._check_buffer(kind, n, values)
+        self._check_buffer(kind, n, buf)
         vr = (fmi2ValueReference * n)(*references)
         ctype = ctypes.POINTER(_CTYPES[kind])
-        ptr = values.ctypes.data_as(ctype)
-        call = f"fmi2Set{kind.capitalize()}"
+        ptr = buf.ctypes.data_as(ctype)
+        call = f"fmi2{direction}{kind.capitalize()}"
         f = self._c_function(
             call, [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t, ctype]
         )
@@ -376,13 +389,13 @@ class FmpySlave(Slave):
         nvr = ctypes.c_size_t(n)
         failed = self._failed
 
-        def write() -> None:
+        def exchange() -> None:
             status = f(comp, vr, nvr, ptr)
             if status > _WARNING:
                 raise failed(status, call)
 
-        write.keep = (vr, values)
-        return write
+        exchange.keep = (vr, buf)  # the arrays must outlive the call
+        return exchange
 
     def _check_buffer(self, kind: str, n: int, buf: np.ndarray) -> None:
         if kind not in _CTYPES:

@@ -35,7 +35,6 @@ import ctypes
 import logging
 import re
 import zipfile
-from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -54,13 +53,11 @@ from fmpy.fmi3 import (
 )
 
 from .fmpy_slave import (
-    _IDS,
     _SLAVES,
     FmpySlave,
     _release_pythonfmu_state,
-    read_fmu_description,
 )
-from .slave import BUFFER_DTYPES, Slave, Variable
+from .slave import BUFFER_DTYPES, Slave
 
 __all__ = ["STATUS_NAMES3", "Fmpy3Slave", "fmi_version", "open_fmu_slave"]
 
@@ -85,6 +82,8 @@ _TYPES: dict[str, tuple[str, Any, Any]] = {
     "Enumeration": ("integer", ctypes.c_int64, np.int64),
     "Boolean": ("boolean", ctypes.c_bool, np.bool_),
 }
+#: FMI 3.0 type -> engine kind.
+_KINDS3 = {t: spec[0] for t, spec in _TYPES.items()}
 _FUNCTION_TYPE = {"Enumeration": "Int64"}  # fmi3Get/SetInt64 serve enumerations
 
 
@@ -178,41 +177,9 @@ class Fmpy3Slave(FmpySlave):
         logging_on: bool = True,
         log_size: int = 100,
     ) -> None:
-        self.name = name
-        self.fmu_path = Path(fmu)
-        self._log: deque[tuple[int, str]] = deque(maxlen=log_size)
-        self._count = 0
-        self._mark = 0
-        self._unzipdir: str | None = None
-        self._fmu: FMU3Slave | None = None
-        self._instantiated = False
-        self._fatal = False
-        self._time = 0.0
+        md = self._open(fmu, name, log_size, "3.0", FMU3Slave, _KINDS3)
         try:
-            md = read_fmu_description(self.fmu_path, name, "3.0")
-            self.model_description = md
-            self._types: dict[int, str] = {}
-            self._vars: dict[str, Variable] = {}
-            for v in md.modelVariables:
-                kind = _TYPES[v.type][0] if v.type in _TYPES else v.type.lower()
-                self._vars[v.name] = Variable(
-                    v.name,
-                    kind,
-                    v.causality or "local",
-                    v.variability or "continuous",
-                    int(v.valueReference),
-                    v.start,
-                )
-                self._types[int(v.valueReference)] = v.type
-            self._feedthrough: dict[str, bool | None] = {}
-            for unknown in md.outputs:
-                deps = unknown.dependencies
-                self._feedthrough[unknown.variable.name] = (
-                    None if deps is None else any(d.causality == "input" for d in deps)
-                )
-            self._fmu = self._load_binary(FMU3Slave, md)
-            self._env = next(_IDS)
-            _SLAVES[self._env] = self
+            self._types = {int(v.valueReference): v.type for v in md.modelVariables}
             self._instantiate(md, logging_on)
             self._comp = ctypes.c_void_p(self._fmu.component)
             self._step_fn = self._c_function(

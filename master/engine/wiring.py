@@ -7,8 +7,10 @@ Built once when an :class:`~crane_cosim.master.engine.execution.Execution` is ma
 - :func:`bind_exchange` lays out one published buffer per kind (every output,
   every connected source, every observed variable, each component's slice
   contiguous), binds each component's batched reader into its slice, and each
-  component's input gathers (``np.take`` indices into the published buffers)
-  and batched writers;
+  component's input gathers (``ndarray.take`` of the published buffers into
+  its input buffers; none when the sources already lie in one run of a
+  published buffer, in order: its writer then sends from there) and batched
+  writers;
 - :func:`coerce` converts a parameter value to its variable's kind.
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -179,9 +182,17 @@ def bind_exchange(
             if not mine:
                 continue
             idx = np.array([index[(s.name, sv.name)][1] for s, sv, _ in mine], np.intp)
+            refs = [dv.reference for _, _, dv in mine]
+            first = int(idx[0])
+            if np.array_equal(idx, np.arange(first, first + len(idx))):
+                # the sources lie in one run of the published buffer, in order: the
+                # writer sends from there (nothing changes it between gather and write)
+                n.writers.append(n.slave.writer(kind, refs, out[kind][first : first + len(idx)]))
+                continue
             buf = np.zeros(len(mine), dtype=BUFFER_DTYPES[kind])
-            n.gathers.append((out[kind], idx, buf))
-            n.writers.append(n.slave.writer(kind, [dv.reference for _, _, dv in mine], buf))
+            # out[kind].take(idx, out=buf, mode="clip"), called without a Python frame
+            n.gathers.append(partial(out[kind].take, idx, None, buf, "clip"))
+            n.writers.append(n.slave.writer(kind, refs, buf))
     return out, index
 
 
