@@ -68,6 +68,10 @@ class Observer(Protocol):
         """Called once when the execution closes (``error``: why, if it failed)."""
 
 
+#: Largest number of rows a CsvObserver keeps before writing them.
+_BLOCK_ROWS = 256
+
+
 def _every(execution: Execution, interval: float | None, decimation: int, who: str) -> int:
     if interval is not None:
         if decimation != 1:
@@ -142,7 +146,10 @@ class CsvObserver(Observer):
         self._every = _every(execution, self._interval, self._decimation, "CsvObserver")
         names = self.variables if self.variables is not None else execution.output_names()
         self._probe = execution.probe(names)
-        self._row = np.zeros(len(names))
+        # rows wait in one preallocated block and are written together
+        self._block = np.zeros((min(self._flush_every, _BLOCK_ROWS), len(names)))
+        self._times: list[float] = []
+        self._pending = 0  # rows written since the last flush
         self._ints = [i for i, k in enumerate(self._probe.kinds) if k != "real"]
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,20 +157,33 @@ class CsvObserver(Observer):
             csv.writer(self._file).writerow(["time", *names])
         except OSError as exc:
             raise OutputError(self.writing, exc) from None
-        self._pending = 0
 
     def observe(self, execution: Execution, tick: int, time: float) -> None:
-        """Append one row when ``tick`` is on the recording grid."""
+        """Record one row when ``tick`` is on the recording grid (written every ``flush_every``)."""
         if tick % self._every:
             return
-        self._probe.read(self._row)
-        values = self._row.tolist()
-        for i in self._ints:
-            values[i] = int(values[i])
+        times = self._times
+        self._probe.read(self._block[len(times)])
+        times.append(time)
+        self.rows += 1
+        if len(times) == len(self._block):
+            self._write_block()
+
+    def _write_block(self) -> None:
+        """Write the waiting rows (shortest round-trip floats); flush every ``flush_every``."""
+        times, self._times = self._times, []
+        if not times:
+            return
+        rows = self._block[: len(times)].tolist()
+        ints = self._ints
+        lines = []
+        for time, values in zip(times, rows, strict=True):
+            for i in ints:
+                values[i] = int(values[i])
+            lines.append(repr(time) + "," + ",".join(map(repr, values)) + "\n")
         try:
-            self._file.write(repr(time) + "," + ",".join(map(repr, values)) + "\n")
-            self.rows += 1
-            self._pending += 1
+            self._file.write("".join(lines))
+            self._pending += len(times)
             if self._pending >= self._flush_every:
                 self._file.flush()
                 self._pending = 0
@@ -178,6 +198,11 @@ class CsvObserver(Observer):
         """
         if self._file is None:
             return
+        unwritten: OutputError | None = None
+        try:
+            self._write_block()  # the rows still waiting
+        except OutputError as exc:
+            unwritten = exc
         fh, self._file = self._file, None
         try:
             try:
@@ -187,8 +212,10 @@ class CsvObserver(Observer):
             if self.writing != self.path:
                 os.replace(self.writing, self.path)
         except OSError as exc:
-            if error is None:
+            if error is None and unwritten is None:
                 raise OutputError(self.writing, exc) from None
+        if unwritten is not None and error is None:
+            raise unwritten
 
 
 class LastValueObserver(Observer):
