@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from .engine import Execution, RunResult, Slave
+from .engine import Execution, ExecutionConfig, RunResult, Slave
 from .errors import ConfigError, MasterError, OutputError, ValidationError
 from .generic_report import generic_summary, read_results_csv
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
@@ -449,12 +449,14 @@ def _run_in_folder(
         progress = _Progress(spec.start_time, spec.stop_time, opts.progress)
         pacer = _pacer(opts)
         try:
+            config = ExecutionConfig.from_spec(
+                spec, on_discard=opts.on_discard, strict_order=opts.strict_order
+            )
             ex = Execution.from_spec(
                 spec,
+                config,
                 observers=[csv] if pacer is None else [csv, pacer],  # the pacer last
                 slave_factory=make,
-                on_discard=opts.on_discard,
-                strict_order=opts.strict_order,
             )
         except MasterError as exc:
             ex, error, ended = None, exc, "error"

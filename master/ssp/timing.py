@@ -14,13 +14,14 @@ from fractions import Fraction
 
 from ..engine.schedule import Clock
 from ..errors import ConfigError
-from ..system import SystemSpec
+from ..system import (
+    ALGORITHMS,  # the one definition
+    SystemSpec,
+)
 from .annotations import ANNOTATION_TYPE, OSP_ANNOTATION_TYPE
 
 __all__ = ["ALGORITHMS", "MAX_TICK_COUNT", "step_factors", "timing_problems"]
 
-#: Orchestration algorithms the engine knows.
-ALGORITHMS = ("jacobi", "gauss-seidel")
 #: Largest number of base ticks in a run or a component step (a signed 64-bit count).
 MAX_TICK_COUNT = 2**63 - 1
 
