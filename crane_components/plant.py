@@ -41,12 +41,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from ._checks import finite_input, positive
 from .errors import InputError, ParameterError
 from .model import axis_state_space
 from .params import DEFAULT_PARAMETERS, CraneParameters
+from .plant_dynamics import _hoist_advance, _swing_rates, _zoh
 
 __all__ = ["STATE_NAMES", "CranePlant", "PlantOutputs"]
 
@@ -110,98 +110,6 @@ class PlantOutputs:
 
 _OUTPUT_FIELDS = tuple(PlantOutputs.__dataclass_fields__)
 _new_outputs = object.__new__
-
-
-def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[float, ...]:
-    """Exact ZOH of one axis, packed as its 12 structurally non-zero coefficients.
-
-    ``expm([[A, B], [0, 0]] h) = [[Phi, Gamma], [0, I]]``. The position does not
-    feed back and the velocity is driven by the input only, so (exactly, also in
-    floating point) ``Phi`` has the pattern ``[[1, a, 0, 0], [0, b, 0, 0],
-    [0, c, d, e], [0, f, g, k]]``.
-    """
-    M = np.zeros((5, 5))
-    M[:4, :4] = A
-    M[:4, 4] = B[:, 0]
-    E = scipy.linalg.expm(M * h)
-    return (
-        float(E[0, 1]),
-        float(E[1, 1]),
-        float(E[2, 1]),
-        float(E[2, 2]),
-        float(E[2, 3]),
-        float(E[3, 1]),
-        float(E[3, 2]),
-        float(E[3, 3]),
-        float(E[0, 4]),
-        float(E[1, 4]),
-        float(E[2, 4]),
-        float(E[3, 4]),
-    )
-
-
-def _hoist_advance(
-    L: float, v: float, c: float, tau: float, T: float, L_min: float, L_max: float
-) -> tuple[float, float]:
-    """Advance the hoist exactly by ``tau`` for a constant target velocity ``c``.
-
-    ``v' = (c - v) / T``, ``L' = -v``, with hard stops at ``L_min`` (fully up) and
-    ``L_max`` (load on the floor): reaching a stop sets ``v = 0`` and the hoist
-    stays there while its servo pushes outward. Piecewise closed form; the stop
-    time is found by bisection on the (monotone) stretch that contains it.
-
-    Returns
-    -------
-    L, v : float
-        Rope length [m] and hoist velocity [m/s] after ``tau``.
-    """
-    for _ in range(8):  # at most a few stop/leave segments in one interval
-        if L >= L_max and v <= 0.0:
-            if c <= 0.0:
-                return L_max, 0.0
-            L, v = L_max, 0.0
-        elif L <= L_min and v >= 0.0:
-            if c >= 0.0:
-                return L_min, 0.0
-            L, v = L_min, 0.0
-        d = v - c
-        em = math.expm1(-tau / T)
-        L_end = L - c * tau + d * T * em
-        v_end = c + d * (1.0 + em)
-        # L(t) has at most one extremum, where v changes sign.
-        t_ext = -1.0
-        if (v > 0.0 > v_end) or (v < 0.0 < v_end):
-            t_ext = -T * math.log(-c / d)
-            L_ext = L - c * t_ext - c * T - d * T
-            if L_ext > L_max or L_ext < L_min:
-                t_a, t_b = 0.0, t_ext
-                bound = L_max if L_ext > L_max else L_min
-            elif L_end > L_max or L_end < L_min:
-                t_a, t_b = t_ext, tau
-                bound = L_max if L_end > L_max else L_min
-            else:
-                return L_end, v_end
-        elif L_end > L_max or L_end < L_min:
-            t_a, t_b = 0.0, tau
-            bound = L_max if L_end > L_max else L_min
-        else:
-            return L_end, v_end
-        # bisection for the first time L(t) reaches ``bound`` on [t_a, t_b]
-        out_is_above = bound == L_max
-        for _ in range(200):
-            t_m = 0.5 * (t_a + t_b)
-            if t_m <= t_a or t_m >= t_b:
-                break
-            L_m = L - c * t_m + d * T * math.expm1(-t_m / T)
-            if (L_m > bound) == out_is_above and L_m != bound:
-                t_b = t_m
-            else:
-                t_a = t_m
-        L, v = bound, 0.0
-        tau -= t_b
-        if tau <= 0.0:
-            return L, v
-    return L, v
 
 
 class CranePlant:
@@ -493,11 +401,8 @@ class CranePlant:
         )
 
     def _step_nonlinear(self, u_x: float, u_y: float, u_z: float) -> None:
-        # One fused loop over floats: the right-hand side of the swing (the module
-        # docstring) is written out at each of the four RK4 stages instead of being
-        # called, each stage with the same operations in the same order, so the
-        # numbers are those of a per-stage function to the last bit
-        # (tests/test_plant.py keeps that form as the reference).
+        # RK4 on (alpha, alpha', beta, beta') with the servos in closed form at the
+        # stage times 0, s/2, s (one loop over floats, no arrays).
         p = self._params
         n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = self._coef
         Tx, Ty, Tz = p.T_x, p.T_y, p.T_z
@@ -511,10 +416,9 @@ class CranePlant:
         L, vz = self._L, self._vz
         hs = 0.5 * s
         s6 = s / 6.0
-        sin, cos = math.sin, math.cos
         hoist = _hoist_advance
+        rates = _swing_rates
         for _ in range(n):
-            # closed-form servos at the stage times 0, s/2, s
             ex, ey = vx - cx, vy - cy
             ax0, axh, ax1 = -ex / Tx, -ex * Exh / Tx, -ex * Ex / Tx
             ay0, ayh, ay1 = -ey / Ty, -ey * Eyh / Ty, -ey * Ey / Ty
@@ -523,78 +427,13 @@ class CranePlant:
             else:
                 Lh, vzh = hoist(L, vz, cz, hs, Tz, L_min, L_max)
                 L1, vz1 = hoist(L, vz, cz, s, Tz, L_min, L_max)
-            # RK4 on (alpha, alpha', beta, beta'); stage 1 at (al, dal, be, dbe), t
-            Ld = -vz
-            sa, ca, sb, cb = sin(al), cos(al), sin(be), cos(be)
-            iL = 1.0 / L
-            icb = 1.0 / cb
-            k1a = (
-                (ca * ax0 - g * sa) * iL * icb
-                - 2.0 * Ld * dal * iL
-                + 2.0 * sb * icb * dal * dbe
-                - dx * dal * iL * iL * icb * icb
-            )
-            k1b = (
-                (cb * ay0 - sb * (sa * ax0 + g * ca)) * iL
-                - 2.0 * Ld * dbe * iL
-                - sb * cb * dal * dal
-                - dy * dbe * iL * iL
-            )
-            # stage 2 at t + s/2
-            a2, da2 = al + hs * dal, dal + hs * k1a
-            b2, db2 = be + hs * dbe, dbe + hs * k1b
-            Ld = -vzh
-            sa, ca, sb, cb = sin(a2), cos(a2), sin(b2), cos(b2)
-            iL = 1.0 / Lh
-            icb = 1.0 / cb
-            k2a = (
-                (ca * axh - g * sa) * iL * icb
-                - 2.0 * Ld * da2 * iL
-                + 2.0 * sb * icb * da2 * db2
-                - dx * da2 * iL * iL * icb * icb
-            )
-            k2b = (
-                (cb * ayh - sb * (sa * axh + g * ca)) * iL
-                - 2.0 * Ld * db2 * iL
-                - sb * cb * da2 * da2
-                - dy * db2 * iL * iL
-            )
-            # stage 3 at t + s/2 (same rope length and rate as stage 2)
-            a3, da3 = al + hs * da2, dal + hs * k2a
-            b3, db3 = be + hs * db2, dbe + hs * k2b
-            sa, ca, sb, cb = sin(a3), cos(a3), sin(b3), cos(b3)
-            icb = 1.0 / cb
-            k3a = (
-                (ca * axh - g * sa) * iL * icb
-                - 2.0 * Ld * da3 * iL
-                + 2.0 * sb * icb * da3 * db3
-                - dx * da3 * iL * iL * icb * icb
-            )
-            k3b = (
-                (cb * ayh - sb * (sa * axh + g * ca)) * iL
-                - 2.0 * Ld * db3 * iL
-                - sb * cb * da3 * da3
-                - dy * db3 * iL * iL
-            )
-            # stage 4 at t + s
-            a4, da4 = al + s * da3, dal + s * k3a
-            b4, db4 = be + s * db3, dbe + s * k3b
-            Ld = -vz1
-            sa, ca, sb, cb = sin(a4), cos(a4), sin(b4), cos(b4)
-            iL = 1.0 / L1
-            icb = 1.0 / cb
-            k4a = (
-                (ca * ax1 - g * sa) * iL * icb
-                - 2.0 * Ld * da4 * iL
-                + 2.0 * sb * icb * da4 * db4
-                - dx * da4 * iL * iL * icb * icb
-            )
-            k4b = (
-                (cb * ay1 - sb * (sa * ax1 + g * ca)) * iL
-                - 2.0 * Ld * db4 * iL
-                - sb * cb * da4 * da4
-                - dy * db4 * iL * iL
-            )
+            k1a, k1b = rates(al, dal, be, dbe, ax0, ay0, L, -vz, g, dx, dy)
+            a2, da2, b2, db2 = al + hs * dal, dal + hs * k1a, be + hs * dbe, dbe + hs * k1b
+            k2a, k2b = rates(a2, da2, b2, db2, axh, ayh, Lh, -vzh, g, dx, dy)
+            a3, da3, b3, db3 = al + hs * da2, dal + hs * k2a, be + hs * db2, dbe + hs * k2b
+            k3a, k3b = rates(a3, da3, b3, db3, axh, ayh, Lh, -vzh, g, dx, dy)
+            a4, da4, b4, db4 = al + s * da3, dal + s * k3a, be + s * db3, dbe + s * k3b
+            k4a, k4b = rates(a4, da4, b4, db4, ax1, ay1, L1, -vz1, g, dx, dy)
             al += s6 * (dal + 2.0 * (da2 + da3) + da4)
             be += s6 * (dbe + 2.0 * (db2 + db3) + db4)
             dal += s6 * (k1a + 2.0 * (k2a + k3a) + k4a)

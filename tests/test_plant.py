@@ -577,94 +577,18 @@ def test_no_fmi_imports() -> None:
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
-# --------------------------------------------------------------------------- fused fast path
+# --------------------------------------------------------------------------- hoist at rest
 
 
-def _reference_nonlinear_step(plant: CranePlant, u_x: float, u_y: float, u_z: float) -> None:
-    """The nonlinear step with the swing's right-hand side as a function called per RK4
-    stage (the plant's own form before it was fused), on the plant's private state."""
-    from crane_components.plant import _hoist_advance
+def test_resting_hoist_shortcut_is_exact() -> None:
+    """The nonlinear step skips the hoist's closed form while it rests between its stops:
+    that form gives exactly ``(L, 0)`` then, for any interval and time constant."""
+    from crane_components.plant_dynamics import _hoist_advance
 
-    p = plant.params
-    n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = plant._coef
-    g, dx, dy = p.g, p.D_x / p.m, p.D_y / p.m
-
-    def rhs(al, dal, be, dbe, ax, ay, L, Ld):
-        sa, ca = math.sin(al), math.cos(al)
-        sb, cb = math.sin(be), math.cos(be)
-        iL = 1.0 / L
-        icb = 1.0 / cb
-        dda = (
-            (ca * ax - g * sa) * iL * icb
-            - 2.0 * Ld * dal * iL
-            + 2.0 * sb * icb * dal * dbe
-            - dx * dal * iL * iL * icb * icb
-        )
-        ddb = (
-            (cb * ay - sb * (sa * ax + g * ca)) * iL
-            - 2.0 * Ld * dbe * iL
-            - sb * cb * dal * dal
-            - dy * dbe * iL * iL
-        )
-        return dda, ddb
-
-    cx, cy, cz = p.K_x * u_x, p.K_y * u_y, p.K_z * u_z
-    x, vx, y, vy = plant._x, plant._vx, plant._y, plant._vy
-    al, dal, be, dbe = plant._al, plant._dal, plant._be, plant._dbe
-    L, vz = plant._L, plant._vz
-    hs = 0.5 * s
-    for _ in range(n):
-        ex, ey = vx - cx, vy - cy
-        ax0, axh, ax1 = -ex / p.T_x, -ex * Exh / p.T_x, -ex * Ex / p.T_x
-        ay0, ayh, ay1 = -ey / p.T_y, -ey * Eyh / p.T_y, -ey * Ey / p.T_y
-        Lh, vzh = _hoist_advance(L, vz, cz, hs, p.T_z, plant._L_min, plant.L_max)
-        L1, vz1 = _hoist_advance(L, vz, cz, s, p.T_z, plant._L_min, plant.L_max)
-        k1a, k1b = rhs(al, dal, be, dbe, ax0, ay0, L, -vz)
-        a2, da2, b2, db2 = al + hs * dal, dal + hs * k1a, be + hs * dbe, dbe + hs * k1b
-        k2a, k2b = rhs(a2, da2, b2, db2, axh, ayh, Lh, -vzh)
-        a3, da3, b3, db3 = al + hs * da2, dal + hs * k2a, be + hs * db2, dbe + hs * k2b
-        k3a, k3b = rhs(a3, da3, b3, db3, axh, ayh, Lh, -vzh)
-        a4, da4, b4, db4 = al + s * da3, dal + s * k3a, be + s * db3, dbe + s * k3b
-        k4a, k4b = rhs(a4, da4, b4, db4, ax1, ay1, L1, -vz1)
-        s6 = s / 6.0
-        al += s6 * (dal + 2.0 * (da2 + da3) + da4)
-        be += s6 * (dbe + 2.0 * (db2 + db3) + db4)
-        dal += s6 * (k1a + 2.0 * (k2a + k3a) + k4a)
-        dbe += s6 * (k1b + 2.0 * (k2b + k3b) + k4b)
-        x += cx * s + ex * Fx
-        vx = cx + ex * Ex
-        y += cy * s + ey * Fy
-        vy = cy + ey * Ey
-        L, vz = L1, vz1
-    plant._x, plant._vx, plant._y, plant._vy = x, vx, y, vy
-    plant._al, plant._dal, plant._be, plant._dbe = al, dal, be, dbe
-    plant._L, plant._vz = L, vz
-
-
-def test_fused_nonlinear_step_equals_reference_bit_for_bit() -> None:
-    """The fused RK4 loop gives exactly the numbers of the per-stage form (the reference).
-
-    Random voltages held for random stretches, with stretches of zero hoist voltage
-    (the hoist then rests: the fused loop's shortcut), hoist stops hit at both ends,
-    and several sub-step counts.
-    """
     rng = np.random.default_rng(17)
-    damped = CraneParameters(D_x=2e-3, D_y=3e-3)  # every term of the right-hand side matters
-    for params, max_substep, h in ((P, 1e-3, 1e-3), (damped, 4e-4, 1e-3), (damped, 1e-3, 5e-3)):
-        fused = CranePlant(params, linear=False, max_substep=max_substep)
-        ref = CranePlant(params, linear=False, max_substep=max_substep)
-        ref._step_nonlinear = lambda ux, uy, uz, r=ref: _reference_nonlinear_step(r, ux, uy, uz)
-        seen_rest = seen_stop = 0
-        for _ in range(60):
-            u = rng.uniform(-2.5, 2.5, 3)
-            if rng.random() < 0.4:
-                u[2] = 0.0
-            for _ in range(int(rng.integers(5, 120))):
-                fused.step(h, *u)
-                ref.step(h, *u)
-                assert fused.output_values() == ref.output_values()
-                assert np.array_equal(fused.get_state(), ref.get_state())
-                seen_rest += fused._vz == 0.0 and u[2] == 0.0
-                seen_stop += fused._L in (fused._L_min, fused.L_max)
-        assert seen_rest and seen_stop  # both special cases were exercised
-        assert fused.outputs() == PlantOutputs(*ref.output_values())
+    L_min, L_max = P.L_min, 0.9
+    for _ in range(2000):
+        L = float(rng.uniform(L_min, L_max))
+        tau = float(rng.uniform(1e-5, 0.1))
+        T = float(rng.uniform(1e-3, 1.0))
+        assert _hoist_advance(L, 0.0, 0.0, tau, T, L_min, L_max) == (L, 0.0)
