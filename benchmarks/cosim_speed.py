@@ -18,7 +18,7 @@ Cases
       own code, called in one Python loop with the same Jacobi semantics and
       the same recording, no FMI at all (the floor);
     - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
-      ``AntiSwayControllerNative.fmu``, built by ``fmus.native``) swapped in;
+      ``AntiSwayControllerNative.fmu``, built by ``native.build``) swapped in;
     - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
       driven from Python without FMI.
 
@@ -157,11 +157,11 @@ def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, d
 
 
 def _build_native(work: Path, ssp: Path) -> Path:
-    """The paper SSP with the native (C) plant and controller swapped in (``fmus.native``)."""
+    """The paper SSP with the native (C) plant and controller swapped in (``native.build``)."""
     from dataclasses import replace
 
-    from fmus.native import build_native_controller, build_native_plant
     from master.ssp import open_system, write_ssp
+    from native.build import build_native_controller, build_native_plant
 
     out = work / "native"
     swap = {"plant": build_native_plant(out), "controller": build_native_controller(out)}

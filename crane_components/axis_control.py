@@ -73,8 +73,8 @@ class _Axis:
         # Exact ZOH reference model; p does not feed anything.
         self.a01, self.b0 = float(Ad[0, 1]), float(Bd[0])
         self.a11, self.b1 = float(Ad[1, 1]), float(Bd[1])
-        self._fixed_model = tuple(float(v) for v in (*Ad[2, 1:], Bd[2], *Ad[3, 1:], Bd[3]))
-        self._fixed_gains = (self.f1, self.f2, self.f3, self.f4) if self.feedback else None
+        self.a21, self.a22, self.a23, self.b2 = (float(v) for v in (*Ad[2, 1:], Bd[2]))
+        self.a31, self.a32, self.a33, self.b3 = (float(v) for v in (*Ad[3, 1:], Bd[3]))
         # -- beyond the paper: scheduling on L and input shapers
         self.schedule: GainSchedule | None = None
         self._model_table: _CubicTable | None = None
@@ -128,7 +128,10 @@ class _Axis:
             ps_old = self.shaper.output
             u_ref = (self.shaper.step(traj._pos) - ps_old) / (self.h * self.K)
         u_ff = self.notch.step(u_ref) if self.use_notch else u_ref
-        return self._close(u_ff, p, v, th, om, umax, self._fixed_gains, self._fixed_model)
+        # the coefficients are read at every tick (tests perturb them one by one)
+        gains = (self.f1, self.f2, self.f3, self.f4) if self.feedback else None
+        model = (self.a21, self.a22, self.a23, self.b2, self.a31, self.a32, self.a33, self.b3)
+        return self._close(u_ff, p, v, th, om, umax, gains, model)
 
     def step_scheduled(
         self, target: float, p: float, v: float, th: float, om: float, umax: float, L: float

@@ -21,41 +21,35 @@ class CraneError(Exception):
     """Base class of every error raised by :mod:`crane_components`."""
 
 
-class ParameterError(CraneError, ValueError):
-    """A parameter is out of its valid range (e.g. a rope length <= 0).
+class _NamedValueError(CraneError, ValueError):
+    """A value that is at fault, with the name it goes by and the rule it breaks.
 
     Parameters
     ----------
     name : str
-        Name of the offending parameter, e.g. ``"L0"``.
+        Name of the offending parameter or input, e.g. ``"L0"``, ``"u_x"``.
     value : object
         The rejected value.
     reason : str
         What the value must satisfy, e.g. ``"must be > 0"``.
     """
 
-    def __init__(self, name: str, value: object, reason: str) -> None:
-        self.name = name
-        self.value = value
-        self.reason = reason
-        super().__init__(f"parameter {name!r} = {_plain(value)!r}: {reason}")
-
-
-class InputError(CraneError, ValueError):
-    """An input signal is invalid (NaN, infinite, wrong shape).
-
-    Parameters
-    ----------
-    name : str
-        Name of the offending input, e.g. ``"u_x"``.
-    value : object
-        The rejected value.
-    reason : str
-        What the value must satisfy.
-    """
+    kind = "value"  # the word that starts the message
 
     def __init__(self, name: str, value: object, reason: str) -> None:
         self.name = name
         self.value = value
         self.reason = reason
-        super().__init__(f"input {name!r} = {_plain(value)!r}: {reason}")
+        super().__init__(f"{self.kind} {name!r} = {_plain(value)!r}: {reason}")
+
+
+class ParameterError(_NamedValueError):
+    """A parameter is out of its valid range (e.g. a rope length <= 0)."""
+
+    kind = "parameter"
+
+
+class InputError(_NamedValueError):
+    """An input signal is invalid (NaN, infinite, wrong shape)."""
+
+    kind = "input"

@@ -112,19 +112,9 @@ def kinematic_drive(
     pl = SrinivasPlanner(
         np.asarray(goal, dtype=float), config=planner or PlannerConfig(), params=params
     )
+    fuse = rec.update
     return _drive(
-        boxes,
-        start,
-        scfg,
-        pl,
-        rec.update,
-        steer,
-        fan_rate,
-        speed,
-        hoist_speed,
-        dt,
-        t_max,
-        params,
+        boxes, start, scfg, pl, fuse, steer, fan_rate, speed, hoist_speed, dt, t_max, params
     )
 
 
@@ -207,27 +197,13 @@ def kinematic_route_drive(
 
     Parameters
     ----------
-    boxes : sequence of Box
-        True obstacles [m].
-    start, goal : sequence of float
-        Load bottom-face centre at the start and the goal [m].
     config : RouteConfig, optional
         Route-mode configuration (default: ``RouteConfig()``).
-    sensor : SensorConfig, optional
-        Sensor configuration (default: the paper's fan, no noise).
     steer : bool
         Steer the fan toward the route's unknown cells through a
-        :class:`~crane_components.uss.FanTurret`.
-    fan_rate : float
-        Turret rate [rad/s].
-    speed, hoist_speed : float
-        Largest horizontal and vertical load speeds [m/s].
-    dt : float
-        Period of sensor, planner and motion [s].
-    t_max : float
-        Give up after this long [s] (``timed_out``).
-    params : CraneParameters
-        Load radius and height, rope length.
+        :class:`~crane_components.uss.FanTurret` (default True).
+    boxes, start, goal, sensor, fan_rate, speed, hoist_speed, dt, t_max, params
+        As in :func:`kinematic_drive`.
 
     Returns
     -------

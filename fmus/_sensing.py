@@ -25,63 +25,29 @@ __all__ = [
 # ---- sensor configuration, workspace and obstacle slots (sensor and planner) -------
 _SENSOR = SensorConfig()
 #: (name, vr, type, start, unit, description) of the SensorConfig parameters (angles in rad).
+_S, _H, _rad = _SENSOR, DEFAULT_PARAMETERS.suspension_height, math.radians
 SENSOR_PARAMETERS: tuple[tuple[str, int, str, Any, str, str], ...] = (
-    ("heading", 200, "Real", _SENSOR.heading, "rad", "bearing of the middle sensor, 0 = facing +x"),
-    (
-        "spacing",
-        201,
-        "Real",
-        math.radians(_SENSOR.spacing_deg),
-        "rad",
-        "bearing step between sensors",
-    ),
-    (
-        "beam_width",
-        202,
-        "Real",
-        math.radians(_SENSOR.beam_deg),
-        "rad",
-        "full cone angle of a sensor",
-    ),
-    ("r_min", 203, "Real", _SENSOR.r_min, "m", "shortest range (nearer echoes read r_min)"),
-    ("r_max", 204, "Real", _SENSOR.r_max, "m", "longest range; no echo or dropout reads r_max"),
-    ("resolution", 205, "Real", _SENSOR.resolution, "m", "range quantisation step (0: off)"),
-    ("noise_std", 206, "Real", _SENSOR.noise_std, "m", "standard deviation of range noise"),
-    ("dropout_prob", 207, "Real", _SENSOR.dropout_prob, "", "probability that a reading is lost"),
-    ("seed", 208, "Integer", _SENSOR.seed, "", "seed of the noise and dropout generator"),
-    (
-        "depression",
-        209,
-        "Real",
-        math.radians(_SENSOR.depression_deg),
-        "rad",
-        "cone axis below horizontal",
-    ),
-    (
-        "mount_height",
-        210,
-        "Real",
-        DEFAULT_PARAMETERS.suspension_height,
-        "m",
-        "sensor height above the floor",
-    ),
-    (
-        "mount_offset",
-        211,
-        "Real",
-        _SENSOR.mount_offset,
-        "m",
-        "array offset ahead of the trolley axis",
-    ),
+    ("heading", 200, "Real", _S.heading, "rad", "bearing of the middle sensor, 0 = facing +x"),
+    ("spacing", 201, "Real", _rad(_S.spacing_deg), "rad", "bearing step between sensors"),
+    ("beam_width", 202, "Real", _rad(_S.beam_deg), "rad", "full cone angle of a sensor"),
+    ("r_min", 203, "Real", _S.r_min, "m", "shortest range (nearer echoes read r_min)"),
+    ("r_max", 204, "Real", _S.r_max, "m", "longest range; no echo or dropout reads r_max"),
+    ("resolution", 205, "Real", _S.resolution, "m", "range quantisation step (0: off)"),
+    ("noise_std", 206, "Real", _S.noise_std, "m", "standard deviation of range noise"),
+    ("dropout_prob", 207, "Real", _S.dropout_prob, "", "probability that a reading is lost"),
+    ("seed", 208, "Integer", _S.seed, "", "seed of the noise and dropout generator"),
+    ("depression", 209, "Real", _rad(_S.depression_deg), "rad", "cone axis below horizontal"),
+    ("mount_height", 210, "Real", _H, "m", "sensor height above the floor"),
+    ("mount_offset", 211, "Real", _S.mount_offset, "m", "array offset ahead of the trolley axis"),
     (
         "spurious_prob",
         212,
         "Real",
-        _SENSOR.spurious_prob,
+        _S.spurious_prob,
         "",
         "probability of a spurious early echo per reading",
     ),
-    ("dead_mask", 213, "Integer", _SENSOR.dead_mask, "", "bit k set: sensor k+1 is dead"),
+    ("dead_mask", 213, "Integer", _S.dead_mask, "", "bit k set: sensor k+1 is dead"),
 )
 WORKSPACE_PARAMETERS = (
     ("x_size", 220, "workspace extent in x"),
@@ -130,24 +96,29 @@ def _deg(rad: float) -> float:
     return round(math.degrees(rad), 9)
 
 
+#: SensorConfig fields that are FMU parameters of the same name and unit.
+_AS_IS = (
+    "heading",
+    "r_min",
+    "r_max",
+    "resolution",
+    "noise_std",
+    "dropout_prob",
+    "seed",
+    "mount_height",
+    "mount_offset",
+    "spurious_prob",
+    "dead_mask",
+)
+
+
 def sensor_config(p: dict[str, Any]) -> SensorConfig:
     """The core's SensorConfig (count 7) from the FMU parameter values ``p``."""
+    angles = {"spacing_deg": "spacing", "beam_deg": "beam_width", "depression_deg": "depression"}
     return SensorConfig(
         count=7,
-        spacing_deg=_deg(p["spacing"]),
-        heading=p["heading"],
-        beam_deg=_deg(p["beam_width"]),
-        r_min=p["r_min"],
-        r_max=p["r_max"],
-        resolution=p["resolution"],
-        noise_std=p["noise_std"],
-        dropout_prob=p["dropout_prob"],
-        seed=p["seed"],
-        depression_deg=_deg(p["depression"]),
-        mount_height=p["mount_height"],
-        mount_offset=p["mount_offset"],
-        spurious_prob=p["spurious_prob"],
-        dead_mask=p["dead_mask"],
+        **{field: _deg(p[name]) for field, name in angles.items()},
+        **{name: p[name] for name in _AS_IS},
     )
 
 

@@ -35,19 +35,24 @@ import uuid
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 import pythonfmu
 
-from fmus._slave import UNITS
+from fmus.model_description import (
+    adapter_description,
+    format_start,
+    model_description,
+)
 
 __all__ = [
     "ADAPTERS",
     "DEFAULT_OUT",
     "build_all",
     "build_fmu",
+    "doc_page",
     "markdown_to_html",
     "variable_table",
+    "write_archive",
 ]
 
 HERE = Path(__file__).resolve().parent
@@ -106,34 +111,28 @@ def _rewrite(text: str, names: dict[str, str]) -> str:
 
 
 # ---- modelDescription.xml ----------------------------------------------------------
-def _fmt(value: object, typ: str) -> str:
-    if typ == "Real":
-        return repr(float(value))
-    if typ == "Boolean":
-        return "true" if value else "false"
-    return str(int(value))
-
-
 def _model_description(slave: object, cls: type, guid: str) -> bytes:
-    stock = slave.to_xml()  # what pythonfmu writes; completed below
+    """The XML of :mod:`fmus.model_description`, checked against the staged adapter:
+    pythonfmu's own description (``to_xml``) has the pinned value references and
+    the instance reports the declared start values."""
+    stock = slave.to_xml()
     decl = {v.name: v for v in cls.VARIABLES}
-    if len(decl) != len(cls.VARIABLES) or len({v.vr for v in cls.VARIABLES}) != len(decl):
-        raise RuntimeError(f"{cls.__name__}: duplicate variable name or value reference")
-    root = ET.Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "2.0",
-            "modelName": cls.__name__,
-            "guid": guid,
-            "description": cls.DESCRIPTION,
-            "version": "0.1.0",
-            "generationTool": f"crane-cosim fmus.build (PythonFMU {pythonfmu.__version__})",
-            "variableNamingConvention": "structured",
-        },
-    )
-    cs = dict(stock.find("CoSimulation").attrib)
-    cs.update(
-        modelIdentifier=cls.__name__,
+    if len(decl) != len(cls.VARIABLES):
+        raise RuntimeError(f"{cls.__name__}: duplicate variable name")
+    getters = {"Real": slave.get_real, "Integer": slave.get_integer, "Boolean": slave.get_boolean}
+    if {sv.get("name") for sv in stock.find("ModelVariables")} != set(decl):
+        raise RuntimeError(f"{cls.__name__}: pythonfmu registered other variables than declared")
+    for sv in stock.find("ModelVariables"):
+        v = decl[sv.get("name")]
+        if int(sv.get("valueReference")) != v.vr:
+            raise RuntimeError(f"{cls.__name__}.{v.name}: value reference is not the pinned one")
+        if v.initial != "calculated":
+            start = getters[v.type]([v.vr])[0]
+            if start != v.start or next(iter(sv)).get("start") is None:
+                raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
+    cosim = dict(stock.find("CoSimulation").attrib)
+    cosim.pop("modelIdentifier", None)
+    cosim.update(
         needsExecutionTool="true",
         canHandleVariableCommunicationStepSize="true",
         canInterpolateInputs="false",
@@ -142,65 +141,19 @@ def _model_description(slave: object, cls: type, guid: str) -> bytes:
         canGetAndSetFMUstate="true",
         canSerializeFMUstate="true",
     )
-    ET.SubElement(root, "CoSimulation", dict(sorted(cs.items())))
-    unit_definitions(root, {v.unit for v in cls.VARIABLES if v.unit})
-    root.append(stock.find("LogCategories"))
-    ET.SubElement(
-        root,
-        "DefaultExperiment",
-        startTime="0.0",
-        stopTime=repr(float(cls.STOP_TIME)),
-        stepSize=repr(float(cls.STEP_SIZE)),
-    )
-    mv = ET.SubElement(root, "ModelVariables")
-    index: dict[str, int] = {}
-    for sv in stock.find("ModelVariables"):
-        v = decl[sv.get("name")]
-        if int(sv.get("valueReference")) != v.vr:
-            raise RuntimeError(f"{cls.__name__}.{v.name}: value reference is not the pinned one")
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description}
-        attrs.update(causality=v.causality, variability=v.variability)
-        if v.initial:
-            attrs["initial"] = v.initial
-        el = ET.SubElement(mv, "ScalarVariable", attrs)
-        tattrs = {}
-        if v.unit:
-            tattrs["unit"] = v.unit
-        if v.initial != "calculated":
-            (stock_type,) = list(sv)
-            start = {"Real": slave.get_real, "Integer": slave.get_integer}.get(
-                v.type, slave.get_boolean
-            )([v.vr])[0]
-            if start != v.start or stock_type.get("start") is None:
-                raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
-            tattrs["start"] = _fmt(start, v.type)
-        ET.SubElement(el, v.type, tattrs)
-        index[v.name] = len(index) + 1
-    ms = ET.SubElement(root, "ModelStructure")
-    outs = [v for v in cls.VARIABLES if v.causality == "output"]
-    if outs:
-        node = ET.SubElement(ms, "Outputs")
-        for v in sorted(outs, key=lambda v: index[v.name]):
-            # outputs are computed in fmi2DoStep only: no direct feed-through
-            ET.SubElement(node, "Unknown", index=str(index[v.name]), dependencies="")
-    node = ET.SubElement(ms, "InitialUnknowns")
-    for v in sorted(
-        (v for v in cls.VARIABLES if v.initial == "calculated"), key=lambda v: index[v.name]
-    ):
-        ET.SubElement(node, "Unknown", index=str(index[v.name]))
-    ET.indent(root, "  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
-
-
-def unit_definitions(root: ET.Element, units: set[str]) -> None:
-    """Append ``<UnitDefinitions>`` with the SI base units of ``units`` (FMI 2.0 and 3.0)."""
-    node = ET.SubElement(root, "UnitDefinitions")
-    for name in sorted(units):
-        ET.SubElement(
-            ET.SubElement(node, "Unit", name=name),
-            "BaseUnit",
-            {k: str(e) for k, e in UNITS[name].items()},
+    tool = f"crane-cosim fmus.build (PythonFMU {pythonfmu.__version__})"
+    # pythonfmu's order of the variables (registration), which the FMUs have always had
+    order = [decl[sv.get("name")] for sv in stock.find("ModelVariables")]
+    return model_description(
+        adapter_description(
+            cls,
+            fmi=2,
+            token=guid,
+            generation_tool=tool,
+            cosimulation=dict(sorted(cosim.items())),
+            variables=order,
         )
+    )
 
 
 # ---- documentation -----------------------------------------------------------------
@@ -211,7 +164,7 @@ def variable_table(cls: type) -> str:
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for v in sorted(cls.VARIABLES, key=lambda v: v.vr):
-        start = "" if v.start is None else _fmt(v.start, v.type)
+        start = "" if v.start is None else format_start(v.start, v.type)
         rows.append(
             f"| `{v.name}` | {v.vr} | {v.causality} | {v.variability} | {v.type} | "
             f"{v.unit or '-'} | {start} | {v.description} |"
@@ -283,18 +236,38 @@ def markdown_to_html(md: str, title: str) -> str:
     )
 
 
-def _doc_page(cls: type) -> str:
-    page = (HERE / "doc" / f"{cls.__name__}.md").read_text(encoding="utf-8")
+#: What a machine needs to run a Python FMU (its documentation page says so).
+PYTHON_REQUIREMENTS = (
+    "Python >= 3.11 (the FMU runs inside the host's interpreter; a non-Python host"
+    " needs libpython preloaded)",
+    "numpy, scipy, control 0.10 (`resources/requirements.txt`)",
+    "the pythonfmu 0.7.0 runtime is bundled in `resources/pythonfmu`",
+)
+
+
+def doc_page(intro: Path, cls: type, requirements: tuple[str, ...]) -> str:
+    """An FMU's documentation page (Markdown).
+
+    Parameters
+    ----------
+    intro : Path
+        The hand-written part (a Markdown file).
+    cls : type
+        Anything with the FMU's ``VARIABLES`` (their table is appended).
+    requirements : tuple of str
+        What the machine that runs the FMU needs, one bullet each.
+    """
     return (
-        page.rstrip()
+        intro.read_text(encoding="utf-8").rstrip()
         + "\n\n## Variables\n\n"
         + variable_table(cls)
         + "\n## Requirements of the machine that runs it\n\n"
-        "- Python >= 3.11 (the FMU runs inside the host's interpreter; a non-Python host"
-        " needs libpython preloaded)\n"
-        "- numpy, scipy, control 0.10 (`resources/requirements.txt`)\n"
-        "- the pythonfmu 0.7.0 runtime is bundled in `resources/pythonfmu`\n"
+        + "".join(f"- {r}\n" for r in requirements)
     )
+
+
+def _doc_page(cls: type) -> str:
+    return doc_page(HERE / "doc" / f"{cls.__name__}.md", cls, PYTHON_REQUIREMENTS)
 
 
 # ---- assembly ----------------------------------------------------------------------

@@ -29,7 +29,6 @@ import re
 import sys
 import uuid
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 import pythonfmu3
 
@@ -37,28 +36,34 @@ from fmus._fmi3_compat import TIME_VR
 from fmus.build import (
     ADAPTERS,
     HERE,
+    PYTHON_REQUIREMENTS,
     REQUIREMENTS,
     _closure,
     _digest,
-    _doc_page,
-    _fmt,
     build_all,
     bundle_sources,
+    doc_page,
     markdown_to_html,
     staged_class,
-    unit_definitions,
     write_archive,
 )
+from fmus.model_description import FMI3_TYPES, adapter_description, model_description
 
 __all__ = ["DEFAULT_OUT3", "FMI3_TYPES", "build_fmu3"]
 
 #: Default output folder of the FMI 3.0 build (scenario variants point here).
 DEFAULT_OUT3 = HERE / "build" / "fmi3"
-#: Declared type -> FMI 3.0 element.
-FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 _FORMAT3 = "crane-cosim-fmu3-1"  # bump when the layout produced here changes
 _PYFMU3 = Path(pythonfmu3.__file__).resolve().parent
 _COMPAT = "fmus/_fmi3_compat.py"
+_COSIM3 = {  # CoSimulation flags of the FMI 3.0 build
+    "needsExecutionTool": "true",
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canGetAndSetFMUState": "true",
+    "canSerializeFMUState": "true",
+    "canHandleVariableCommunicationStepSize": "true",
+    "hasEventMode": "false",
+}
 _PLATFORMS = (  # pythonfmu3 binary -> FMI 3.0 platform tuple folder, extension
     ("x86_64-linux", "libpythonfmu-export.so", ".so"),
     ("x86_64-windows", "pythonfmu-export.dll", ".dll"),
@@ -66,81 +71,19 @@ _PLATFORMS = (  # pythonfmu3 binary -> FMI 3.0 platform tuple folder, extension
 
 
 def _model_description3(slave: object, cls: type, token: str) -> bytes:
-    decl = list(cls.VARIABLES)
-    if len({v.name for v in decl}) != len(decl) or len({v.vr for v in decl}) != len(decl):
-        raise RuntimeError(f"{cls.__name__}: duplicate variable name or value reference")
-    root = ET.Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "3.0",
-            "modelName": cls.__name__,
-            "instantiationToken": token,
-            "description": cls.DESCRIPTION,
-            "version": "0.1.0",
-            "generationTool": f"crane-cosim fmus.build3 (PythonFMU3 {pythonfmu3.__version__})",
-            "variableNamingConvention": "structured",
-        },
-    )
-    ET.SubElement(
-        root,
-        "CoSimulation",
-        {
-            "modelIdentifier": cls.__name__,
-            "needsExecutionTool": "true",
-            "canBeInstantiatedOnlyOncePerProcess": "false",
-            "canGetAndSetFMUState": "true",
-            "canSerializeFMUState": "true",
-            "canHandleVariableCommunicationStepSize": "true",
-            "hasEventMode": "false",
-        },
-    )
-    unit_definitions(root, {v.unit for v in decl if v.unit} | {"s"})  # s: the time variable
-    cats = ET.SubElement(root, "LogCategories")
-    for name, text in cls.log_categories.items():
-        ET.SubElement(cats, "Category", name=name, description=text)
-    ET.SubElement(
-        root,
-        "DefaultExperiment",
-        startTime="0.0",
-        stopTime=repr(float(cls.STOP_TIME)),
-        stepSize=repr(float(cls.STEP_SIZE)),
-    )
-    mv = ET.SubElement(root, "ModelVariables")
-    if TIME_VR in {v.vr for v in decl} or "time" in {v.name for v in decl}:
-        raise RuntimeError(f"{cls.__name__}: value reference {TIME_VR} or name 'time' is taken")
-    ET.SubElement(
-        mv,
-        "Float64",
-        name="time",
-        valueReference=str(TIME_VR),
-        description="simulation time (the end of the last completed step)",
-        causality="independent",
-        variability="continuous",
-        unit="s",
-    )
+    """The XML of :mod:`fmus.model_description`; the instance must report the declared starts."""
     getters = {"Real": slave.get_real, "Integer": slave.get_integer, "Boolean": slave.get_boolean}
-    for v in sorted(decl, key=lambda v: v.vr):
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description}
-        attrs.update(causality=v.causality, variability=v.variability)
-        if v.initial:
-            attrs["initial"] = v.initial
+    for v in cls.VARIABLES:
         if v.initial != "calculated":
             start = getters[v.type]([v.vr])[0]
             if start != v.start:
                 raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
-            attrs["start"] = _fmt(start, v.type)
-        if v.unit:
-            attrs["unit"] = v.unit
-        ET.SubElement(mv, FMI3_TYPES[v.type], attrs)
-    ms = ET.SubElement(root, "ModelStructure")
-    for v in sorted(decl, key=lambda v: v.vr):
-        if v.causality == "output":  # computed in fmi3DoStep only: no direct feed-through
-            ET.SubElement(ms, "Output", valueReference=str(v.vr), dependencies="")
-    for v in sorted(decl, key=lambda v: v.vr):
-        if v.initial == "calculated":
-            ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr))
-    ET.indent(root, "  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+    tool = f"crane-cosim fmus.build3 (PythonFMU3 {pythonfmu3.__version__})"
+    return model_description(
+        adapter_description(
+            cls, fmi=3, token=token, generation_tool=tool, cosimulation=_COSIM3, time_vr=TIME_VR
+        )
+    )
 
 
 def _entry_script(name: str, adapter_module: str, compat: str) -> bytes:
@@ -155,16 +98,13 @@ def _entry_script(name: str, adapter_module: str, compat: str) -> bytes:
 
 
 def _doc_page3(cls: type) -> str:
-    page = _doc_page(cls)
     note = (
-        f"- the pythonfmu3 {pythonfmu3.__version__} runtime is bundled in `resources/pythonfmu3`"
+        f"the pythonfmu3 {pythonfmu3.__version__} runtime is bundled in `resources/pythonfmu3`"
         " (this is the FMI 3.0 build of the block; same variables and value references as the"
         " FMI 2.0 build)"
     )
-    lines = [note if "runtime is bundled in" in line else line for line in page.splitlines()]
-    if note not in lines:
-        lines.append(note)
-    return "\n".join(lines) + "\n"
+    intro = HERE / "doc" / f"{cls.__name__}.md"
+    return doc_page(intro, cls, (*PYTHON_REQUIREMENTS[:-1], note))  # [-1]: pythonfmu's
 
 
 def build_fmu3(name: str, out_dir: Path) -> Path:

@@ -7,4 +7,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-.venv/bin/python}"
-exec "$PY" -m fmus.native "${1:-fmus/build}"
+exec "$PY" -m native.build "${1:-fmus/build}"

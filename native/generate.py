@@ -16,9 +16,9 @@ The generated ``fmu_variables.h`` is what the shared FMI 2.0 layer
 GUID, the magic number of its saved state, the tables and value-reference lookups,
 and the ``#include`` of the model's header (its ``FmuModelState``).
 
-Usage (normally called by ``fmus.native``)::
+Usage (normally called by ``native.build``)::
 
-    python native/generate.py MODEL OUT_DIR   # writes fmu_variables.h, modelDescription.xml
+    python -m native.generate MODEL OUT_DIR   # writes fmu_variables.h, modelDescription.xml
 """
 
 from __future__ import annotations
@@ -28,14 +28,12 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 from fmus._slave import UNITS, Var
 from fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
-
-# _fmt: the start-value format of the Python FMUs' modelDescription.xml
-from fmus.build import _fmt
 from fmus.crane_plant import CranePlant
+from fmus.model_description import adapter_description
+from fmus.model_description import model_description as write_model_description
 
 __all__ = [
     "CONTROLLER",
@@ -59,6 +57,18 @@ _CAUSALITY = {
     "output": "FMU_OUTPUT",
     "parameter": "FMU_PARAMETER",
     "calculatedParameter": "FMU_CALCULATED",
+}
+_COSIMULATION = {  # what native/fmi2_layer.c implements
+    "needsExecutionTool": "false",
+    "canHandleVariableCommunicationStepSize": "true",
+    "canInterpolateInputs": "false",
+    "maxOutputDerivativeOrder": "0",
+    "canRunAsynchronuously": "false",
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canNotUseMemoryManagementFunctions": "true",
+    "canGetAndSetFMUstate": "true",
+    "canSerializeFMUstate": "true",
+    "providesDirectionalDerivative": "false",
 }
 _PREFIX = {"Real": "R", "Integer": "I", "Boolean": "B"}
 _TABLE = {"Real": "FMU_REAL_VARS", "Integer": "FMU_INT_VARS", "Boolean": "FMU_BOOL_VARS"}
@@ -262,12 +272,10 @@ def model_description(
     source_files: Sequence[str] = (),
     generation_tool: str = "crane-cosim native/generate.py",
 ) -> bytes:
-    """The FMI 2.0 ``modelDescription.xml`` of a native FMU.
+    """The FMI 2.0 ``modelDescription.xml`` of a native FMU (:mod:`fmus.model_description`).
 
-    Same variable attributes as the Python FMU (``fmus.build``): explicit causality /
-    variability / initial, SI units with their base units, exact (``repr``) start
-    values, outputs without direct feed-through, outputs and calculated parameters
-    as initial unknowns; plus ``needsExecutionTool="false"`` and ``SourceFiles``.
+    The writer of the Python FMUs, with ``needsExecutionTool="false"``, the
+    flags of the C layer and ``SourceFiles``.
 
     Parameters
     ----------
@@ -286,90 +294,27 @@ def model_description(
     bytes
         UTF-8 XML.
     """
-    variables = model.variables
-    _check(variables)
-    root = ET.Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "2.0",
-            "modelName": model.identifier,
-            "guid": guid,
-            "description": model.description,
-            "version": "0.1.0",
-            "generationTool": generation_tool,
-            "variableNamingConvention": "structured",
-            "numberOfEventIndicators": "0",
-        },
-    )
-    cs = ET.SubElement(
-        root,
-        "CoSimulation",
-        {
-            "modelIdentifier": model.identifier,
-            "needsExecutionTool": "false",
-            "canHandleVariableCommunicationStepSize": "true",
-            "canInterpolateInputs": "false",
-            "maxOutputDerivativeOrder": "0",
-            "canRunAsynchronuously": "false",
-            "canBeInstantiatedOnlyOncePerProcess": "false",
-            "canNotUseMemoryManagementFunctions": "true",
-            "canGetAndSetFMUstate": "true",
-            "canSerializeFMUstate": "true",
-            "providesDirectionalDerivative": "false",
-        },
-    )
-    if source_files:
-        sf = ET.SubElement(cs, "SourceFiles")
-        for name in source_files:
-            ET.SubElement(sf, "File", name=name)
-    units = ET.SubElement(root, "UnitDefinitions")
-    for name in sorted({v.unit for v in variables if v.unit}):
-        ET.SubElement(
-            ET.SubElement(units, "Unit", name=name),
-            "BaseUnit",
-            {k: str(e) for k, e in UNITS[name].items()},
+    _check(model.variables)
+    return write_model_description(
+        adapter_description(
+            model.slave,
+            fmi=2,
+            token=guid,
+            generation_tool=generation_tool,
+            cosimulation=_COSIMULATION,
+            name=model.identifier,
+            description=model.description,
+            variables=model.variables,
+            source_files=tuple(source_files),
+            root_extra={"numberOfEventIndicators": "0"},
         )
-    cats = ET.SubElement(root, "LogCategories")
-    for status in ("Warning", "Discard", "Error", "Fatal"):
-        text = f"Log messages with fmi2{status} status."
-        ET.SubElement(cats, "Category", name=f"logStatus{status}", description=text)
-    ET.SubElement(cats, "Category", name="logAll", description="Log all messages.")
-    ET.SubElement(
-        root,
-        "DefaultExperiment",
-        startTime="0.0",
-        stopTime=repr(float(model.slave.STOP_TIME)),
-        stepSize=repr(float(model.slave.STEP_SIZE)),
     )
-    mv = ET.SubElement(root, "ModelVariables")
-    index: dict[str, int] = {}
-    for v in variables:  # declaration order, as in the Python FMU
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description}
-        attrs.update(causality=v.causality, variability=v.variability)
-        if v.initial:
-            attrs["initial"] = v.initial
-        tattrs = {"unit": v.unit} if v.unit else {}
-        if v.initial != "calculated":
-            tattrs["start"] = _fmt(v.start, v.type)
-        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), v.type, tattrs)
-        index[v.name] = len(index) + 1
-    ms = ET.SubElement(root, "ModelStructure")
-    for tag, chosen, deps in (
-        ("Outputs", [v for v in variables if v.causality == "output"], {"dependencies": ""}),
-        ("InitialUnknowns", [v for v in variables if v.initial == "calculated"], {}),
-    ):
-        if chosen:
-            node = ET.SubElement(ms, tag)
-            for v in chosen:
-                ET.SubElement(node, "Unknown", index=str(index[v.name]), **deps)
-    ET.indent(root, "  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Write ``fmu_variables.h`` and ``modelDescription.xml`` of ``argv[0]`` into ``argv[1]``.
 
-    For inspection (the GUID is all zeros); the build is ``fmus.native``.
+    For inspection (the GUID is all zeros); the build is ``native.build``.
     """
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] not in MODELS:

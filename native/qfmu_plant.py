@@ -1,6 +1,6 @@
 """Build the qfmu state-space FMU of the linear crane axes (runs under qfmu's Python).
 
-Called by ``fmus.native.build_qfmu_plant`` as
+Called by ``native.build.build_qfmu_plant`` as
 ``<qfmu python> native/qfmu_plant.py OUT.fmu < spec.json`` with the JSON object
 ``{"A": [[...]], "B": [[...]], "C": [[...]], "D": [[...]], "x0": [...], "dt": h}``.
 Imports only numpy and qfmu (it must run in an environment that has qfmu's pinned

@@ -34,7 +34,7 @@ def test_our_fmus_pass(block: str, built_fmus: Path) -> None:
 
 
 def test_native_plant_and_controller_pass(tmp_path: Path) -> None:
-    from fmus.native import build_native_controller, build_native_plant
+    from native.build import build_native_controller, build_native_plant
 
     for block, fmu in (
         ("CranePlant", build_native_plant(tmp_path)),

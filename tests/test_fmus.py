@@ -30,6 +30,28 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNNER = ROOT / "tests" / "fmu_helpers" / "runner.py"
 NAMES = ("CranePlant", "UltrasonicSensor", "PathPlanner", "AntiSwayController")
 
+#: The sensor model's parameters, pinned alike in the sensor and the planner.
+_SENSING = (
+    "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
+    "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
+    "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
+    "obstacle_count=230 "
+    "obstacle[1].x_min=300 obstacle[1].x_max=301 obstacle[1].y_min=302 "
+    "obstacle[1].y_max=303 obstacle[1].height=304 obstacle[2].x_min=310 "
+    "obstacle[2].x_max=311 obstacle[2].y_min=312 obstacle[2].y_max=313 "
+    "obstacle[2].height=314 obstacle[3].x_min=320 obstacle[3].x_max=321 "
+    "obstacle[3].y_min=322 obstacle[3].y_max=323 obstacle[3].height=324 "
+    "obstacle[4].x_min=330 obstacle[4].x_max=331 obstacle[4].y_min=332 "
+    "obstacle[4].y_max=333 obstacle[4].height=334 obstacle[5].x_min=340 "
+    "obstacle[5].x_max=341 obstacle[5].y_min=342 obstacle[5].y_max=343 "
+    "obstacle[5].height=344 obstacle[6].x_min=350 obstacle[6].x_max=351 "
+    "obstacle[6].y_min=352 obstacle[6].y_max=353 obstacle[6].height=354 "
+    "obstacle[7].x_min=360 obstacle[7].x_max=361 obstacle[7].y_min=362 "
+    "obstacle[7].y_max=363 obstacle[7].height=364 obstacle[8].x_min=370 "
+    "obstacle[8].x_max=371 obstacle[8].y_min=372 obstacle[8].y_max=373 "
+    "obstacle[8].height=374 "
+)
+
 #: Pinned value references: changing one breaks every SSP file and master that uses it.
 PINNED = {
     "CranePlant": (
@@ -40,48 +62,14 @@ PINNED = {
     ),
     "UltrasonicSensor": (
         "x_t=0 y_t=1 heading_cmd=2 r[1]=100 r[2]=101 r[3]=102 r[4]=103 r[5]=104 r[6]=105 "
-        "r[7]=106 fan_heading=107 fan_steering=214 fan_rate=215 "
-        "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
-        "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
-        "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
-        "obstacle_count=230 "
-        "obstacle[1].x_min=300 obstacle[1].x_max=301 obstacle[1].y_min=302 "
-        "obstacle[1].y_max=303 obstacle[1].height=304 obstacle[2].x_min=310 "
-        "obstacle[2].x_max=311 obstacle[2].y_min=312 obstacle[2].y_max=313 "
-        "obstacle[2].height=314 obstacle[3].x_min=320 obstacle[3].x_max=321 "
-        "obstacle[3].y_min=322 obstacle[3].y_max=323 obstacle[3].height=324 "
-        "obstacle[4].x_min=330 obstacle[4].x_max=331 obstacle[4].y_min=332 "
-        "obstacle[4].y_max=333 obstacle[4].height=334 obstacle[5].x_min=340 "
-        "obstacle[5].x_max=341 obstacle[5].y_min=342 obstacle[5].y_max=343 "
-        "obstacle[5].height=344 obstacle[6].x_min=350 obstacle[6].x_max=351 "
-        "obstacle[6].y_min=352 obstacle[6].y_max=353 obstacle[6].height=354 "
-        "obstacle[7].x_min=360 obstacle[7].x_max=361 obstacle[7].y_min=362 "
-        "obstacle[7].y_max=363 obstacle[7].height=364 obstacle[8].x_min=370 "
-        "obstacle[8].x_max=371 obstacle[8].y_min=372 obstacle[8].y_max=373 "
-        "obstacle[8].height=374 "
+        "r[7]=106 fan_heading=107 fan_steering=214 fan_rate=215 " + _SENSING
     ),
     "PathPlanner": (
         "r[1]=0 r[2]=1 r[3]=2 r[4]=3 r[5]=4 r[6]=5 r[7]=6 x_t=10 y_t=11 vx_t=12 vy_t=13 "
         "x_load=14 y_load=15 z_load=16 fan_heading=17 x_n=100 y_n=101 z_n=102 status=103 "
         "r_fc=104 reason_code=105 sensor_faults=106 heading_cmd=107 "
-        "heading=200 spacing=201 beam_width=202 r_min=203 r_max=204 resolution=205 "
-        "noise_std=206 dropout_prob=207 seed=208 depression=209 mount_height=210 "
-        "mount_offset=211 spurious_prob=212 dead_mask=213 x_size=220 y_size=221 z_size=222 "
-        "obstacle_count=230 "
-        "obstacle[1].x_min=300 obstacle[1].x_max=301 obstacle[1].y_min=302 "
-        "obstacle[1].y_max=303 obstacle[1].height=304 obstacle[2].x_min=310 "
-        "obstacle[2].x_max=311 obstacle[2].y_min=312 obstacle[2].y_max=313 "
-        "obstacle[2].height=314 obstacle[3].x_min=320 obstacle[3].x_max=321 "
-        "obstacle[3].y_min=322 obstacle[3].y_max=323 obstacle[3].height=324 "
-        "obstacle[4].x_min=330 obstacle[4].x_max=331 obstacle[4].y_min=332 "
-        "obstacle[4].y_max=333 obstacle[4].height=334 obstacle[5].x_min=340 "
-        "obstacle[5].x_max=341 obstacle[5].y_min=342 obstacle[5].y_max=343 "
-        "obstacle[5].height=344 obstacle[6].x_min=350 obstacle[6].x_max=351 "
-        "obstacle[6].y_min=352 obstacle[6].y_max=353 obstacle[6].height=354 "
-        "obstacle[7].x_min=360 obstacle[7].x_max=361 obstacle[7].y_min=362 "
-        "obstacle[7].y_max=363 obstacle[7].height=364 obstacle[8].x_min=370 "
-        "obstacle[8].x_max=371 obstacle[8].y_min=372 obstacle[8].y_max=373 "
-        "obstacle[8].height=374 x_g=400 y_g=401 z_g=402 C_o=403 r_fc_max=404 "
+        + _SENSING
+        + "x_g=400 y_g=401 z_g=402 C_o=403 r_fc_max=404 "
         "swing_angle_max=405 tracking_margin=406 sensor_margin=407 goal_tol=408 "
         "arrive_tol=409 settle_speed=410 max_steps=411 stuck_window=412 stuck_progress=413 "
         "influence_range=414 unknown_as_obstacle=415 slide=416 cell=417 known_map=418 "

@@ -173,13 +173,17 @@ def _overlap_by_sampling(c: np.ndarray, radius: float, height: float, b: Box, n:
     return bool(np.any((r2 < radius**2) & (Z > c[2]) & (Z < c[2] + height)))
 
 
+#: One box and a load cylinder (bottom-face centre c, radius, height) [m].
+_ONE_BOX_AND_CYLINDER = {
+    "b": boxes(n_max=1).filter(bool).map(lambda x: x[0]),
+    "c": st.tuples(coord, coord, fl(-0.1, 0.5)),
+    "radius": fl(0.01, 0.15),
+    "height": fl(0.01, 0.1),
+}
+
+
 @settings(max_examples=200, deadline=None)
-@given(
-    b=boxes(n_max=1).filter(bool).map(lambda x: x[0]),
-    c=st.tuples(coord, coord, fl(-0.1, 0.5)),
-    radius=fl(0.01, 0.15),
-    height=fl(0.01, 0.1),
-)
+@given(**_ONE_BOX_AND_CYLINDER)
 def test_cylinder_clearance_sign(b, c, radius, height) -> None:
     assume(b.height > 0.02)
     c = np.array(c)
@@ -190,12 +194,7 @@ def test_cylinder_clearance_sign(b, c, radius, height) -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(
-    b=boxes(n_max=1).filter(bool).map(lambda x: x[0]),
-    c=st.tuples(coord, coord, fl(-0.1, 0.5)),
-    radius=fl(0.01, 0.15),
-    height=fl(0.01, 0.1),
-)
+@given(**_ONE_BOX_AND_CYLINDER)
 def test_cylinder_clearance_is_the_distance_when_apart(b, c, radius, height) -> None:
     c = np.array(c)
     g = cylinder_box_clearance(c, radius, height, b)

@@ -18,11 +18,8 @@ that into a first-order bound per tick, from the actual signals.
 
 from __future__ import annotations
 
-import csv
 import math
 import shutil
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -39,7 +36,6 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-from fmpy.validation import validate_fmu
 
 from crane_components.controller import CASE1, CASE2, ControllerConfig, LqrWeights
 from crane_components.controller import AntiSwayController as Core
@@ -48,7 +44,8 @@ from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
 from crane_components.plant import CranePlant as PlantCore
 from fmus.anti_sway_controller import EXTENSION_PARAMETERS
 from fmus.anti_sway_controller import AntiSwayController as Decl
-from fmus.native import CONTROLLER_IDENTIFIER, build_native_controller
+from native.build import CONTROLLER_IDENTIFIER, build_native_controller
+from tests.helpers import run_with_and_without_swap, variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = float(np.finfo(float).eps)
@@ -224,22 +221,6 @@ def run_scripted(native, mode: int, notch: bool, comm_ticks: int = 1, n_ticks: i
 
 
 # ---- validation and interface -------------------------------------------------------------
-def test_validate_fmu_clean(native):
-    assert validate_fmu(str(native[0])) == []
-
-
-def test_fmutool_check_clean(native):
-    exe = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
-    if not Path(exe).is_file():
-        pytest.skip("fmutool (fmu-manipulation-toolbox) not installed")
-    r = subprocess.run([exe, "-input", str(native[0]), "-check"], capture_output=True, text=True)
-    text = r.stdout + r.stderr
-    assert r.returncode == 0, text
-    assert "seems to be compliant with FMI-2.0" in text, text
-    assert "No semantic error" in text, text
-    assert "ERROR" not in text.upper().replace("NO SEMANTIC ERROR", ""), text
-
-
 def test_archive_layout_and_reproducible(native, tmp_path):
     names = set(zipfile.ZipFile(native[0]).namelist())
     assert f"binaries/linux64/{CONTROLLER_IDENTIFIER}.so" in names
@@ -257,19 +238,7 @@ def test_interface_equals_python_controller_fmu(native, tmp_path):
 
     py = read_model_description(str(build_fmu("AntiSwayController", tmp_path)))
 
-    def table(md):
-        return {
-            v.name: (
-                v.valueReference,
-                v.type,
-                v.causality,
-                v.variability,
-                v.initial,
-                v.unit,
-                None if v.start is None else str(v.start),
-            )
-            for v in md.modelVariables
-        }
+    table = variable_table
 
     # the paper's contract: the Python FMU's parameters beyond the paper (input shapers,
     # scheduling on L) are not implemented natively
@@ -461,14 +430,6 @@ def test_fmu_state_roundtrip(native):
 
 
 # ---- swapped into the paper scenario ------------------------------------------------------
-def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = csv.reader(fh)
-        head = next(rows)
-        data = np.array([[float(x) for x in r] for r in rows])
-    return head, data
-
-
 def closed_loop_gain(params: CraneParameters, F: np.ndarray, axis: str, n: int) -> float:
     """l1 norm (n ticks) of the linear closed loop from a voltage disturbance to (x, u)."""
     A, B = axis_state_space(params, axis)
@@ -489,27 +450,11 @@ def closed_loop_gain(params: CraneParameters, F: np.ndarray, axis: str, n: int) 
 def test_swapped_into_paper_scenario(native, built_fmus, tmp_path):
     """crane-cosim run ... --swap controller=AntiSwayControllerNative.fmu: accepted, runs,
     and the 5-s trajectory equals the Python controller's run under the same master."""
-    exe = str(Path(sys.executable).with_name("crane-cosim"))
     scenario = str(ROOT / "scenarios" / "paper_2dof_case2")
     common = ["run", scenario, "--stop-time", "5", "--no-plots", "--quiet"]
     swap = ["--swap", f"controller={native[0]}"]
-    procs = [  # the two runs in parallel
-        subprocess.Popen(
-            [exe, *common, "--out", str(tmp_path / out), *extra],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=tmp_path,
-        )
-        for out, extra in (("py", []), ("native", swap))
-    ]
-    for proc in procs:
-        stdout, stderr = proc.communicate(timeout=120)
-        assert proc.returncode == 3, stdout + stderr  # completed, not arrived in 5 s
-        assert "ended: completed" in stdout, stdout
-    head, py = _read_csv(tmp_path / "py" / "results.csv")
-    head2, nat = _read_csv(tmp_path / "native" / "results.csv")
-    assert head == head2 and py.shape == nat.shape and py.shape[0] >= 5000
+    head, py, nat = run_with_and_without_swap(tmp_path, common, swap, timeout=120)
+    assert py.shape[0] >= 5000  # not arrived in 5 s: every tick
     col = {n: i for i, n in enumerate(head)}
     # the planner's decisions are discrete: no decision may flip (else no bound holds)
     np.testing.assert_array_equal(nat[:, col["planner.status"]], py[:, col["planner.status"]])

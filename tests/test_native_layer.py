@@ -1,6 +1,7 @@
 """The one FMI 2.0 layer of the native FMUs (native/fmi2_layer.c) and the one generator.
 
-Both native FMUs are built once per module. References: the FMI 2.0 standard
+Both native FMUs are built once per module. References: FMPy's and fmutool's
+validation of the archives, the FMI 2.0 standard
 headers that FMPy ships (the function names a co-simulation FMU exports), and the
 files named in each archive's own ``SourceFiles`` (what another platform compiles).
 """
@@ -10,15 +11,17 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pytest
 from fmpy import read_model_description
+from fmpy.validation import validate_fmu
 
-from fmus import native
-from fmus.native import (
+from native import generate
+from native.build import (
     CONTROLLER_IDENTIFIER,
     MODEL_IDENTIFIER,
     build_native_controller,
@@ -53,6 +56,27 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         MODEL_IDENTIFIER: build_native_plant(out),
         CONTROLLER_IDENTIFIER: build_native_controller(out),
     }
+
+
+@pytest.mark.parametrize("identifier", [MODEL_IDENTIFIER, CONTROLLER_IDENTIFIER])
+def test_fmpy_validation_clean(fmus, identifier):
+    assert validate_fmu(str(fmus[identifier])) == []
+
+
+@pytest.mark.parametrize("identifier", [MODEL_IDENTIFIER, CONTROLLER_IDENTIFIER])
+def test_fmutool_check_clean(fmus, identifier):
+    """fmu-manipulation-toolbox's checker (its own reading of the FMI 2.0 schema)."""
+    exe = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
+    if not Path(exe).is_file():
+        pytest.skip("fmutool (fmu-manipulation-toolbox) not installed")
+    r = subprocess.run(
+        [exe, "-input", str(fmus[identifier]), "-check"], capture_output=True, text=True
+    )
+    text = r.stdout + r.stderr
+    assert r.returncode == 0, text
+    assert "seems to be compliant with FMI-2.0" in text, text
+    assert "No semantic error" in text, text
+    assert "ERROR" not in text.upper().replace("NO SEMANTIC ERROR", ""), text
 
 
 def standard_cs_functions() -> set[str]:
@@ -111,7 +135,7 @@ def test_shipped_sources_compile_alone_and_export_the_cs_functions(fmus, identif
 def test_generator_command_line(tmp_path, capsys):
     """native/generate.py MODEL OUT writes the header and the XML; a bad model name is
     a usage error (exit 2), not a traceback."""
-    gen = native._generator()
+    gen = generate
     assert gen.main([CONTROLLER_IDENTIFIER, str(tmp_path)]) == 0
     header = (tmp_path / "fmu_variables.h").read_text()
     assert '#include "controller_fmu.h"' in header and "FMU_I_mode = 0," in header

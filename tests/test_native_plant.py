@@ -41,18 +41,18 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-from fmpy.validation import validate_fmu
 
 from crane_components.params import DEFAULT_PARAMETERS
 from crane_components.plant import CranePlant as PlantCore
 from fmus.crane_plant import CranePlant as PlantDecl
-from fmus.native import (
+from native.build import (
     MODEL_IDENTIFIER,
     QFMU_STEP,
     build_native_plant,
     build_qfmu_plant,
     qfmu_python,
 )
+from tests.helpers import variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = np.finfo(float).eps
@@ -150,22 +150,6 @@ def _schedule():
 
 
 # ---- validation ----------------------------------------------------------------------
-def test_validate_fmu_clean(native):
-    assert validate_fmu(str(native[0])) == []
-
-
-def test_fmutool_check_clean(native):
-    exe = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
-    if not Path(exe).is_file():
-        pytest.skip("fmutool (fmu-manipulation-toolbox) not installed")
-    r = subprocess.run([exe, "-input", str(native[0]), "-check"], capture_output=True, text=True)
-    text = r.stdout + r.stderr
-    assert r.returncode == 0, text
-    assert "seems to be compliant with FMI-2.0" in text, text
-    assert "No semantic error" in text, text
-    assert "ERROR" not in text.upper().replace("NO SEMANTIC ERROR", ""), text
-
-
 def test_archive_layout_and_exports(native):
     import zipfile
 
@@ -196,19 +180,7 @@ def test_interface_equals_python_plant_fmu(native, tmp_path):
 
     py = read_model_description(str(build_fmu("CranePlant", tmp_path)))
 
-    def table(md):
-        return {
-            v.name: (
-                v.valueReference,
-                v.type,
-                v.causality,
-                v.variability,
-                v.initial,
-                v.unit,
-                None if v.start is None else str(v.start),
-            )
-            for v in md.modelVariables
-        }
+    table = variable_table
 
     assert table(native[1]) == table(py)
     units = {u.name: str(u.baseUnit) for u in native[1].unitDefinitions}

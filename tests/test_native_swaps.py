@@ -25,7 +25,6 @@ outputs, as in ``tests/test_native_controller.py``.
 
 from __future__ import annotations
 
-import csv
 import importlib.util
 import json
 import os
@@ -42,9 +41,10 @@ import scipy.linalg
 from crane_components.controller import AntiSwayController as ControllerCore
 from crane_components.model import axis_state_space
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from fmus.native import build_native_controller, build_native_plant, qfmu_python
 from master.crosscheck import read_trajectories
 from master.othertools import tool_missing
+from native.build import build_native_controller, build_native_plant, qfmu_python
+from tests.helpers import run_with_and_without_swap
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
@@ -63,14 +63,6 @@ def native_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Both native FMUs, built once for this module."""
     out = tmp_path_factory.mktemp("native_swaps")
     return {"plant": build_native_plant(out), "controller": build_native_controller(out)}
-
-
-def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = csv.reader(fh)
-        head = next(rows)
-        data = np.array([[float(x) for x in r] for r in rows])
-    return head, data
 
 
 def state_disturbance_gain(params: CraneParameters, n: int) -> float:
@@ -104,28 +96,11 @@ def state_disturbance_gain(params: CraneParameters, n: int) -> float:
     return max(gains)
 
 
-def _popen(args: list[str], cwd: Path) -> subprocess.Popen:
-    exe = str(Path(sys.executable).with_name("crane-cosim"))
-    return subprocess.Popen(
-        [exe, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd
-    )
-
-
 # ---- 1. run: native plant against the Python plant -------------------------------------
 def test_native_plant_run_equals_python_plant_run(native_fmus, built_fmus, tmp_path):
     common = ["run", str(SCENARIO), "--stop-time", STOP, "--no-plots", "--quiet"]
     swap = ["--swap", f"plant={native_fmus['plant']}"]
-    procs = [  # the two runs in parallel
-        _popen([*common, "--out", str(tmp_path / out), *extra], tmp_path)
-        for out, extra in (("py", []), ("native", swap))
-    ]
-    for proc in procs:
-        stdout, stderr = proc.communicate(timeout=300)
-        assert proc.returncode == 3, stdout + stderr  # completed, not arrived in 10 s
-        assert "ended: completed" in stdout, stdout
-    head, py = _read_csv(tmp_path / "py" / "results.csv")
-    head2, nat = _read_csv(tmp_path / "native" / "results.csv")
-    assert head == head2 and py.shape == nat.shape
+    head, py, nat = run_with_and_without_swap(tmp_path, common, swap, timeout=300)
     assert py.shape[0] == round(float(STOP) / H) + 1  # every 1-ms tick, with t = 0
     col = {n: i for i, n in enumerate(head)}
     # discrete decisions first: one flip and no bound holds

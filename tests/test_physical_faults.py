@@ -7,7 +7,6 @@ stop reach ``summary.json``.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from crane_components.geometry import Box
 from crane_components.planner import REASON_TEXT, PlanReason
 from crane_components.uss import ObstacleRecognizer, SensorConfig, UltrasonicArray
 from master.summary import TransportLayout, planner_reason, transport_summary
-from master.sweep import RunPoint, RunTask, execute_run
+from tests.helpers import cosim_summary
 
 BOX = Box(0.6, 0.8, 0.25, 0.5, 0.2)
 
@@ -100,17 +99,7 @@ def test_summary_reports_collision_time_place_and_reason() -> None:
 
 
 def _cosim(tmp_path: Path, params: dict) -> dict:
-    task = RunTask(
-        point=RunPoint(0, "run", {}, params),
-        run_dir=str(tmp_path / "run"),
-        timeout_s=240.0,
-        settle_after_s=0.5,
-        interval=0.02,
-        keep=True,
-    )
-    row = execute_run(task)
-    assert row["status"] == "ok", row["error"]
-    return json.loads((tmp_path / "run" / "summary.json").read_text())
+    return cosim_summary(tmp_path / "run", params, settle_after_s=0.5, interval=0.02)
 
 
 def test_cosim_invisible_obstacle_collision_is_reported(tmp_path: Path) -> None:

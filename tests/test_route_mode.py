@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from crane_components.occupancy import OccupancyRecognizer
 from crane_components.planner import PlanReason, PlanStatus
 from crane_components.route_policy import RouteConfig, RoutePlanner
 from crane_components.uss import SensorConfig, UltrasonicArray
+from tests.helpers import cosim_summary
 
 START = np.array([0.05, 0.1, 0.0])
 GOAL = np.array([1.05, 0.65, 0.32])
@@ -103,20 +103,7 @@ def test_route_config_rejects_bad_values() -> None:
 def test_fmu_route_mode_reaches_the_goal_on_the_paper_layout(
     built_fmus: Path, tmp_path: Path
 ) -> None:
-    from master.sweep import RunPoint, RunTask, execute_run
-
     params = {"variant": "beyond_paper", "stop_time": 60.0, "planner.algorithm": 1}
-    task = RunTask(
-        point=RunPoint(0, "run", {}, params),
-        run_dir=str(tmp_path / "run"),
-        timeout_s=400.0,
-        settle_after_s=2.0,
-        interval=0.05,
-        keep=True,
-        fmu_dir=str(built_fmus),
-    )
-    row = execute_run(task)
-    assert row["status"] == "ok", row["error"]
-    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    s = cosim_summary(tmp_path / "run", params, timeout_s=400.0, fmu_dir=built_fmus)
     assert s["reached_goal"] and s["collisions"] == 0
     assert s["min_clearance_mm"] > 40.0

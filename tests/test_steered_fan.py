@@ -10,7 +10,6 @@ run of ``scenarios/beyond_paper`` checks the FMU wiring end to end.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from crane_components.uss import (
 )
 from master.layouts import random_layout
 from master.scenario import PAPER_GOAL, PAPER_START, VARIANTS, crane_system
-from master.sweep import RunPoint, RunTask, execute_run
+from tests.helpers import cosim_summary
 
 START = np.array(PAPER_START)
 GOAL = np.array(PAPER_GOAL)
@@ -228,18 +227,8 @@ def test_beyond_paper_scenario_wires_the_fan() -> None:
 def test_cosim_beyond_paper_reaches_the_goal_with_a_turning_fan(
     built_fmus: Path, tmp_path: Path
 ) -> None:
-    task = RunTask(
-        point=RunPoint(0, "run", {}, {"variant": "beyond_paper", "stop_time": 60.0}),
-        run_dir=str(tmp_path / "run"),
-        timeout_s=240.0,
-        settle_after_s=2.0,
-        interval=0.05,
-        keep=True,
-        fmu_dir=str(built_fmus),
-    )
-    row = execute_run(task)
-    assert row["status"] == "ok", row["error"]
-    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    params = {"variant": "beyond_paper", "stop_time": 60.0}
+    s = cosim_summary(tmp_path / "run", params, fmu_dir=built_fmus)
     assert s["reached_goal"] and s["collisions"] == 0
     assert s["min_clearance_mm"] > 50.0
     # the controller's keep-in option: the load stays inside the workspace (issue 13)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
+
+from tests.helpers import cli  # noqa: F401 (the fault tests import it from here)
 
 ROOT = Path(__file__).resolve().parents[2]
 FAULT_SCRIPT = Path(__file__).with_name("crane_errtest_fault.py")
@@ -136,24 +137,6 @@ def fake_fmu(
         for name, data in extra:
             zf.writestr(name, data)
     return path
-
-
-def cli(
-    *args: str, tmpdir: Path | None = None, timeout: float = 120
-) -> subprocess.CompletedProcess:
-    """Run ``python -m master.cli ARGS`` as a user would (``TMPDIR`` optionally redirected)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    if tmpdir is not None:
-        tmpdir.mkdir(parents=True, exist_ok=True)
-        env["TMPDIR"] = str(tmpdir)
-    return subprocess.run(
-        [sys.executable, "-m", "master.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env,
-    )
 
 
 def error_line(r: subprocess.CompletedProcess, command: str = "run") -> str:

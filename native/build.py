@@ -16,7 +16,8 @@ are the two calls.
 to qfmu (an optional tool with old pinned dependencies, run in its own
 interpreter: see ``docs/native.md``).
 
-Usage: ``python -m fmus.native [OUT_DIR]`` (default ``fmus/build``).
+Usage: ``python -m native.build [OUT_DIR]`` (default ``fmus/build``), from the
+repository root.
 """
 
 from __future__ import annotations
@@ -30,9 +31,7 @@ import subprocess
 import sys
 import tempfile
 import uuid
-import zipfile
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import scipy.linalg
@@ -40,7 +39,8 @@ import scipy.linalg
 from crane_components.errors import ParameterError
 from crane_components.model import axis_state_space
 from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from fmus.build import DEFAULT_OUT, markdown_to_html, variable_table
+from fmus.build import DEFAULT_OUT, doc_page, markdown_to_html, write_archive
+from native import generate as _GEN
 
 __all__ = [
     "CONTROLLER_IDENTIFIER",
@@ -59,10 +59,9 @@ __all__ = [
     "qfmu_python",
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
-NATIVE_DIR = ROOT / "native"
+NATIVE_DIR = Path(__file__).resolve().parent
+ROOT = NATIVE_DIR.parent
 _FORMAT = "crane-cosim-native-fmu-2"  # bump when the layout produced here changes
-_EPOCH = (1980, 1, 1, 0, 0, 0)
 _CFLAGS = (
     "-std=c99",
     "-O2",
@@ -74,24 +73,15 @@ _CFLAGS = (
     "-Wextra",
     "-Werror",
 )
+_REQUIREMENTS = (  # of the machine that runs a native FMU (its documentation page)
+    "Linux x86-64 with the C library and libm (the binary links nothing else)",
+    "other platforms: compile `sources/` against the FMI 2.0 headers",
+)
 QFMU_IDENTIFIER = "CranePlantQfmu"
 #: The communication step the qfmu FMU is built for [s] (its Euler step must equal it).
 QFMU_STEP = 1e-3
 
 
-def _generator() -> ModuleType:
-    """``native/generate.py``, loaded by path (``native/`` is not a package)."""
-    name = "crane_native_generate"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, NATIVE_DIR / "generate.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-_GEN = _generator()
 MODEL_IDENTIFIER: str = _GEN.PLANT.identifier
 CONTROLLER_IDENTIFIER: str = _GEN.CONTROLLER.identifier
 #: C files compiled into each shared library (and shipped under ``sources/``).
@@ -115,36 +105,13 @@ def fmi_include_dir() -> Path:
     return d
 
 
-def _zip(target: Path, files: dict[str, bytes]) -> Path:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.parent / f".{target.name}.partial"
-    with zipfile.ZipFile(partial, "w") as zf:
-        for arc in sorted(files, key=lambda a: (a != "modelDescription.xml", a)):
-            info = zipfile.ZipInfo(arc, date_time=_EPOCH)
-            info.create_system = 3
-            info.compress_type = zipfile.ZIP_DEFLATED
-            mode = 0o755 if arc.startswith("binaries/") else 0o644
-            info.external_attr = (0o100000 | mode) << 16
-            zf.writestr(info, files[arc], compresslevel=9)
-    os.replace(partial, target)
-    return target
-
-
-def _doc_page(model: object) -> str:
+def _doc_page(model: _GEN.NativeModel) -> str:
     """The FMU's documentation page: ``native/<doc>`` plus its variable table."""
 
-    class _Declared:  # variable_table reads .VARIABLES: list this FMU's own
+    class _Declared:  # doc_page reads .VARIABLES: list this FMU's own
         VARIABLES = model.variables
 
-    text = (NATIVE_DIR / model.doc).read_text(encoding="utf-8")
-    return (
-        text.rstrip()
-        + "\n\n## Variables\n\n"
-        + variable_table(_Declared)
-        + "\n## Requirements of the machine that runs it\n\n"
-        "- Linux x86-64 with the C library and libm (the binary links nothing else)\n"
-        "- other platforms: compile `sources/` against the FMI 2.0 headers\n"
-    )
+    return doc_page(NATIVE_DIR / model.doc, _Declared, _REQUIREMENTS)
 
 
 def build_native(identifier: str, out_dir: Path) -> Path:
@@ -191,7 +158,7 @@ def build_native(identifier: str, out_dir: Path) -> Path:
         model,
         guid,
         source_files=model.c_sources,
-        generation_tool="crane-cosim fmus.native (native/generate.py, gcc)",
+        generation_tool="crane-cosim native.build (native/generate.py, gcc)",
     )
     lib = f"{identifier}.so"
     with tempfile.TemporaryDirectory(prefix="crane_native_") as tmp:
@@ -213,41 +180,20 @@ def build_native(identifier: str, out_dir: Path) -> Path:
         f"sources/{_GEN.HEADER}": header,
         **{f"sources/{n}": d for n, d in sources.items()},
     }
-    return _zip(Path(out_dir) / f"{identifier}.fmu", files)
+    return write_archive(files, Path(out_dir), identifier)
 
 
 def build_native_plant(out_dir: Path) -> Path:
-    """Build ``CranePlantNative.fmu`` (:func:`build_native`).
-
-    Parameters
-    ----------
-    out_dir : Path
-        Destination folder (created if needed).
-
-    Returns
-    -------
-    Path
-        ``out_dir / "CranePlantNative.fmu"``.
-    """
+    """Build ``out_dir / "CranePlantNative.fmu"`` (:func:`build_native`) and return it."""
     return build_native(MODEL_IDENTIFIER, out_dir)
 
 
 def build_native_controller(out_dir: Path) -> Path:
-    """Build ``AntiSwayControllerNative.fmu`` (:func:`build_native`).
+    """Build ``out_dir / "AntiSwayControllerNative.fmu"`` (:func:`build_native`) and return it.
 
     The Python-free twin of ``AntiSwayController.fmu``: same variables (generated
     from ``AntiSwayController.VARIABLES``), same algorithm in C, LQR gains computed
     in ``fmi2ExitInitializationMode`` (``docs/native.md``).
-
-    Parameters
-    ----------
-    out_dir : Path
-        Destination folder (created if needed).
-
-    Returns
-    -------
-    Path
-        ``out_dir / "AntiSwayControllerNative.fmu"``.
     """
     return build_native(CONTROLLER_IDENTIFIER, out_dir)
 
@@ -363,7 +309,7 @@ def build_qfmu_plant(
     return target
 
 
-if __name__ == "__main__":  # python -m fmus.native [OUT_DIR]
+if __name__ == "__main__":  # python -m native.build [OUT_DIR]
     _out = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_OUT
     print(build_native_plant(_out))
     print(build_native_controller(_out))

@@ -1,0 +1,148 @@
+"""Helpers shared by several test modules (``from tests.helpers import ...``)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(
+    *args: str, cwd: Path = ROOT, tmpdir: Path | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess:
+    """Run ``python -m master.cli ARGS`` as a user would.
+
+    Parameters
+    ----------
+    *args : str
+        The command line after ``crane-cosim``.
+    cwd : Path
+        Working folder (default: the repository).
+    tmpdir : Path, optional
+        ``TMPDIR`` of the run (created).
+    timeout : float
+        [s].
+    """
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    if tmpdir is not None:
+        tmpdir.mkdir(parents=True, exist_ok=True)
+        env["TMPDIR"] = str(tmpdir)
+    return subprocess.run(
+        [sys.executable, "-m", "master.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def cosim_summary(
+    run_dir: Path,
+    params: dict,
+    *,
+    timeout_s: float = 240.0,
+    settle_after_s: float = 2.0,
+    interval: float = 0.05,
+    fmu_dir: Path | None = None,
+) -> dict:
+    """Run one sweep point (:func:`master.sweep.execute_run`) and return its ``summary.json``.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run's folder (kept).
+    params : dict
+        The point's parameters (``variant``, ``stop_time``, dotted FMU parameters).
+    timeout_s, settle_after_s, interval : float
+        As in :class:`master.sweep.RunTask` [s].
+    fmu_dir : Path, optional
+        Folder of the built FMUs (default: the run builds or finds them itself).
+
+    Returns
+    -------
+    dict
+        The run's summary; the run must have ended with status ``ok`` (asserted).
+    """
+    from master.sweep import RunPoint, RunTask, execute_run
+
+    kw = {} if fmu_dir is None else {"fmu_dir": str(fmu_dir)}
+    task = RunTask(
+        point=RunPoint(0, "run", {}, params),
+        run_dir=str(run_dir),
+        timeout_s=timeout_s,
+        settle_after_s=settle_after_s,
+        interval=interval,
+        keep=True,
+        **kw,
+    )
+    row = execute_run(task)
+    assert row["status"] == "ok", row["error"]
+    return json.loads((Path(run_dir) / "summary.json").read_text())
+
+
+def read_results(path: Path) -> tuple[list[str], np.ndarray]:
+    """``results.csv`` as its header and a float array (one row per output time)."""
+    with open(path, newline="") as fh:
+        rows = csv.reader(fh)
+        head = next(rows)
+        data = np.array([[float(x) for x in r] for r in rows])
+    return head, data
+
+
+def run_with_and_without_swap(
+    tmp_path: Path, common: list[str], swap: list[str], timeout: float
+) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """``crane-cosim`` run twice in parallel, as given and with ``swap`` added.
+
+    Both runs must complete without arriving (exit 3, ``ended: completed``) and
+    write the same columns and number of rows (asserted).
+
+    Returns
+    -------
+    head, plain, swapped
+        The common header and the two result arrays.
+    """
+    exe = str(Path(sys.executable).with_name("crane-cosim"))
+    procs = [
+        subprocess.Popen(
+            [exe, *common, "--out", str(tmp_path / out), *extra],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=tmp_path,
+        )
+        for out, extra in (("plain", []), ("swapped", swap))
+    ]
+    for proc in procs:
+        stdout, stderr = proc.communicate(timeout=timeout)
+        assert proc.returncode == 3, stdout + stderr  # completed, not arrived
+        assert "ended: completed" in stdout, stdout
+    head, plain = read_results(tmp_path / "plain" / "results.csv")
+    head2, swapped = read_results(tmp_path / "swapped" / "results.csv")
+    assert head == head2 and plain.shape == swapped.shape
+    return head, plain, swapped
+
+
+def variable_table(md: object) -> dict[str, tuple]:
+    """Name -> (value reference, type, causality, variability, initial, unit, start)
+    of an FMPy ``ModelDescription`` (start as a string, None without one)."""
+    return {
+        v.name: (
+            v.valueReference,
+            v.type,
+            v.causality,
+            v.variability,
+            v.initial,
+            v.unit,
+            None if v.start is None else str(v.start),
+        )
+        for v in md.modelVariables
+    }
