@@ -1,6 +1,6 @@
 """One horizontal axis of the anti-sway controller: trapezoid -> notch or shaper -> LQR.
 
-The per-tick arithmetic of :class:`crane_components.controller.AntiSwayController`
+The per-tick arithmetic of :class:`crane_cosim.crane_components.controller.AntiSwayController`
 for X and Y (paper §4.3: the axes are independent), with its reference model
 (the exact zero-order hold of eq. (12) under the feed-forward).
 """

@@ -81,7 +81,7 @@ def lqr_gains(
     """LQR state-feedback gain of one horizontal axis (eqs. (13)-(14)).
 
     Solves the continuous-time LQR of the design model eq. (12)
-    (:func:`crane_components.model.axis_state_space`) with ``control.lqr``.
+    (:func:`crane_cosim.crane_components.model.axis_state_space`) with ``control.lqr``.
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """The plant's pieces in closed form: axis ZOH, hoist with hard stops, the swing's right-hand side.
 
-Used by :class:`crane_components.plant.CranePlant` (equations in its module
+Used by :class:`crane_cosim.crane_components.plant.CranePlant` (equations in its module
 docstring and ``docs/model/plant.md``).
 """
 

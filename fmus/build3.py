@@ -7,7 +7,7 @@ bundled copy of ``fmus/_slave.py`` imports the pythonfmu names from
 like the package names), and the slave script is a three-line entry class that
 pythonfmu3's native wrapper finds (``class <Name>(<adapter>, Fmi3Slave)``).
 
-As with :mod:`fmus.build`, the archive is reproducible and its module names are
+As with :mod:`crane_cosim.fmus.build`, the archive is reproducible and its module names are
 unique to the model, the FMI version and the hash of the bundled sources
 (``crane_components_<model>3_<hash8>``, ``fmus_<model>3_<hash8>``, slave module
 ``<model>3_<hash8>``): an FMI 3.0 and an FMI 2.0 build of the same block load
@@ -20,7 +20,7 @@ of the FMI 2.0 build, explicit causality / variability / initial, exact start
 values, units and ``UnitDefinitions``, ``DefaultExperiment``, and a
 ``ModelStructure`` listing every ``Output`` (no direct feed-through,
 ``dependencies=""``) and every ``InitialUnknown``. The independent variable is
-``time`` (s, value reference :data:`~fmus._fmi3_compat.TIME_VR`).
+``time`` (s, value reference :data:`~crane_cosim.fmus._fmi3_compat.TIME_VR`).
 """
 
 from __future__ import annotations
@@ -31,9 +31,8 @@ import uuid
 from pathlib import Path
 
 import pythonfmu3
-
-from fmus._fmi3_compat import TIME_VR
-from fmus.build import (
+from crane_cosim.fmus._fmi3_compat import TIME_VR
+from crane_cosim.fmus.build import (
     ADAPTERS,
     HERE,
     PYTHON_REQUIREMENTS,
@@ -47,7 +46,7 @@ from fmus.build import (
     staged_class,
     write_archive,
 )
-from fmus.model_description import FMI3_TYPES, adapter_description, model_description
+from crane_cosim.fmus.model_description import FMI3_TYPES, adapter_description, model_description
 
 __all__ = ["DEFAULT_OUT3", "FMI3_TYPES", "build_fmu3"]
 
@@ -71,14 +70,17 @@ _PLATFORMS = (  # pythonfmu3 binary -> FMI 3.0 platform tuple folder, extension
 
 
 def _model_description3(slave: object, cls: type, token: str) -> bytes:
-    """The XML of :mod:`fmus.model_description`; the instance must report the declared starts."""
+    """The XML of :mod:`crane_cosim.fmus.model_description`.
+
+    The instance must report the declared start values.
+    """
     getters = {"Real": slave.get_real, "Integer": slave.get_integer, "Boolean": slave.get_boolean}
     for v in cls.VARIABLES:
         if v.initial != "calculated":
             start = getters[v.type]([v.vr])[0]
             if start != v.start:
                 raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
-    tool = f"crane-cosim fmus.build3 (PythonFMU3 {pythonfmu3.__version__})"
+    tool = f"crane-cosim crane_cosim.fmus.build3 (PythonFMU3 {pythonfmu3.__version__})"
     return model_description(
         adapter_description(
             cls, fmi=3, token=token, generation_tool=tool, cosimulation=_COSIM3, time_vr=TIME_VR
@@ -113,7 +115,7 @@ def build_fmu3(name: str, out_dir: Path) -> Path:
     Parameters
     ----------
     name : str
-        One of :data:`fmus.build.ADAPTERS` (``"CranePlant"``, ...).
+        One of :data:`crane_cosim.fmus.build.ADAPTERS` (``"CranePlant"``, ...).
     out_dir : Path
         Destination folder (created if needed); the file is ``out_dir / f"{name}.fmu"``.
     """
@@ -157,6 +159,6 @@ def build_fmu3(name: str, out_dir: Path) -> Path:
     return write_archive(files, Path(out_dir), name)
 
 
-if __name__ == "__main__":  # python -m fmus.build3 [OUT_DIR]
+if __name__ == "__main__":  # python -m crane_cosim.fmus.build3 [OUT_DIR]
     for p in build_all(Path(sys.argv[1]) if len(sys.argv) > 1 else None, fmi=3):
         print(p)

@@ -1,8 +1,9 @@
 """The one ``modelDescription.xml`` writer of every FMU this project builds.
 
-The Python FMUs (FMI 2.0, :mod:`fmus.build`; FMI 3.0, :mod:`fmus.build3`) and the
-native C FMUs (``native/build.py``) all describe their variables by the same
-declarations (:class:`fmus._slave.Var`); :func:`model_description` turns an
+The Python FMUs (FMI 2.0, :mod:`crane_cosim.fmus.build`; FMI 3.0,
+:mod:`crane_cosim.fmus.build3`) and the native C FMUs (``native/build.py``) all
+describe their variables by the same declarations
+(:class:`crane_cosim.fmus._slave.Var`); :func:`model_description` turns an
 :class:`FmuDescription` made of them into the XML:
 
 * ``fmiModelDescription`` with ``variableNamingConvention="structured"``, the
@@ -29,7 +30,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from xml.etree import ElementTree as ET
 
-from fmus._slave import UNITS, Var
+from crane_cosim.fmus._slave import UNITS, Var
 
 __all__ = [
     "FMI3_TYPES",

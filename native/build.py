@@ -35,11 +35,11 @@ from pathlib import Path
 
 import numpy as np
 import scipy.linalg
+from crane_cosim.crane_components.errors import ParameterError
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.fmus.build import DEFAULT_OUT, doc_page, markdown_to_html, write_archive
 
-from crane_components.errors import ParameterError
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from fmus.build import DEFAULT_OUT, doc_page, markdown_to_html, write_archive
 from native import generate as _GEN
 
 __all__ = [
@@ -251,7 +251,7 @@ def qfmu_matrices(
         M = np.zeros((5, 5))
         M[:4, :4] = Ac
         M[:4, 4] = Bc[:, 0]
-        E = scipy.linalg.expm(M * h)  # exact ZOH, as crane_components.plant does
+        E = scipy.linalg.expm(M * h)  # exact ZOH, as crane_cosim.crane_components.plant does
         sl = slice(4 * k, 4 * k + 4)
         A[sl, sl] = (E[:4, :4] - np.eye(4)) / h
         B[sl, k] = E[:4, 4] / h

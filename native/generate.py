@@ -2,8 +2,8 @@
 
 One generator for every native FMU (:data:`MODELS`: ``CranePlantNative``,
 ``AntiSwayControllerNative``). Both files come from ONE declaration list, the
-Python FMU's own ``VARIABLES`` (``fmus.crane_plant.CranePlant``,
-``fmus.anti_sway_controller.AntiSwayController``), so a native FMU's names, value
+Python FMU's own ``VARIABLES`` (``crane_cosim.fmus.crane_plant.CranePlant``,
+``crane_cosim.fmus.anti_sway_controller.AntiSwayController``), so a native FMU's names, value
 references, types, causalities, variabilities, initials, units, descriptions and
 start values cannot drift from the Python FMU's. The C sources refer to the
 variables only through the generated indices ``FMU_R_<name>`` / ``FMU_I_<name>`` /
@@ -29,11 +29,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmus._slave import UNITS, Var
-from fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
-from fmus.crane_plant import CranePlant
-from fmus.model_description import adapter_description
-from fmus.model_description import model_description as write_model_description
+from crane_cosim.fmus._slave import UNITS, Var
+from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
+from crane_cosim.fmus.crane_plant import CranePlant
+from crane_cosim.fmus.model_description import adapter_description
+from crane_cosim.fmus.model_description import model_description as write_model_description
 
 __all__ = [
     "CONTROLLER",
@@ -272,7 +272,9 @@ def model_description(
     source_files: Sequence[str] = (),
     generation_tool: str = "crane-cosim native/generate.py",
 ) -> bytes:
-    """The FMI 2.0 ``modelDescription.xml`` of a native FMU (:mod:`fmus.model_description`).
+    """The FMI 2.0 ``modelDescription.xml`` of a native FMU.
+
+    Written by :mod:`crane_cosim.fmus.model_description`.
 
     The writer of the Python FMUs, with ``needsExecutionTool="false"``, the
     flags of the C layer and ``SourceFiles``.

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def cli(
     *args: str, cwd: Path = ROOT, tmpdir: Path | None = None, timeout: float = 300
 ) -> subprocess.CompletedProcess:
-    """Run ``python -m master.cli ARGS`` as a user would.
+    """Run ``python -m crane_cosim.master.cli ARGS`` as a user would.
 
     Parameters
     ----------
@@ -35,7 +35,7 @@ def cli(
         tmpdir.mkdir(parents=True, exist_ok=True)
         env["TMPDIR"] = str(tmpdir)
     return subprocess.run(
-        [sys.executable, "-m", "master.cli", *args],
+        [sys.executable, "-m", "crane_cosim.master.cli", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -53,7 +53,7 @@ def cosim_summary(
     interval: float = 0.05,
     fmu_dir: Path | None = None,
 ) -> dict:
-    """Run one sweep point (:func:`master.sweep.execute_run`) and return its ``summary.json``.
+    """Run one sweep point (:func:`crane_cosim.master.sweep.execute_run`); return its summary.
 
     Parameters
     ----------
@@ -62,7 +62,7 @@ def cosim_summary(
     params : dict
         The point's parameters (``variant``, ``stop_time``, dotted FMU parameters).
     timeout_s, settle_after_s, interval : float
-        As in :class:`master.sweep.RunTask` [s].
+        As in :class:`crane_cosim.master.sweep.RunTask` [s].
     fmu_dir : Path, optional
         Folder of the built FMUs (default: the run builds or finds them itself).
 
@@ -71,7 +71,7 @@ def cosim_summary(
     dict
         The run's summary; the run must have ended with status ``ok`` (asserted).
     """
-    from master.sweep import RunPoint, RunTask, execute_run
+    from crane_cosim.master.sweep import RunPoint, RunTask, execute_run
 
     kw = {} if fmu_dir is None else {"fmu_dir": str(fmu_dir)}
     task = RunTask(

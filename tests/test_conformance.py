@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from crane_cosim.fmus.build import ADAPTERS
+from crane_cosim.master.conformance import run_conformance
+from crane_cosim.master.errors import ConfigError
 
-from fmus.build import ADAPTERS
-from master.conformance import run_conformance
-from master.errors import ConfigError
 from tests.fmu_helpers.rewrite import (
     FLIP_CONTROLLER_SWING,
     FLIP_PLANT_SWING,

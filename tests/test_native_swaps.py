@@ -37,12 +37,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg
+from crane_cosim.crane_components.controller import AntiSwayController as ControllerCore
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.master.crosscheck import read_trajectories
+from crane_cosim.master.othertools import tool_missing
 
-from crane_components.controller import AntiSwayController as ControllerCore
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from master.crosscheck import read_trajectories
-from master.othertools import tool_missing
 from native.build import build_native_controller, build_native_plant, qfmu_python
 from tests.helpers import run_with_and_without_swap
 
@@ -133,7 +133,7 @@ def test_crosscheck_with_native_fmus_agrees_in_three_masters(
 ):
     _need("libcosim")
     _need("ecos")
-    from master.cli import main
+    from crane_cosim.master.cli import main
 
     out = tmp_path / "xc"
     args = ["crosscheck", str(SCENARIO), "--stop-time", STOP, "--out", str(out)]

@@ -19,14 +19,13 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
+from crane_cosim.crane_components.errors import InputError, ParameterError
+from crane_cosim.crane_components.model import axis_state_space
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParameters
+from crane_cosim.crane_components.plant import STATE_NAMES, CranePlant, PlantOutputs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
-
-from crane_components.errors import InputError, ParameterError
-from crane_components.model import axis_state_space
-from crane_components.params import DEFAULT_PARAMETERS, CraneParameters
-from crane_components.plant import STATE_NAMES, CranePlant, PlantOutputs
 
 P = DEFAULT_PARAMETERS
 G = P.g
@@ -571,7 +570,7 @@ def test_no_fmi_imports() -> None:
             names.add(node.module.split(".")[0])
     assert not names & {"pythonfmu", "fmpy"}
     code = (
-        "import sys, crane_components.plant; "
+        "import sys, crane_cosim.crane_components.plant; "
         "sys.exit(int(any(m in sys.modules for m in ('pythonfmu', 'fmpy'))))"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
@@ -583,7 +582,7 @@ def test_no_fmi_imports() -> None:
 def test_resting_hoist_shortcut_is_exact() -> None:
     """The nonlinear step skips the hoist's closed form while it rests between its stops:
     that form gives exactly ``(L, 0)`` then, for any interval and time constant."""
-    from crane_components.plant_dynamics import _hoist_advance
+    from crane_cosim.crane_components.plant_dynamics import _hoist_advance
 
     rng = np.random.default_rng(17)
     L_min, L_max = P.L_min, 0.9

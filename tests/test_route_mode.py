@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+from crane_cosim.crane_components.planner import PlanReason, PlanStatus
+from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
+from crane_cosim.crane_components.uss import SensorConfig, UltrasonicArray
 
-from crane_components.occupancy import OccupancyRecognizer
-from crane_components.planner import PlanReason, PlanStatus
-from crane_components.route_policy import RouteConfig, RoutePlanner
-from crane_components.uss import SensorConfig, UltrasonicArray
 from tests.helpers import cosim_summary
 
 START = np.array([0.05, 0.1, 0.0])
@@ -92,7 +92,7 @@ def test_no_route_is_stuck_with_the_reason() -> None:
 
 
 def test_route_config_rejects_bad_values() -> None:
-    from crane_components.errors import ParameterError
+    from crane_cosim.crane_components.errors import ParameterError
 
     with pytest.raises(ParameterError, match="step"):
         RouteConfig(step=0.0)
