@@ -33,7 +33,7 @@ import sys
 import tempfile
 import uuid
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pythonfmu
@@ -144,7 +144,7 @@ def _model_description(slave: object, cls: type, guid: str) -> bytes:
         canGetAndSetFMUstate="true",
         canSerializeFMUstate="true",
     )
-    tool = f"crane-cosim crane_cosim.fmus.build (PythonFMU {pythonfmu.__version__})"
+    tool = f"crane-cosim fmus.build (PythonFMU {pythonfmu.__version__})"
     # pythonfmu's order of the variables (registration), which the FMUs have always had
     order = [decl[sv.get("name")] for sv in stock.find("ModelVariables")]
     return model_description(
@@ -305,14 +305,8 @@ def build_fmu(name: str, out_dir: Path) -> Path:
     if dll.is_file():
         files[f"binaries/win64/{name}.dll"] = dll.read_bytes()
 
-    with staged_class(files, module, name) as (cls, res):
-        slave = cls(instance_name="build", resources=str(res))
-        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{name}/{h}")) + "}"
-        files["modelDescription.xml"] = _model_description(slave, cls, guid)
-        page = _doc_page(cls)
-    files[f"documentation/{name}.md"] = page.encode()
-    files["documentation/index.html"] = markdown_to_html(page, name).encode()
-    return write_archive(files, Path(out_dir), name)
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{name}/{h}")) + "}"
+    return finish_archive(files, module, name, out_dir, guid, _model_description, _doc_page)
 
 
 # ---- helpers shared with the FMI 3.0 build (crane_cosim.fmus.build3) ---------------------------
@@ -348,6 +342,41 @@ def bundle_sources(
             pkg, _, rest = rel.partition("/")
             files[f"resources/{names[pkg]}/{rest}"] = text.encode()
     return files
+
+
+def finish_archive(
+    files: dict[str, bytes],
+    module: str,
+    name: str,
+    out_dir: Path,
+    token: str,
+    describe: Callable[[object, type, str], bytes],
+    document: Callable[[type], str],
+) -> Path:
+    """Stage and instantiate the slave, add its description and pages, write the FMU.
+
+    Parameters
+    ----------
+    files : dict
+        The archive entries so far (sources, runtime, binaries).
+    module, name : str
+        The slave script's module and the class (= FMU) name.
+    out_dir : Path
+        Destination folder.
+    token : str
+        GUID or instantiation token.
+    describe : callable
+        ``(slave, cls, token) -> modelDescription.xml``.
+    document : callable
+        ``cls -> Markdown page``.
+    """
+    with staged_class(files, module, name) as (cls, res):
+        slave = cls(instance_name="build", resources=str(res))
+        files["modelDescription.xml"] = describe(slave, cls, token)
+        page = document(cls)
+    files[f"documentation/{name}.md"] = page.encode()
+    files["documentation/index.html"] = markdown_to_html(page, name).encode()
+    return write_archive(files, Path(out_dir), name)
 
 
 @contextlib.contextmanager

@@ -42,9 +42,7 @@ from crane_cosim.fmus.build import (
     build_all,
     bundle_sources,
     doc_page,
-    markdown_to_html,
-    staged_class,
-    write_archive,
+    finish_archive,
 )
 from crane_cosim.fmus.model_description import FMI3_TYPES, adapter_description, model_description
 
@@ -80,7 +78,7 @@ def _model_description3(slave: object, cls: type, token: str) -> bytes:
             start = getters[v.type]([v.vr])[0]
             if start != v.start:
                 raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
-    tool = f"crane-cosim crane_cosim.fmus.build3 (PythonFMU3 {pythonfmu3.__version__})"
+    tool = f"crane-cosim fmus.build3 (PythonFMU3 {pythonfmu3.__version__})"
     return model_description(
         adapter_description(
             cls, fmi=3, token=token, generation_tool=tool, cosimulation=_COSIM3, time_vr=TIME_VR
@@ -149,14 +147,8 @@ def build_fmu3(name: str, out_dir: Path) -> Path:
         binary = _PYFMU3 / "resources" / "binaries" / platform / lib
         if binary.is_file():
             files[f"binaries/{platform}/{name}{ext}"] = binary.read_bytes()
-    with staged_class(files, module, name) as (cls, res):
-        slave = cls(instance_name="build", resources=str(res))
-        token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/fmi3/{name}/{h}")) + "}"
-        files["modelDescription.xml"] = _model_description3(slave, cls, token)
-        page = _doc_page3(cls)
-    files[f"documentation/{name}.md"] = page.encode()
-    files["documentation/index.html"] = markdown_to_html(page, name).encode()
-    return write_archive(files, Path(out_dir), name)
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/fmi3/{name}/{h}")) + "}"
+    return finish_archive(files, module, name, out_dir, token, _model_description3, _doc_page3)
 
 
 if __name__ == "__main__":  # python -m crane_cosim.fmus.build3 [OUT_DIR]

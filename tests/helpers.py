@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +147,13 @@ def variable_table(md: object) -> dict[str, tuple]:
         )
         for v in md.modelVariables
     }
+
+
+def built_native(
+    tmp_path_factory: object, build: Callable[[Path], Path], folder: str
+) -> tuple[Path, object, str]:
+    """Build a native FMU into a fresh folder: ``(fmu, FMPy model description, extracted dir)``."""
+    from fmpy import extract, read_model_description
+
+    fmu = build(tmp_path_factory.mktemp(folder))  # type: ignore[attr-defined]
+    return fmu, read_model_description(str(fmu)), extract(str(fmu))

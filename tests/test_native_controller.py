@@ -34,7 +34,7 @@ from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParamet
 from crane_cosim.crane_components.plant import CranePlant as PlantCore
 from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS
 from crane_cosim.fmus.anti_sway_controller import AntiSwayController as Decl
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -45,7 +45,7 @@ from fmpy.fmi2 import (
 )
 
 from native.build import CONTROLLER_IDENTIFIER, build_native_controller
-from tests.helpers import run_with_and_without_swap, variable_table
+from tests.helpers import built_native, run_with_and_without_swap, variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = float(np.finfo(float).eps)
@@ -61,8 +61,7 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not ava
 # ---- fixtures and helpers ---------------------------------------------------------------
 @pytest.fixture(scope="module")
 def native(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object, str]:
-    fmu = build_native_controller(tmp_path_factory.mktemp("native_ctl"))
-    return fmu, read_model_description(str(fmu)), extract(str(fmu))
+    return built_native(tmp_path_factory, build_native_controller, "native_ctl")
 
 
 class Native:

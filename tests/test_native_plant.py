@@ -52,7 +52,7 @@ from native.build import (
     build_qfmu_plant,
     qfmu_python,
 )
-from tests.helpers import variable_table
+from tests.helpers import built_native, variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = np.finfo(float).eps
@@ -65,8 +65,7 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not ava
 # ---- fixtures ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def native(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object, str]:
-    fmu = build_native_plant(tmp_path_factory.mktemp("native"))
-    return fmu, read_model_description(str(fmu)), extract(str(fmu))
+    return built_native(tmp_path_factory, build_native_plant, "native")
 
 
 class Native:
