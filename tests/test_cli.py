@@ -26,8 +26,8 @@ def test_help_of_every_command() -> None:
 
 
 def test_scenarios_are_up_to_date(tmp_path: Path) -> None:
-    """The committed scenario folders are what crane_cosim.master.scenario generates."""
-    from crane_cosim.master.scenario import VARIANTS, crane_system, write_scenario
+    """The committed scenario folders are what crane_cosim.app.scenario generates."""
+    from crane_cosim.app.scenario import VARIANTS, crane_system, write_scenario
 
     for name, scenario in VARIANTS.items():
         folder = tmp_path / "scenarios" / name
