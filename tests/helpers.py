@@ -157,3 +157,72 @@ def built_native(
 
     fmu = build(tmp_path_factory.mktemp(folder))  # type: ignore[attr-defined]
     return fmu, read_model_description(str(fmu)), extract(str(fmu))
+
+
+class NativeInstance:
+    """One FMPy instance of a native FMU in initialisation mode, with a capturing logger.
+
+    Parameters
+    ----------
+    built : tuple
+        ``(fmu, model description, extracted dir)`` (:func:`built_native`).
+    name : str
+        Instance name.
+    **params
+        Start values set before :meth:`init` (by the variable's declared type).
+    """
+
+    def __init__(self, built: tuple, name: str, **params: float | bool | int) -> None:
+        import fmpy
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        _, md, d = built
+        self.log: list[tuple[int, str, str]] = []
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        types = {v.name: v.type for v in md.modelVariables}
+        self.cb = fmi2CallbackFunctions()
+        self.cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        self.s = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=d,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.s.instantiate(callbacks=self.cb, loggingOn=False)
+        self.s.setupExperiment(startTime=0.0)
+        self.s.enterInitializationMode()
+        setters = {"Boolean": self.s.setBoolean, "Integer": self.s.setInteger}
+        for k, v in params.items():
+            setters.get(types[k], self.s.setReal)([self.vr[k]], [v])
+
+    def _logger(self, env, name, status, category, message) -> None:
+        self.log.append((int(status), (category or b"").decode(), message.decode()))
+
+    @staticmethod
+    def call(fn: Callable, *args: object) -> int:
+        """``fn(*args)``; the FMI status it raised (0: OK)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            fn(*args)
+        except FMICallException as e:
+            return int(e.status)
+        return 0
+
+    def init(self) -> int:
+        return self.call(self.s.exitInitializationMode)
+
+    def step(self, t: float, h: float) -> int:
+        return self.call(self.s.doStep, t, h)
+
+    def free(self) -> None:
+        self.s.terminate()
+        self.s.freeInstance()

@@ -24,7 +24,6 @@ import zipfile
 from pathlib import Path
 
 import control
-import fmpy
 import numpy as np
 import pytest
 from crane_cosim.crane_components.controller import CASE1, CASE2, ControllerConfig, LqrWeights
@@ -35,17 +34,9 @@ from crane_cosim.crane_components.plant import CranePlant as PlantCore
 from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS
 from crane_cosim.fmus.anti_sway_controller import AntiSwayController as Decl
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
 
 from native.build import CONTROLLER_IDENTIFIER, build_native_controller
-from tests.helpers import built_native, run_with_and_without_swap, variable_table
+from tests.helpers import NativeInstance, built_native, run_with_and_without_swap, variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = float(np.finfo(float).eps)
@@ -64,60 +55,17 @@ def native(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object, str]
     return built_native(tmp_path_factory, build_native_controller, "native_ctl")
 
 
-class Native:
+class Native(NativeInstance):
     """One FMPy instance of the native controller, with a capturing logger."""
 
     def __init__(self, built: tuple, **params: float | bool | int) -> None:
-        _, md, d = built
-        self.log: list[tuple[int, str, str]] = []
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.cb = fmi2CallbackFunctions()
-        self.cb.logger = fmi2CallbackLoggerTYPE(self._logger)
-        self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        self.s = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=d,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName="controller",
-        )
-        self.s.instantiate(callbacks=self.cb, loggingOn=False)
-        self.s.setupExperiment(startTime=0.0)
-        self.s.enterInitializationMode()
-        for k, v in params.items():
-            if isinstance(v, bool):
-                self.s.setBoolean([self.vr[k]], [v])
-            elif k == "mode":
-                self.s.setInteger([self.vr[k]], [v])
-            else:
-                self.s.setReal([self.vr[k]], [v])
-
-    def _logger(self, env, name, status, category, message) -> None:
-        self.log.append((int(status), (category or b"").decode(), message.decode()))
-
-    @staticmethod
-    def call(fn, *args) -> int:
-        try:
-            fn(*args)
-        except FMICallException as e:
-            return int(e.status)
-        return 0
-
-    def init(self) -> int:
-        return self.call(self.s.exitInitializationMode)
+        super().__init__(built, "controller", **params)
 
     def set(self, **values: float) -> None:
         self.s.setReal([self.vr[k] for k in values], list(values.values()))
 
     def get(self, names: tuple[str, ...]) -> np.ndarray:
         return np.array(self.s.getReal([self.vr[n] for n in names]))
-
-    def step(self, t: float, h: float) -> int:
-        return self.call(self.s.doStep, t, h)
-
-    def free(self) -> None:
-        self.s.terminate()
-        self.s.freeInstance()
 
 
 def weights_params(w: LqrWeights) -> dict[str, float]:

@@ -29,20 +29,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.plant import CranePlant as PlantCore
 from crane_cosim.fmus.crane_plant import CranePlant as PlantDecl
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
 )
 
 from native.build import (
@@ -52,7 +46,7 @@ from native.build import (
     build_qfmu_plant,
     qfmu_python,
 )
-from tests.helpers import built_native, variable_table
+from tests.helpers import NativeInstance, built_native, variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = np.finfo(float).eps
@@ -68,58 +62,17 @@ def native(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object, str]
     return built_native(tmp_path_factory, build_native_plant, "native")
 
 
-class Native:
+class Native(NativeInstance):
     """One FMPy instance of the native FMU, with a capturing logger and name access."""
 
     def __init__(self, built: tuple, name: str = "plant", **params: float | bool) -> None:
-        _, md, d = built
-        self.log: list[tuple[int, str, str]] = []
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.cb = fmi2CallbackFunctions()
-        self.cb.logger = fmi2CallbackLoggerTYPE(self._logger)
-        self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        self.s = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=d,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        self.s.instantiate(callbacks=self.cb, loggingOn=False)
-        self.s.setupExperiment(startTime=0.0)
-        self.s.enterInitializationMode()
-        for k, v in params.items():
-            if isinstance(v, bool):
-                self.s.setBoolean([self.vr[k]], [v])
-            else:
-                self.s.setReal([self.vr[k]], [v])
-
-    def _logger(self, env, name, status, category, message) -> None:
-        self.log.append((int(status), (category or b"").decode(), message.decode()))
-
-    def init(self) -> int:
-        return self.call(self.s.exitInitializationMode)
-
-    @staticmethod
-    def call(fn, *args) -> int:
-        try:
-            fn(*args)
-        except FMICallException as e:
-            return int(e.status)
-        return 0
+        super().__init__(built, name, **params)
 
     def set_u(self, u: tuple[float, float, float]) -> None:
         self.s.setReal([self.vr["u_x"], self.vr["u_y"], self.vr["u_z"]], list(u))
 
-    def step(self, t: float, h: float) -> int:
-        return self.call(self.s.doStep, t, h)
-
     def out(self) -> np.ndarray:
         return np.array(self.s.getReal([self.vr[n] for n in OUT]))
-
-    def free(self) -> None:
-        self.s.terminate()
-        self.s.freeInstance()
 
 
 def core_out(p: PlantCore) -> np.ndarray:
