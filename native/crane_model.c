@@ -200,6 +200,9 @@ int cm_expm(int n, const double *A, double *E) {
 }
 
 /* ---------------------------------------------------------------- coefficients */
+/* Row-major indices into the 5x5 expm of Phi's non-zero pattern, then Gamma's rows. */
+static const int ZOH_ENTRIES[12] = {1, 6, 11, 12, 13, 16, 17, 18, 4, 9, 14, 19};
+
 /* Exact ZOH of one axis: expm([[A, B], [0, 0]] h) = [[Phi, Gamma], [0, 1]], packed
  * as the 12 structurally non-zero coefficients (Phi = [[1, a, 0, 0], [0, b, 0, 0],
  * [0, c, d, e], [0, f, g, k]], Gamma = [G0, G1, G2, G3]). A, B: eq. (12) with L0. */
@@ -218,18 +221,7 @@ static int zoh_axis(double K, double T, double D, const CmParams *p, double h, d
     M[3 * 5 + 4] = K / (T * L);
     for (i = 0; i < 25; i++) M[i] = M[i] * h;
     if (cm_expm(5, M, E) != 0) return -1;
-    out[0] = E[0 * 5 + 1];
-    out[1] = E[1 * 5 + 1];
-    out[2] = E[2 * 5 + 1];
-    out[3] = E[2 * 5 + 2];
-    out[4] = E[2 * 5 + 3];
-    out[5] = E[3 * 5 + 1];
-    out[6] = E[3 * 5 + 2];
-    out[7] = E[3 * 5 + 3];
-    out[8] = E[0 * 5 + 4];
-    out[9] = E[1 * 5 + 4];
-    out[10] = E[2 * 5 + 4];
-    out[11] = E[3 * 5 + 4];
+    for (i = 0; i < 12; i++) out[i] = E[ZOH_ENTRIES[i]];
     return 0;
 }
 
