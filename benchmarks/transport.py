@@ -6,7 +6,9 @@ seeds ``0 .. N-1``, each with and without sensor noise) are run through the
 four FMUs and our master, several at a time, each in a warm worker process
 (:func:`master.sweep.execute_run`, :mod:`master.warm`: the FMUs are loaded once
 per worker and reset between runs; progress on stderr in runs per minute). Each run stops
-``settle_after_s`` after the planner reports reached / stuck / too close.
+:data:`master.crane_sweep.SETTLE_AFTER_S` (3 s) after the planner reports reached /
+stuck / too close, once the trolley rests (the settle rule of ``crane-cosim run
+--settle-after``, :class:`master.run.RunOptions`).
 
 Columns: transport time, peak swing, residual swing 2 s after arrival, final
 position error, minimum clearance and collisions of the paper experiment; the
@@ -46,6 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from master.crane_sweep import SETTLE_AFTER_S  # noqa: E402
 from master.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
 from master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 
@@ -118,9 +121,9 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
 
 
 def _run(
-    params: dict[str, Any], fmu_dir: str | None, timeout: float, settle: float = 2.5
+    params: dict[str, Any], fmu_dir: str | None, timeout: float, settle: float = SETTLE_AFTER_S
 ) -> dict[str, Any]:
-    """One isolated run; its whole summary.json (plus ``status`` / ``error``)."""
+    """One isolated run; its whole summary.json (plus ``status``, ``error``, ``run_cpu_s``)."""
     tmp = Path(tempfile.mkdtemp(prefix="crane_bench_"))
     try:
         point = RunPoint(0, "run", {}, params)
@@ -140,6 +143,7 @@ def _run(
             summary = json.loads(p.read_text())
         summary["status"] = row["status"]
         summary["error"] = row.get("error", "")
+        summary["run_cpu_s"] = row.get("run_cpu_s")
         return summary
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -158,6 +162,10 @@ _JOURNAL_KEYS = (
     "residual_swing_deg",
     "final_error_mm",
     "min_clearance_mm",
+    "success",
+    "outcome",
+    "sim_time_s",
+    "run_cpu_s",
 )
 
 
@@ -166,12 +174,15 @@ class _Progress:
 
     def __init__(self, total: int, label: str) -> None:
         self.total, self.label, self.n, self.t0 = total, label, 0, time.perf_counter()
+        self.cpu = 0.0
 
-    def done(self) -> None:
+    def done(self, cpu: float | None = None) -> None:
         self.n += 1
         rate = 60.0 * self.n / max(time.perf_counter() - self.t0, 1e-9)
+        self.cpu += cpu or 0.0
         print(
-            f"  [{self.label}] {self.n}/{self.total} runs, {rate:.1f} runs/min",
+            f"  [{self.label}] {self.n}/{self.total} runs, {rate:.1f} runs/min, "
+            f"{self.cpu / self.n:.1f} s CPU per run",
             file=sys.stderr,
             flush=True,
         )
@@ -200,7 +211,7 @@ def run_combination(
     """Paper experiment + layouts for one combination; one result row.
 
     The paper run settles 10 s after arrival (residual swing from 2 s after it);
-    the layout runs 2.5 s, all stop at ``stop_time`` [s] at the latest. With
+    the layout runs :data:`SETTLE_AFTER_S`, all stop at ``stop_time`` [s] at the latest. With
     ``journal``, every finished run is appended to that JSON-lines file at once
     (label, parameters, the summary's main keys), so a long run stopped half-way
     keeps what it has done.
@@ -219,7 +230,7 @@ def run_combination(
                         "sensor_noise_std": noise,
                         "stop_time": stop_time,
                     },
-                    2.5,
+                    SETTLE_AFTER_S,
                 )
             )
     lock = threading.Lock()
@@ -229,7 +240,7 @@ def run_combination(
         s = _run(job[0], fmu_dir, timeout, job[1])
         _journal_line(journal, lock, label, job[0], s)
         with lock:
-            progress.done()
+            progress.done(s.get("run_cpu_s"))
         return s
 
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -299,11 +310,11 @@ def run_family(
     """The feasible layouts of one family, with and without noise: one row per noise.
 
     Each run's world is the family layout (``obstacles``, ``start`` and ``goal``
-    of the sweep parameters); the run stops 2.5 s after the planner's verdict,
-    at ``stop_time`` at the latest.
+    of the sweep parameters); the run stops :data:`SETTLE_AFTER_S` after the
+    planner's verdict once the trolley rests, at ``stop_time`` at the latest.
+    Each row also has ``wall_s`` (the whole family), ``cpu_s`` (the warm
+    workers' CPU time of its runs) and ``sim_s`` (simulated time of its runs).
     """
-    import time
-
     base = dict(COMBINATIONS[label])
     ok, infeasible = feasible_seeds(family, seeds)
     jobs: list[dict[str, Any]] = []
@@ -317,10 +328,13 @@ def run_family(
         for noise in (0.0, NOISE):
             jobs.append({**base, **world, "sensor_noise_std": noise, "stop_time": stop_time})
     lock = threading.Lock()
+    progress = _Progress(len(jobs), f"{label} | {family}")
 
     def one(params: dict[str, Any]) -> dict[str, Any]:
-        s = _run(params, fmu_dir, timeout, 2.5)
+        s = _run(params, fmu_dir, timeout, SETTLE_AFTER_S)
         _journal_line(journal, lock, f"{label} | {family}", params, s)
+        with lock:
+            progress.done(s.get("run_cpu_s"))
         return s
 
     t0 = time.perf_counter()
@@ -364,12 +378,30 @@ def run_family(
                     if j["sensor_noise_std"] == noise and not _ok(s)
                 ],
                 "wall_s": round(wall, 1),
+                "cpu_s": round(sum(float(s.get("run_cpu_s") or 0.0) for _, s in mine), 1),
+                "sim_s": round(sum(float(s.get("sim_time_s") or 0.0) for _, s in mine), 1),
             }
         )
     return rows
 
 
+def _throughput(rows: list[dict[str, Any]], wall: float, workers: int) -> str:
+    """One line: runs, wall, CPU per run and what 500 runs take on ``workers`` cores."""
+    n = sum(r["runs"] for r in rows)
+    cpu = sum(r.get("cpu_s", 0.0) for r in rows)
+    sim = sum(r.get("sim_s", 0.0) for r in rows)
+    if not n:
+        return "throughput: no runs"
+    per = cpu / n
+    return (
+        f"throughput: {n} runs in {wall:.0f} s wall ({60 * n / wall:.1f} runs/min), "
+        f"{per:.2f} s CPU and {sim / n:.1f} s simulated per run; 500 runs on {workers} "
+        f"cores from the CPU time: {500 * per / workers / 60:.1f} min"
+    )
+
+
 def _family_main(a: argparse.Namespace, labels: list[str]) -> int:
+    t0 = time.perf_counter()
     rows = []
     for lb in labels:
         for fam in family_names(a.family):
@@ -383,6 +415,7 @@ def _family_main(a: argparse.Namespace, labels: list[str]) -> int:
                 a.stop_time,
                 a.journal,
             )
+    print(_throughput(rows, time.perf_counter() - t0, a.workers), file=sys.stderr)
     if a.json:
         print(json.dumps(rows, indent=1))
         return 0

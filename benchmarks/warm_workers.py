@@ -1,7 +1,8 @@
 """Warm workers against fresh processes on transport runs: same results, runs per minute.
 
 The runs of ``benchmarks/transport.py`` (random layouts ``0 .. N/2-1``, each
-without and with sensor noise, settling 2.5 s after the planner stops) are run
+without and with sensor noise, settling as ``benchmarks/transport.py`` does,
+:data:`master.crane_sweep.SETTLE_AFTER_S`) are run
 twice through :func:`master.sweep.execute_run`, ``--workers`` at a time: in
 fresh ``--run-one`` processes (``RunTask.warm = False``) and in warm workers
 (:mod:`master.warm`). Every warm run's ``results.csv`` is compared byte for byte
@@ -30,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from master.crane_sweep import SETTLE_AFTER_S  # noqa: E402
 from master.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 from master.warm import shared_pool  # noqa: E402
 
@@ -52,7 +54,7 @@ def _tasks(n: int, root: Path, warm: bool, args: argparse.Namespace) -> list[Run
                 point=RunPoint(i, f"run{i}", {}, params),
                 run_dir=str(root / ("warm" if warm else "fresh") / f"run{i}"),
                 timeout_s=args.timeout,
-                settle_after_s=2.5,
+                settle_after_s=SETTLE_AFTER_S,
                 interval=0.01,
                 keep=True,
                 warm=warm,

@@ -21,7 +21,7 @@ by a fresh one. An instance whose run failed is freed, never reused.
 :class:`WarmPool` is the parent side: :meth:`WarmPool.run` runs one prepared
 run folder (as ``python -m master.sweep --run-one`` would) in an idle worker,
 starting one if none is idle. :func:`shared_pool` is the pool of the current
-process, used by :func:`master.sweep.execute_run` (``RunTask.warm``).
+process, used by :func:`master.sweep_run.execute_run` (``RunTask.warm``).
 """
 
 from __future__ import annotations
@@ -181,10 +181,11 @@ def serve() -> int:
 
     Each request is one JSON line ``{"run_dir": ..., "fresh": bool}``; each reply
     one JSON line on the original stdout: ``{"rc": int, "error": str, "created":
-    int, "reused": int}`` or ``{"restart": true}`` (:class:`StaleWorker`).
+    int, "reused": int, "cpu_s": float}`` (``cpu_s``: this process's CPU time of
+    the run [s]) or ``{"restart": true}`` (:class:`StaleWorker`).
     Anything else printed goes to stderr.
     """
-    from .sweep import _run_one
+    from .sweep_run import run_one
 
     parent = int(os.environ.get("CRANE_WARM_PARENT", "0") or 0)
     if parent:
@@ -198,15 +199,20 @@ def serve() -> int:
             cache.strict = not req.get("fresh", False)
             out: dict[str, Any] = {}
             before = cache.reused
+            cpu0 = time.process_time()
             try:
-                out["rc"] = _run_one(Path(req["run_dir"]), cache.slave)
+                out["rc"] = run_one(Path(req["run_dir"]), cache.slave)
             except StaleWorker:
                 reply.write(json.dumps({"restart": True}) + "\n")
                 break
             except BaseException as exc:  # a bad run is a failed row, never a dead worker
                 out = {"rc": 1, "error": " ".join(f"{type(exc).__name__}: {exc}".split())}
                 print(f"crane-cosim warm worker: {out['error']}", file=sys.stderr)
-            out.update(created=cache.created, reused=cache.reused - before)
+            out.update(
+                created=cache.created,
+                reused=cache.reused - before,
+                cpu_s=time.process_time() - cpu0,
+            )
             reply.write(json.dumps(out) + "\n")
     finally:
         with contextlib.suppress(Exception):
@@ -229,11 +235,14 @@ class WarmResult:
         What the worker wrote to stderr during the run.
     reused : bool
         The run started from instances of an earlier run (reset, not loaded).
+    cpu_s : float or None
+        CPU time of the worker process during the run [s] (None: no reply).
     """
 
     returncode: int | None
     stderr: str
     reused: bool = False
+    cpu_s: float | None = None
 
 
 class _Worker:
@@ -392,7 +401,9 @@ class WarmPool:
                 fresh = True
                 continue
             self._idle.put(w)
-            res = WarmResult(int(msg["rc"]), msg.get("stderr", ""), bool(msg.get("reused")))
+            res = WarmResult(
+                int(msg["rc"]), msg.get("stderr", ""), bool(msg.get("reused")), msg.get("cpu_s")
+            )
             break
         if self.on_run is not None:
             self.on_run(res)

@@ -31,10 +31,11 @@ from hypothesis import strategies as st
 from crane_components.controller import CASE1, CASE2
 from crane_components.geometry import Workspace, point_box_distance
 from crane_components.params import DEFAULT_PARAMETERS
+from master.crane_sweep import scenario_for
 from master.errors import ConfigError
 from master.layouts import LOW_HEIGHT, TALL_HEIGHT, random_layout
 from master.scenario import FMU_FILES, PAPER_GOAL, PAPER_LAYOUT, PAPER_START
-from master.sweep import WALL_COLUMNS, expand, load_sweep, parse_sweep, scenario_for, sweep
+from master.sweep import WALL_COLUMNS, expand, load_sweep, parse_sweep, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "fmus" / "build"
