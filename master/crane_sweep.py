@@ -1,15 +1,15 @@
 """The crane application of the sweeps: crane parameters, scenarios and summary columns.
 
-:data:`APP` is the :class:`~master.sweep_app.SweepApp` that ``crane-cosim
-sweep`` uses (the default application, :data:`~master.sweep_app.DEFAULT_APP`):
+:data:`APP` is the :class:`~crane_cosim.master.sweep_app.SweepApp` that ``crane-cosim
+sweep`` uses (the default application, :data:`~crane_cosim.master.sweep_app.DEFAULT_APP`):
 
-- the parameter names: every scalar :class:`~master.scenario.CraneScenario`
+- the parameter names: every scalar :class:`~crane_cosim.master.scenario.CraneScenario`
   field, ``variant``, ``obstacles``, ``start``, ``goal``, ``weights`` (and
   ``weights.Q[k]``, ``weights.R``), ``layout_seed``, ``rope_length_error`` and
   ``"<instance>.<variable>"`` parameter bindings (:func:`scenario_for`);
 - a run's system: the crane scenario of its parameters, written as an SSD that
   points at the four FMUs in the FMU folder, by default
-  :func:`master.resources.build_dir` (``fmus/build`` in a source checkout, the
+  :func:`crane_cosim.master.resources.build_dir` (``fmus/build`` in a source checkout, the
   user cache of an installed package), built there on first use;
 - the table's columns (:data:`FIGURES`: the crane transport summary), the
   ``success`` rule (the run's own verdict, issue 13) and the default plots;
@@ -27,9 +27,9 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
-from crane_components.controller import CASE1, CASE2, LqrWeights
-from crane_components.geometry import Box
-from crane_components.params import DEFAULT_PARAMETERS
+from crane_cosim.crane_components.controller import CASE1, CASE2, LqrWeights
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 
 from .errors import ConfigError
 from .numbers import number
@@ -59,8 +59,8 @@ FIGURES = (
 )
 #: Default ``settle_after_s`` of a crane sweep [s]: as ``crane-cosim run
 #: --settle-after`` asks (>= 3 s): the residual swing is measured from 2 s after
-#: arrival (:func:`master.summary.transport_summary`), and the run also waits for
-#: the trolley to rest (:class:`master.run.RunOptions`), so a strict arrival is
+#: arrival (:func:`crane_cosim.master.summary.transport_summary`), and the run also waits for
+#: the trolley to rest (:class:`crane_cosim.master.run.RunOptions`), so a strict arrival is
 #: judged on a record that ends at rest.
 SETTLE_AFTER_S = 3.0
 
@@ -76,7 +76,7 @@ _FIELDS: dict[str, type] = {
 _INSTANCES = tuple(FMU_FILES)
 _SPECIAL = ("variant", "obstacles", "start", "goal", "weights", "layout_seed", "rope_length_error")
 _WEIGHT_RE = re.compile(r"^weights\.(Q\[([1-4])\]|R)$")
-#: Keys of the ``[layout]`` table (:func:`master.layouts.random_layout` arguments).
+#: Keys of the ``[layout]`` table (:func:`crane_cosim.master.layouts.random_layout` arguments).
 LAYOUT_KEYS = frozenset(
     ("n_boxes", "min_boxes", "max_boxes", "load_radius", "margin", "min_gap", "size", "path_spread")
 )
@@ -87,7 +87,7 @@ def _num(what: str, v: Any, integer: bool = False) -> int | float:
 
 
 def check_name(name: str, where: str = "") -> None:
-    """Refuse (:class:`~master.errors.ConfigError`) a parameter name a crane run does not know."""
+    """Refuse a parameter name a crane run does not know (:class:`~.errors.ConfigError`)."""
     if name in _FIELDS or name in _SPECIAL or _WEIGHT_RE.match(name):
         return
     inst, dot, var = name.partition(".")
@@ -139,14 +139,14 @@ def scenario_for(
         ``sensor_noise_std``, ...), ``weights`` (``"case1"``/``"case2"`` or
         ``{Q = [...], R = ...}``), ``weights.Q[k]``, ``weights.R``,
         ``obstacles`` (list of ``[x_min, x_max, y_min, y_max, height]`` [m]),
-        ``layout_seed`` (obstacles from :func:`master.layouts.random_layout`),
+        ``layout_seed`` (obstacles from :func:`crane_cosim.master.layouts.random_layout`),
         ``start``/``goal`` ``[x, y, z]`` [m], ``rope_length_error`` (plant
         ``L0`` minus the controller's design ``L0`` [m]) and
         ``"<instance>.<variable>"`` parameter bindings.
     name : str
         Scenario (system) name.
     layout : mapping, optional
-        Keyword arguments of :func:`~master.layouts.random_layout`.
+        Keyword arguments of :func:`~crane_cosim.master.layouts.random_layout`.
 
     Returns
     -------

@@ -1,15 +1,15 @@
 """Parameter sweeps and Monte Carlo studies on Dask: the generic machinery.
 
 A *sweep file* (TOML or JSON, see ``docs/sweeps.md``) names a base and the
-parameters to vary (:mod:`master.sweep_spec`); :func:`sweep` expands it into
-runs, runs them on a Dask cluster (:func:`~master.sweep_run.execute_run`: each
-run in a warm worker, :mod:`master.warm`) and gathers each run's
+parameters to vary (:mod:`crane_cosim.master.sweep_spec`); :func:`sweep` expands it into
+runs, runs them on a Dask cluster (:func:`~crane_cosim.master.sweep_run.execute_run`: each
+run in a warm worker, :mod:`crane_cosim.master.warm`) and gathers each run's
 ``summary.json`` figures into one table, ``DIR/sweep.csv`` (and
 ``DIR/sweep.parquet`` when pyarrow is importable), plus PNG plots
-(:mod:`master.sweep_table`). What a run *is* (its parameters, its system, its
+(:mod:`crane_cosim.master.sweep_table`). What a run *is* (its parameters, its system, its
 table columns, its success rule) is the sweep application's
-(:class:`~master.sweep_app.SweepApp`); ``crane-cosim sweep`` uses the crane
-application, :mod:`master.crane_sweep`.
+(:class:`~crane_cosim.master.sweep_app.SweepApp`); ``crane-cosim sweep`` uses the crane
+application, :mod:`crane_cosim.master.crane_sweep`.
 
 Failures are rows, not exceptions: a run that fails (``status = "failed"``,
 with the error) or exceeds its time limit (``status = "timeout"``) does not
@@ -202,10 +202,10 @@ def sweep(
         Write the sweep's PNG plots.
     run_command : sequence of str, optional
         Command run on the worker for each prepared run folder (default
-        ``python -m master.sweep --run-one``), e.g. to wrap it in ``nice``.
+        ``python -m crane_cosim.master.sweep --run-one``), e.g. to wrap it in ``nice``.
     fmu_dir : path, optional
         FMU folder on the workers (default: the application's; for the crane
-        :func:`master.resources.build_dir`, where ``crane-cosim run`` builds
+        :func:`crane_cosim.master.resources.build_dir`, where ``crane-cosim run`` builds
         them on first use).
 
     Returns
@@ -355,8 +355,8 @@ def sweep_command(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m master.sweep``: ``--run-one RUN_DIR`` (a worker's subprocess) or a sweep."""
-    p = argparse.ArgumentParser(prog="python -m master.sweep")
+    """``python -m crane_cosim.master.sweep``: ``--run-one RUN_DIR`` (a worker's run) or a sweep."""
+    p = argparse.ArgumentParser(prog="python -m crane_cosim.master.sweep")
     p.add_argument("--run-one", metavar="RUN_DIR", help="run one prepared run folder")
     p.add_argument("sweep_file", nargs="?", metavar="SWEEP_FILE")
     p.add_argument("--scheduler", metavar="ADDRESS")

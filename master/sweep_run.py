@@ -1,13 +1,13 @@
 """One run of a sweep, on a Dask worker: prepare its folder, run it, return its row.
 
 :func:`execute_run` writes the run's system into its run folder (through the
-sweep application, :class:`~master.sweep_app.SweepApp`), runs it with
-:func:`~master.run.run_scenario` in another process and reads its
+sweep application, :class:`~crane_cosim.master.sweep_app.SweepApp`), runs it with
+:func:`~crane_cosim.master.run.run_scenario` in another process and reads its
 ``summary.json`` into one table row. By default the process is a *warm worker*
-of this process (:mod:`master.warm`: one long-lived process per run in flight,
+of this process (:mod:`crane_cosim.master.warm`: one long-lived process per run in flight,
 each FMU extracted and instantiated once and ``fmi2Reset`` between runs), else
 (``RunTask.warm = False`` or a custom ``command``) a fresh subprocess
-(``python -m master.sweep --run-one RUN_DIR``). pythonfmu FMUs run inside the
+(``python -m crane_cosim.master.sweep --run-one RUN_DIR``). pythonfmu FMUs run inside the
 host interpreter, so a process never hosts two runs at once; it is killed at
 the run's time limit. A failing run is a row (``status = "failed"`` or
 ``"timeout"``), never an exception.
@@ -33,7 +33,7 @@ from .sweep_spec import RunPoint
 __all__ = ["RunTask", "execute_run", "result_row", "run_one"]
 
 #: ``python -m`` name of the module whose ``--run-one`` runs a prepared run folder.
-_RUN_ONE = f"{__package__}.sweep" if __package__ else "master.sweep"
+_RUN_ONE = f"{__package__}.sweep" if __package__ else "crane_cosim.master.sweep"
 
 
 @dataclass(frozen=True)
@@ -47,27 +47,28 @@ class RunTask:
         The run folder (created, and deleted afterwards unless ``keep``).
     layout : dict
         The sweep file's ``[layout]`` table (the application's; for the crane
-        :func:`~master.layouts.random_layout` keyword arguments).
+        :func:`~crane_cosim.master.layouts.random_layout` keyword arguments).
     timeout_s : float
         Wall-time limit of the run's subprocess [s].
     settle_after_s, interval : float or None
-        :class:`~master.run.RunOptions` of the run (settle None: run to the stop time).
+        :class:`~crane_cosim.master.run.RunOptions` of the run (settle None: run to the stop time).
     keep : bool
         Keep the run folder.
     plots : bool
         Write the run's PNG figures (only useful with ``keep``).
     command : tuple of str, optional
         Command that runs a prepared run folder (its path is appended);
-        default ``(<worker python>, "-m", "master.sweep", "--run-one")``.
+        default ``(<worker python>, "-m", "crane_cosim.master.sweep", "--run-one")``.
     fmu_dir : str, optional
         Folder of the FMUs on the worker (default: the application's, for the
-        crane :func:`master.resources.build_dir`).
+        crane :func:`crane_cosim.master.resources.build_dir`).
     warm : bool
         Without ``command``: run in a warm worker of this process
-        (:func:`master.warm.shared_pool`: FMUs loaded once, reset between
+        (:func:`crane_cosim.master.warm.shared_pool`: FMUs loaded once, reset between
         runs) instead of a fresh ``--run-one`` subprocess. Same results.
     app : str
-        Import name of the sweep application's module (:func:`~master.sweep_app.get_app`).
+        Import name of the sweep application's module
+        (:func:`~crane_cosim.master.sweep_app.get_app`).
     """
 
     point: RunPoint
@@ -144,7 +145,7 @@ def execute_run(task: RunTask) -> dict[str, Any]:
     -------
     dict
         ``run``, ``index``, ``sample``, ``varied``, ``status``, ``error``, the
-        application's figures (:attr:`~master.sweep_app.SweepApp.figures`,
+        application's figures (:attr:`~crane_cosim.master.sweep_app.SweepApp.figures`,
         ``success`` by its rule) and ``wall_time_s`` (the whole task) and
         ``run_wall_time_s`` (the simulation, from ``summary.json``) [s]; from a
         warm worker also ``run_cpu_s``, its CPU time of the run [s].
@@ -239,10 +240,10 @@ def _die_with_parent() -> None:
 
 
 def run_one(run_dir: Path, fmu_slave: Any = None) -> int:
-    """``python -m master.sweep --run-one RUN_DIR``: run a prepared run folder.
+    """``python -m crane_cosim.master.sweep --run-one RUN_DIR``: run a prepared run folder.
 
-    ``fmu_slave``: see :func:`~master.run.run_scenario` (a warm worker's FMU
-    instances, :mod:`master.warm`).
+    ``fmu_slave``: see :func:`~crane_cosim.master.run.run_scenario` (a warm worker's FMU
+    instances, :mod:`crane_cosim.master.warm`).
     """
     _die_with_parent()
     from .errors import MasterError

@@ -6,7 +6,7 @@ zipped lists, explicit cases and seeded random samples. :func:`parse_sweep`
 checks it into a :class:`SweepSpec`; :func:`expand` turns that into the list of
 :class:`RunPoint`, each with a stable id (a hash of its full parameters).
 Which parameter names exist is the sweep application's business
-(:class:`~master.sweep_app.SweepApp`, default the crane application).
+(:class:`~crane_cosim.master.sweep_app.SweepApp`, default the crane application).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ class SweepSpec:
     seed : int
         Master seed of the random samples.
     layout : dict
-        Keyword arguments of :func:`master.layouts.random_layout` for
+        Keyword arguments of :func:`crane_cosim.master.layouts.random_layout` for
         ``layout_seed``.
     keep_runs : bool
         Keep each run's folder (results.csv, summary.json, SSD).
@@ -87,9 +87,9 @@ class SweepSpec:
     timeout_s : float
         Wall-time limit of one run [s].
     settle_after_s : float or None
-        Settle time of each run [s] (:class:`~master.run.RunOptions`; None: run
+        Settle time of each run [s] (:class:`~crane_cosim.master.run.RunOptions`; None: run
         to the stop time). Default: the application's
-        (:attr:`~master.sweep_app.SweepApp.settle_after_s`).
+        (:attr:`~crane_cosim.master.sweep_app.SweepApp.settle_after_s`).
     interval : float or None
         Recording interval of each run's ``results.csv`` [s].
     retry_failed : bool
@@ -100,7 +100,8 @@ class SweepSpec:
     source : Path or None
         The sweep file.
     app : str
-        Import name of the sweep application's module (:func:`~master.sweep_app.get_app`).
+        Import name of the sweep application's module
+        (:func:`~crane_cosim.master.sweep_app.get_app`).
     """
 
     name: str = "sweep"
@@ -229,7 +230,7 @@ def parse_sweep(
         File name for error messages.
     app : str, optional
         The sweep application (default: the file's ``app`` key, else
-        :data:`~master.sweep_app.DEFAULT_APP`).
+        :data:`~crane_cosim.master.sweep_app.DEFAULT_APP`).
 
     Returns
     -------

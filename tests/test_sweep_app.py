@@ -14,12 +14,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from master import crane_sweep, resources
-from master.errors import ConfigError
-from master.run import REST_WAIT_S, _settled
-from master.sweep import RunTask, execute_run, expand, parse_sweep
-from master.sweep_app import SweepApp, get_app
+from crane_cosim.master import crane_sweep, resources
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.run import REST_WAIT_S, _settled
+from crane_cosim.master.sweep import RunTask, execute_run, expand, parse_sweep
+from crane_cosim.master.sweep_app import SweepApp, get_app
 
 TOY = __name__  # the import name of this module: the toy application
 
@@ -112,7 +111,7 @@ class _Ex:
 
 
 def test_settle_rule_waits_for_the_trolley_to_rest() -> None:
-    from master.outcome import REST_SPEED
+    from crane_cosim.master.outcome import REST_SPEED
 
     due = 10.0
     assert not _settled(_Ex(9.99, 0.0), due)  # not yet due, even at rest
