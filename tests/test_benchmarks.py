@@ -62,6 +62,8 @@ def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Pat
     lines = [json.loads(x) for x in journal.read_text().splitlines()]
     assert len(lines) == 3  # the paper run and one layout with and without noise
     assert {ln["params"].get("layout_seed") for ln in lines} == {None, 0}
+    # the warm workers' CPU time per run is journaled (the throughput figures use it)
+    assert all(ln["run_cpu_s"] > 0 and ln["sim_time_s"] > 0 for ln in lines)
 
 
 def test_transport_rejects_an_unknown_combination() -> None:
@@ -130,6 +132,7 @@ def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> No
     assert ok == [] and bad[0]["seed"] == 1018 and bad[0]["spare_mm"] < 0
     rows = run_family(BEYOND, "block", [1018], 1, None, 60.0)
     assert [(r["noise"], r["feasible"], r["runs"]) for r in rows] == [(0.0, 0, 0), (0.003, 0, 0)]
+    assert all(r["cpu_s"] == 0 and r["sim_s"] == 0 for r in rows)  # nothing was run
     for script, bad_args, words in (
         ("transport.py", ["--family", "walls"], "unknown layout family"),
         ("transport.py", ["--family", "wall", "--seeds", "9-3"], "--seeds"),
