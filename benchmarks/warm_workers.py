@@ -80,7 +80,10 @@ def _summary(run_dir: str) -> dict[str, Any]:
     p = Path(run_dir) / "summary.json"
     if not p.exists():
         return {}
-    return {k: v for k, v in json.loads(p.read_text()).items() if k not in _WALL}
+    s = json.loads(p.read_text())
+    for status in s.get("component_status", {}).values():  # per-FMU wall time: not a result
+        status.pop("wall_time_s", None)
+    return {k: v for k, v in s.items() if k not in _WALL}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
                 ok = ok and _summary(f.run_dir) == _summary(w.run_dir)
                 if not ok:
                     diffs.append(f.point.index)
+                    sa, sb = _summary(f.run_dir), _summary(w.run_dir)
+                    keys = sorted(k for k in set(sa) | set(sb) if sa.get(k) != sb.get(k))
+                    print(f"run {f.point.index} differs: {keys or 'results.csv'}", file=sys.stderr)
             report["identical_runs"] = a.runs - len(diffs)
             report["different_runs"] = diffs
             same = not diffs

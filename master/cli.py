@@ -328,8 +328,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="S",
         help=(
-            "stop S seconds after the planner reports reached, stuck or too close "
-            "(use >= 3 s: residual swing is measured from 2 s after arrival)"
+            "stop S seconds after the planner reports reached, stuck or too close, "
+            "once the trolley rests (at most 10 s later; use >= 3 s: residual swing "
+            "is measured from 2 s after arrival)"
         ),
     )
     r.add_argument(

@@ -60,7 +60,7 @@ FIGURES = (
 #: Default ``settle_after_s`` of a crane sweep [s]: as ``crane-cosim run
 #: --settle-after`` asks (>= 3 s): the residual swing is measured from 2 s after
 #: arrival (:func:`crane_cosim.master.summary.transport_summary`), and the run also waits for
-#: the trolley to rest (:class:`crane_cosim.master.run.RunOptions`), so a strict arrival is
+#: the trolley to rest (:func:`crane_cosim.master.outcome.settled`), so a strict arrival is
 #: judged on a record that ends at rest.
 SETTLE_AFTER_S = 3.0
 

@@ -23,20 +23,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import MasterError
+
 __all__ = [
     "BOUND_TOL",
     "MERGE_S",
     "OUTCOMES",
     "REST_SPEED",
+    "REST_WAIT_S",
     "BoundViolation",
     "bound_violations",
     "held_to_end",
     "rope_angle",
+    "settled",
     "transport_outcome",
 ]
 
 #: Trolley speed below which the trolley is at rest [m/s] (strict arrival).
 REST_SPEED = 1e-3
+#: Longest wait for the trolley to rest past the settle time [s] (:func:`settled`).
+REST_WAIT_S = 10.0
 #: Depth up to which a bound crossing is not a violation [m]: 1 um, far below
 #: anything physical, above rounding (the load rests on the floor at z = 1e-17 m,
 #: a start on a wall touches it, a goal on the top face is held there to within
@@ -116,6 +122,37 @@ def rope_angle(alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
     b = np.asarray(beta, dtype=float)
     cb = np.cos(b)
     return np.arctan2(np.hypot(np.sin(a) * cb, np.sin(b)), np.cos(a) * cb)
+
+
+def settled(ex: object, due: float, plant: str = "plant") -> bool:
+    """The settle rule of ``settle_after_s`` (``crane-cosim run --settle-after``).
+
+    True once ``due`` [s] is past and the trolley rests:
+    ``hypot(<plant>.vx_t, <plant>.vy_t)`` below :data:`REST_SPEED`, the strict
+    arrival's rule, so a run that stops there is judged on a record that ends at
+    rest. Without those outputs, or :data:`REST_WAIT_S` after ``due``, the time
+    alone decides.
+
+    Parameters
+    ----------
+    ex : Execution
+        The running co-simulation (its ``time`` [s] and ``get(instance, variable)``).
+    due : float
+        The planner's first verdict plus ``settle_after_s`` [s].
+    plant : str
+        Instance name of the plant.
+    """
+    t = float(ex.time)  # type: ignore[attr-defined]
+    if t < due:
+        return False
+    if t >= due + REST_WAIT_S:
+        return True
+    try:
+        vx = float(ex.get(plant, "vx_t"))  # type: ignore[attr-defined]
+        vy = float(ex.get(plant, "vy_t"))  # type: ignore[attr-defined]
+    except (KeyError, ValueError, MasterError):  # no such instance or variable
+        return True
+    return math.hypot(vx, vy) < REST_SPEED
 
 
 def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -24,6 +24,7 @@ from .generic_report import generic_summary
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
 from .limits import Limits
 from .observers import CsvObserver
+from .outcome import settled
 from .outdir import OutputFolder, atomic_write, check_stop, signals_interrupt
 from .resources import build_dir, find_scenario
 from .ssp import open_system
@@ -51,8 +52,6 @@ DEFAULT_SCENARIO = SCENARIO_DIR / "paper_2dof_case2"
 BUILD_DIR = ROOT / "fmus" / "build"
 OUR_FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
 PLANNER_STATUS = {0: "moving", 1: "reached", 2: "stuck", 3: "too_close"}
-#: Longest wait [s] for the trolley to rest after ``settle_after_s`` (then the run stops anyway).
-REST_WAIT_S = 10.0
 #: Files a run writes into its folder (a rerun removes them first; see crane_cosim.master.outdir).
 RUN_FILES = (
     "results.csv",
@@ -89,8 +88,9 @@ class RunOptions:
         Stop this long [s] after the planner reports reached / stuck / too
         close, instead of running to the stop time, and only once the trolley
         is at rest (speed below :data:`crane_cosim.master.outcome.REST_SPEED`,
-        the strict arrival's rule), at most :data:`REST_WAIT_S` later
-        (:func:`_settled`).
+        the strict arrival's rule), at most
+        :data:`~crane_cosim.master.outcome.REST_WAIT_S` later
+        (:func:`~crane_cosim.master.outcome.settled`).
     interval : float, optional
         Recording interval [s] of ``results.csv``; default every base tick.
     on_nonfinite : {"stop", "continue"}
@@ -454,7 +454,7 @@ def _run_in_folder(
                             status = int(ex.get("planner", "status"))
                             if status != 0 and done_at is None:
                                 done_at = ex.time
-                            if done_at is not None and _settled(ex, done_at + opts.settle_after_s):
+                            if done_at is not None and settled(ex, done_at + opts.settle_after_s):
                                 ended = "planner_done"
                                 break
                     if has_planner:
@@ -551,27 +551,6 @@ def _run_in_folder(
         except OutputError as exc:
             error = error or exc
     return RunReport(out_dir=out, summary=summary, result=result, files=files, error=error)
-
-
-def _settled(ex: Execution, due: float) -> bool:
-    """The settle rule of ``settle_after_s``: ``due`` [s] is past and the trolley rests.
-
-    At rest: ``hypot(plant.vx_t, plant.vy_t)`` below
-    :data:`~crane_cosim.master.outcome.REST_SPEED` (the strict arrival's rule),
-    so a run that stops is judged on a record that ends at rest; without those
-    outputs, or :data:`REST_WAIT_S` after ``due``, the time alone decides.
-    """
-    if ex.time < due:
-        return False
-    if ex.time >= due + REST_WAIT_S:
-        return True
-    from .outcome import REST_SPEED
-
-    try:
-        speed = math.hypot(float(ex.get("plant", "vx_t")), float(ex.get("plant", "vy_t")))
-    except (KeyError, ValueError, MasterError):
-        return True
-    return speed < REST_SPEED
 
 
 def _check_swapped_files(opts: RunOptions) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 from crane_cosim.master import crane_sweep, resources
 from crane_cosim.master.errors import ConfigError
-from crane_cosim.master.run import REST_WAIT_S, _settled
+from crane_cosim.master.outcome import REST_WAIT_S, settled
 from crane_cosim.master.sweep import RunTask, execute_run, expand, parse_sweep
 from crane_cosim.master.sweep_app import SweepApp, get_app
 
@@ -114,11 +114,11 @@ def test_settle_rule_waits_for_the_trolley_to_rest() -> None:
     from crane_cosim.master.outcome import REST_SPEED
 
     due = 10.0
-    assert not _settled(_Ex(9.99, 0.0), due)  # not yet due, even at rest
-    assert _settled(_Ex(10.0, 0.0), due)  # due and at rest
+    assert not settled(_Ex(9.99, 0.0), due)  # not yet due, even at rest
+    assert settled(_Ex(10.0, 0.0), due)  # due and at rest
     # 0.8 mm/s on each axis is 1.13 mm/s in the plane: still moving
-    assert not _settled(_Ex(12.0, 0.8 * REST_SPEED, 0.8 * REST_SPEED), due)
-    assert _settled(_Ex(12.0, 0.5 * REST_SPEED, 0.5 * REST_SPEED), due)
-    assert not _settled(_Ex(due + REST_WAIT_S - 0.05, 1.0), due)
-    assert _settled(_Ex(due + REST_WAIT_S, 1.0), due)  # waited long enough: stop anyway
-    assert _settled(_Ex(10.0, None), due)  # no trolley speed: the time alone
+    assert not settled(_Ex(12.0, 0.8 * REST_SPEED, 0.8 * REST_SPEED), due)
+    assert settled(_Ex(12.0, 0.5 * REST_SPEED, 0.5 * REST_SPEED), due)
+    assert not settled(_Ex(due + REST_WAIT_S - 0.05, 1.0), due)
+    assert settled(_Ex(due + REST_WAIT_S, 1.0), due)  # waited long enough: stop anyway
+    assert settled(_Ex(10.0, None), due)  # no trolley speed: the time alone
