@@ -14,11 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from crane_cosim.master import crane_sweep, resources
 from crane_cosim.master.errors import ConfigError
-from crane_cosim.master.outcome import REST_WAIT_S, settled
-from crane_cosim.master.sweep import RunTask, execute_run, expand, parse_sweep
-from crane_cosim.master.sweep_app import SweepApp, get_app
+
+from crane_cosim.app import crane_sweep, resources
+from crane_cosim.app.outcome import REST_WAIT_S, settled
+from crane_cosim.app.sweep import RunTask, execute_run, expand, parse_sweep
+from crane_cosim.app.sweep_app import SweepApp, get_app
 
 TOY = __name__  # the import name of this module: the toy application
 
@@ -111,7 +112,7 @@ class _Ex:
 
 
 def test_settle_rule_waits_for_the_trolley_to_rest() -> None:
-    from crane_cosim.master.outcome import REST_SPEED
+    from crane_cosim.app.outcome import REST_SPEED
 
     due = 10.0
     assert not settled(_Ex(9.99, 0.0), due)  # not yet due, even at rest

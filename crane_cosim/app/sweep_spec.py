@@ -6,7 +6,7 @@ zipped lists, explicit cases and seeded random samples. :func:`parse_sweep`
 checks it into a :class:`SweepSpec`; :func:`expand` turns that into the list of
 :class:`RunPoint`, each with a stable id (a hash of its full parameters).
 Which parameter names exist is the sweep application's business
-(:class:`~crane_cosim.master.sweep_app.SweepApp`, default the crane application).
+(:class:`~crane_cosim.app.sweep_app.SweepApp`, default the crane application).
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from itertools import product
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
-from .numbers import json_loads, number
+from crane_cosim.master.errors import ConfigError
+from crane_cosim.master.numbers import json_loads, number
+
 from .sweep_app import DEFAULT_APP, get_app
 
 __all__ = ["RunPoint", "SweepSpec", "expand", "load_sweep", "parse_sweep"]
@@ -78,7 +79,7 @@ class SweepSpec:
     seed : int
         Master seed of the random samples.
     layout : dict
-        Keyword arguments of :func:`crane_cosim.master.layouts.random_layout` for
+        Keyword arguments of :func:`crane_cosim.app.layouts.random_layout` for
         ``layout_seed``.
     keep_runs : bool
         Keep each run's folder (results.csv, summary.json, SSD).
@@ -89,7 +90,7 @@ class SweepSpec:
     settle_after_s : float or None
         Settle time of each run [s] (:class:`~crane_cosim.master.run.RunOptions`; None: run
         to the stop time). Default: the application's
-        (:attr:`~crane_cosim.master.sweep_app.SweepApp.settle_after_s`).
+        (:attr:`~crane_cosim.app.sweep_app.SweepApp.settle_after_s`).
     interval : float or None
         Recording interval of each run's ``results.csv`` [s].
     retry_failed : bool
@@ -101,7 +102,7 @@ class SweepSpec:
         The sweep file.
     app : str
         Import name of the sweep application's module
-        (:func:`~crane_cosim.master.sweep_app.get_app`).
+        (:func:`~crane_cosim.app.sweep_app.get_app`).
     """
 
     name: str = "sweep"
@@ -230,7 +231,7 @@ def parse_sweep(
         File name for error messages.
     app : str, optional
         The sweep application (default: the file's ``app`` key, else
-        :data:`~crane_cosim.master.sweep_app.DEFAULT_APP`).
+        :data:`~crane_cosim.app.sweep_app.DEFAULT_APP`).
 
     Returns
     -------

@@ -146,7 +146,7 @@ def plots(spec: SweepSpec, rows: list[dict[str, Any]], folder: Path) -> list[Pat
     """Figure ``y`` against varied parameter ``x`` for each requested (or default) plot.
 
     Without ``[[plot]]`` tables the application's default plots
-    (:attr:`~crane_cosim.master.sweep_app.SweepApp.default_plots`). ``y = "success_rate"``
+    (:attr:`~crane_cosim.app.sweep_app.SweepApp.default_plots`). ``y = "success_rate"``
     is the mean of the ``success`` column.
     """
     triples = list(spec.plots) or get_app(spec.app).default_plots(spec.varied, rows)

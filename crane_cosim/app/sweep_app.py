@@ -1,7 +1,7 @@
 """What a sweep needs to know about the system it varies: the *sweep application*.
 
-The sweep machinery (:mod:`crane_cosim.master.sweep`, :mod:`crane_cosim.master.sweep_spec`,
-:mod:`crane_cosim.master.sweep_run`, :mod:`crane_cosim.master.sweep_table`) is generic: it expands a
+The sweep machinery (:mod:`crane_cosim.app.sweep`, :mod:`crane_cosim.app.sweep_spec`,
+:mod:`crane_cosim.app.sweep_run`, :mod:`crane_cosim.app.sweep_table`) is generic: it expands a
 sweep file into runs, runs them on Dask in warm workers, journals and tabulates
 them. Everything about *what* a run is comes from a :class:`SweepApp`: which
 parameter names exist, how a run's system is written into its run folder,
@@ -10,8 +10,8 @@ counts as a success, the default plots and the default settle time.
 
 An application is a module-level ``APP = SweepApp(...)`` of a module; sweeps
 name it by that module's import name (:data:`DEFAULT_APP`, the crane
-application :mod:`crane_cosim.master.crane_sweep`), so a
-:class:`~crane_cosim.master.sweep_run.RunTask` stays a small picklable object and
+application :mod:`crane_cosim.app.crane_sweep`), so a
+:class:`~crane_cosim.app.sweep_run.RunTask` stays a small picklable object and
 the application is imported on the worker.
 """
 
@@ -27,7 +27,7 @@ __all__ = ["DEFAULT_APP", "SweepApp", "get_app"]
 
 #: Import name of the module whose ``APP`` sweeps use unless told otherwise
 #: (relative to this package, so it follows the package's import name).
-DEFAULT_APP = f"{__package__}.crane_sweep" if __package__ else "crane_cosim.master.crane_sweep"
+DEFAULT_APP = f"{__package__}.crane_sweep" if __package__ else "crane_cosim.app.crane_sweep"
 
 
 @dataclass(frozen=True)
