@@ -1,7 +1,8 @@
 """Warm workers against fresh processes on transport runs: same results, runs per minute.
 
 The runs of ``benchmarks/transport.py`` (random layouts ``0 .. N/2-1``, each
-without and with sensor noise, settling 2.5 s after the planner stops) are run
+without and with sensor noise, settling as ``benchmarks/transport.py`` does,
+:data:`crane_cosim.app.crane_sweep.SETTLE_AFTER_S`) are run
 twice through :func:`crane_cosim.app.sweep.execute_run`, ``--workers`` at a time: in
 fresh ``--run-one`` processes (``RunTask.warm = False``) and in warm workers
 (:mod:`crane_cosim.app.warm`). Every warm run's ``results.csv`` is compared byte for byte
@@ -28,6 +29,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 
+from crane_cosim.app.crane_sweep import SETTLE_AFTER_S  # noqa: E402
 from crane_cosim.app.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 from crane_cosim.app.warm import shared_pool  # noqa: E402
 
@@ -50,7 +52,7 @@ def _tasks(n: int, root: Path, warm: bool, args: argparse.Namespace) -> list[Run
                 point=RunPoint(i, f"run{i}", {}, params),
                 run_dir=str(root / ("warm" if warm else "fresh") / f"run{i}"),
                 timeout_s=args.timeout,
-                settle_after_s=2.5,
+                settle_after_s=SETTLE_AFTER_S,
                 interval=0.01,
                 keep=True,
                 warm=warm,
@@ -76,7 +78,10 @@ def _summary(run_dir: str) -> dict[str, Any]:
     p = Path(run_dir) / "summary.json"
     if not p.exists():
         return {}
-    return {k: v for k, v in json.loads(p.read_text()).items() if k not in _WALL}
+    s = json.loads(p.read_text())
+    for status in s.get("component_status", {}).values():  # per-FMU wall time: not a result
+        status.pop("wall_time_s", None)
+    return {k: v for k, v in s.items() if k not in _WALL}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
                 ok = ok and _summary(f.run_dir) == _summary(w.run_dir)
                 if not ok:
                     diffs.append(f.point.index)
+                    sa, sb = _summary(f.run_dir), _summary(w.run_dir)
+                    keys = sorted(k for k in set(sa) | set(sb) if sa.get(k) != sb.get(k))
+                    print(f"run {f.point.index} differs: {keys or 'results.csv'}", file=sys.stderr)
             report["identical_runs"] = a.runs - len(diffs)
             report["different_runs"] = diffs
             same = not diffs
