@@ -75,6 +75,9 @@ class RouteConfig:
         Start-zone precondition (guarded policy): unseen cells within
         ``start_zone`` of the start axis hold at most ``start_zone_height`` [m];
         cells within load radius + margin are free.
+    viewpoints : bool
+        A held load moves to viewpoints from which the fan is predicted to see
+        the cells that hold it (:mod:`crane_components.route_views`).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
@@ -105,6 +108,7 @@ class RouteConfig:
     view_near: float = 0.21
     start_zone: float = 0.25
     start_zone_height: float = 0.15
+    viewpoints: bool = True
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0

@@ -55,6 +55,7 @@ from .params import DEFAULT_PARAMETERS, CraneParameters
 from .planner import PlanReason, PlanStatus, PlanStep
 from .route import Route, RouteSearch
 from .route_config import RouteConfig
+from .route_views import ViewPlanner
 
 __all__ = ["RouteConfig", "RoutePlanner"]
 
@@ -84,6 +85,12 @@ class RoutePlanner:
     FULL_EVERY = 20
     #: the fan's look point is recomputed every this many periods
     LOOK_EVERY = 4
+    #: while held, the route is searched again (penalties refreshed) every this many periods
+    HELD_SEARCH_EVERY = 20
+    #: periods a held load looks from a reached viewpoint before the next is chosen
+    VIEW_DWELL = 8
+    #: periods before trying again when no viewpoint promised a gain
+    VIEW_RETRY = 20
 
     def __init__(
         self,
@@ -121,6 +128,7 @@ class RoutePlanner:
         K = math.ceil(self.reach / self.fine) + 1
         oi, oj = np.meshgrid(np.arange(-K, K + 1), np.arange(-K, K + 1), indexing="ij")
         self._oi, self._oj = oi.ravel(), oj.ravel()
+        self.views = ViewPlanner(self)
         self._start0 = None if start is None else np.asarray(start, dtype=float).ravel()[:2].copy()
         self.reset()
 
@@ -142,6 +150,11 @@ class RoutePlanner:
         self._steps = 0
         self._since_full = 0
         self._tick = 0
+        self._searched_at = 0
+        self._view: np.ndarray | None = None
+        self._view_heading: float | None = None
+        self._view_at = 0
+        self._visited: list[tuple[float, float, float]] = []
         self._shadow_at = -1
         self._shadow = np.zeros((0, 0), dtype=bool)
 
@@ -435,6 +448,8 @@ class RoutePlanner:
 
     def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
         """Bearing a steered fan should face [rad]: toward the look point of the last update."""
+        if self._view_heading is not None:
+            return self._view_heading
         look = self._look
         if look is None:
             return float(current)
@@ -508,13 +523,20 @@ class RoutePlanner:
                     f"time_limit = {cfg.time_limit:g} s exceeded at t = {t_now:.2f} s",
                 )
         new_map = rec.version != self._ver
-        if new_map:
+        held_long = (
+            self._step is not None
+            and self._step.code == int(PlanReason.HOLDING)
+            and self._tick - self._searched_at >= self.HELD_SEARCH_EVERY
+        )
+        if new_map or held_long:
             heights = rec.route_heights()
             if (
                 self._route is None
+                or held_long
                 or self._since_full >= self.FULL_EVERY
                 or not self._route_ok(P, heights)
             ):
+                self._searched_at = self._tick
                 self.search.update(heights, self._penalty(rec))
                 self._route = self.search.route(P)
                 self._since_full = 0
@@ -530,7 +552,8 @@ class RoutePlanner:
             )
         cur = self._step
         replan = cur is None or (
-            cur.code == int(PlanReason.HOLDING) and self._tick % self.LOOK_EVERY == 0
+            (cur.code == int(PlanReason.HOLDING) or self._view is not None)
+            and self._tick % self.LOOK_EVERY == 0
         )
         extra = 0.0
         look_due = (self._tick + 1) % self.LOOK_EVERY == 0
@@ -554,14 +577,14 @@ class RoutePlanner:
             if Q is None and extra > 0.0:
                 step = cur  # keep going to the current NP (stop-and-go)
             elif Q is None:
-                step = PlanStep(
-                    P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING)
-                )
+                step = self._held(P, v, cur, guard(), rec, why)
                 if self._held_since is None:
                     self._held_since = t_now
             else:
                 self._steps += 1
                 self._held_since = None
+                self._view = self._view_heading = None
+                self._visited.clear()
                 step = PlanStep(
                     Q,
                     PlanStatus.MOVING,
@@ -602,6 +625,43 @@ class RoutePlanner:
                 )
         assert self._step is not None
         return self._step
+
+    def _held(
+        self,
+        P: np.ndarray,
+        v: float,
+        cur: PlanStep | None,
+        bound: np.ndarray,
+        rec: OccupancyRecognizer,
+        why: str,
+    ) -> PlanStep:
+        """The plan of a held load: on to its viewpoint, look from it, or choose the next
+        (:class:`~crane_components.route_views.ViewPlanner`); else hold where it is."""
+        cfg = self.config
+        if self._view is not None:
+            if cur is not None and (
+                float(np.linalg.norm(P - self._view)) > cfg.arrive_tol or v >= cfg.settle_speed
+            ):
+                return cur  # on the way to the viewpoint
+            self._view = None
+            self._view_at = self._tick + self.VIEW_DWELL  # look from it first
+        if cfg.viewpoints and self._tick >= self._view_at:
+            found = self.views.choose(P, bound, rec, self._visited)
+            if found is None:
+                self._view_at = self._tick + self.VIEW_RETRY
+            else:
+                Q, heading, gain = found
+                self._view, self._view_heading = Q, heading
+                return PlanStep(
+                    Q,
+                    PlanStatus.MOVING,
+                    float(np.linalg.norm(Q - P)),
+                    None,
+                    f"held: moving to a viewpoint ({Q[0]:.3f}, {Q[1]:.3f}) m, fan at "
+                    f"{math.degrees(heading):.0f} deg, predicted to clear {gain} holding cells",
+                    int(PlanReason.STEP),
+                )
+        return PlanStep(P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING))
 
     def _vec(self, name: str, x: np.ndarray) -> np.ndarray:
         a = np.asarray(x, dtype=float)
