@@ -1,8 +1,8 @@
 """Tuning of the route mode (:class:`RouteConfig`, issue 13; docs/route_mode.md).
 
-Kept apart from :mod:`crane_components.route_policy` (the policy itself) and
-:mod:`crane_components.route_views` (viewpoints when held) so that each stays
-short; :mod:`crane_components.route_policy` re-exports it.
+Kept apart from :mod:`crane_cosim.crane_components.route_policy` (the policy itself) and
+:mod:`crane_cosim.crane_components.route_views` (viewpoints when held) so that each stays
+short; :mod:`crane_cosim.crane_components.route_policy` re-exports it.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ class RouteConfig:
     Parameters
     ----------
     swing_angle_max, tracking_margin, sensor_margin : float
-        The margin as in :class:`~crane_components.planner.PlannerConfig`:
+        The margin as in :class:`~crane_cosim.crane_components.planner.PlannerConfig`:
         swing chord ``2 L0 sin(swing/2)`` + tracking + sensor [rad, m, m].
     wall_margin : float or None
         Clearance of the load's edge to the side walls [m]; None: swing chord + tracking.
@@ -77,7 +77,7 @@ class RouteConfig:
         cells within load radius + margin are free.
     viewpoints : bool
         A held load moves to viewpoints from which the fan is predicted to see
-        the cells that hold it (:mod:`crane_components.route_views`).
+        the cells that hold it (:mod:`crane_cosim.crane_components.route_views`).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float

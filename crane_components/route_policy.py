@@ -1,10 +1,10 @@
 """Route mode: occupancy recognition + global 3-D route search + active sensing (issue 13).
 
 :class:`RoutePlanner` is the planner of the route mode (the planner FMU's
-``algorithm = 1``; the paper's :class:`~crane_components.planner.SrinivasPlanner`
+``algorithm = 1``; the paper's :class:`~crane_cosim.crane_components.planner.SrinivasPlanner`
 stays the default). Each planner period:
 
-1. **Map.** The :class:`~crane_components.occupancy.OccupancyRecognizer` has
+1. **Map.** The :class:`~crane_cosim.crane_components.occupancy.OccupancyRecognizer` has
    fused the reading. Its occupied fine cells (height: an upper bound) are the
    *route map*: unknown space counts as free (optimistic). Its ``bound`` is the
    *guard map*: unknown space is a column as tall as could hide there, never
@@ -16,7 +16,7 @@ stays the default). Each planner period:
    band beside the edge can only be looked into by cones that just miss it;
    the precondition is that obstacles stand farther apart than ``shadow``.
 2. **Route.** When the route map has changed (its version), the
-   :class:`~crane_components.route.RouteSearch` recomputes the cost-to-go on
+   :class:`~crane_cosim.crane_components.route.RouteSearch` recomputes the cost-to-go on
    the fine lattice (3-D: passing over low columns is allowed up to the top
    limit). No route: STUCK with ``PlanReason.NO_PATH`` and the reason.
 3. **Next position.** NP is the farthest route point within ``step`` whose
@@ -636,7 +636,7 @@ class RoutePlanner:
         why: str,
     ) -> PlanStep:
         """The plan of a held load: on to its viewpoint, look from it, or choose the next
-        (:class:`~crane_components.route_views.ViewPlanner`); else hold where it is."""
+        (:class:`~crane_cosim.crane_components.route_views.ViewPlanner`); else hold where it is."""
         cfg = self.config
         if self._view is not None:
             if cur is not None and (

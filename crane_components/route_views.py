@@ -7,7 +7,7 @@ edge; from where the route planner holds the load, often no fan heading does.
 reach through space already seen free, and a fan heading, from which the
 cells that hold the load are predicted to be seen.
 
-Prediction. The cones are cast (:func:`crane_components.uss.first_hits`,
+Prediction. The cones are cast (:func:`crane_cosim.crane_components.uss.first_hits`,
 the sensor's own ray pattern) against the recognised obstacles: every
 occupied fine cell of the recognizer, as a column of its recognised height
 (run-length merged along y), with the floor; cells never looked at count as

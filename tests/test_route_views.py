@@ -6,15 +6,14 @@ import math
 
 import numpy as np
 import pytest
-
-from crane_components.geometry import Box
-from crane_components.kinematic import kinematic_route_drive
-from crane_components.occupancy import OccupancyRecognizer
-from crane_components.planner import PlanReason, PlanStatus
-from crane_components.route_policy import RouteConfig, RoutePlanner
-from crane_components.route_views import occupied_boxes
-from crane_components.uss import UltrasonicArray
-from master.families import family_layout
+from crane_cosim.crane_components.geometry import Box
+from crane_cosim.crane_components.kinematic import kinematic_route_drive
+from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+from crane_cosim.crane_components.planner import PlanReason, PlanStatus
+from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
+from crane_cosim.crane_components.route_views import occupied_boxes
+from crane_cosim.crane_components.uss import UltrasonicArray
+from crane_cosim.master.families import family_layout
 
 START = np.array([0.05, 0.1, 0.0])
 GOAL = np.array([1.05, 0.65, 0.32])
