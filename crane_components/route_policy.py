@@ -33,7 +33,12 @@ stays the default). Each planner period:
 4. **Active sensing.** The steered fan looks at the first route point whose
    surroundings are not yet known at the planned height (else
    ``fan_lookahead`` along the route).
-5. **Stuck** only when the route map holds no route (code 4), when unseen
+5. **Held.** When no next position is clear, the route is searched again
+   every ``HELD_SEARCH_EVERY`` periods (its penalties refreshed), and the
+   load moves to a viewpoint (:class:`~crane_cosim.crane_components.route_views.ViewPlanner`):
+   a position reached through seen space and a fan heading from which the
+   cells that hold it are predicted to be seen (``viewpoints``).
+6. **Stuck** only when the route map holds no route (code 4), when unseen
    space has held the load for ``unseen_time`` (code 11), or by the time rules
    (codes 12, 13).
 """
@@ -45,7 +50,6 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.ndimage
 
 from ._checks import finite_input
 from .errors import InputError, ParameterError
@@ -55,6 +59,7 @@ from .params import DEFAULT_PARAMETERS, CraneParameters
 from .planner import PlanReason, PlanStatus, PlanStep
 from .route import Route, RouteSearch
 from .route_config import RouteConfig
+from .route_guard import GuardMixin
 from .route_views import ViewPlanner
 
 __all__ = ["RouteConfig", "RoutePlanner"]
@@ -64,7 +69,7 @@ def _on(v: float) -> bool:
     return 0.0 < v < math.inf
 
 
-class RoutePlanner:
+class RoutePlanner(GuardMixin):
     """The route mode's planner (module docstring).
 
     Parameters
@@ -183,82 +188,6 @@ class RoutePlanner:
     def route(self) -> Route | None:
         """The last route (from the position of its computation)."""
         return self._route
-
-    # ------------------------------------------------------------------ maps
-    def guard_map(self, rec: OccupancyRecognizer) -> np.ndarray:
-        """The recognizer's bound with the two preconditions applied [m].
-
-        Start zone: as in the guarded policy. Shadow: unknown cells that no
-        echo named, within ``shadow`` of a recognised column, count as free
-        (module docstring).
-        """
-        b = rec.bound()
-        sh = self.config.shadow
-        if sh > 0.0:
-            if self._shadow_at != rec.version:
-                occ = rec.occupied
-                k = round(sh / self.fine)
-                ii, jj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
-                disc = ii * ii + jj * jj <= k * k
-                self._shadow = (
-                    scipy.ndimage.binary_dilation(occ, structure=disc)
-                    if np.any(occ)
-                    else np.zeros(occ.shape, dtype=bool)
-                )
-                self._shadow_at = rec.version
-            b = np.where(self._shadow & (rec.hits == 0) & (b > 0.0), 0.0, b)
-        if self._start is not None:
-            if self._zone is None:
-                d = np.hypot(rec.xc[:, None] - self._start[0], rec.yc[None, :] - self._start[1])
-                self._zone = d <= self.config.start_zone
-                self._pad = d <= self.reach + self.fine
-            b = np.where(self._zone, np.minimum(b, self.config.start_zone_height), b)
-            b = np.where(self._pad & ~rec.occupied, 0.0, b)
-        return b
-
-    def clearance_ok(self, pts: np.ndarray, bound: np.ndarray, extra: float = 0.0) -> np.ndarray:
-        """True per load position (rows of ``pts``, [m]) that keeps the margin (plus
-        ``extra``) to every column of ``bound`` whose cell centre is within reach."""
-        p = np.atleast_2d(pts)
-        f = self.fine
-        nx, ny = bound.shape
-        bi = np.floor(p[:, 0] / f).astype(int)[:, None] + self._oi[None, :]
-        bj = np.floor(p[:, 1] / f).astype(int)[:, None] + self._oj[None, :]
-        inside = (bi >= 0) & (bi < nx) & (bj >= 0) & (bj < ny)
-        bi = np.clip(bi, 0, nx - 1)
-        bj = np.clip(bj, 0, ny - 1)
-        dx = (bi + 0.5) * f - p[:, 0:1]
-        dy = (bj + 0.5) * f - p[:, 1:2]
-        near = inside & (dx * dx + dy * dy < (self.reach + extra) ** 2)
-        hb = np.where(near, bound[bi, bj], 0.0)
-        need = np.where(hb > 0.0, hb + self.margin + extra, -np.inf).max(axis=1)
-        return p[:, 2] >= need - 1e-9
-
-    def _way(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-        """Load positions along both shapes of the way P -> Q (straight, per-axis)."""
-        d = Q[:2] - P[:2]
-        L = float(np.hypot(d[0], d[1]))
-        n = max(2, math.ceil(L / self.fine) + 1)
-        u = np.linspace(0.0, 1.0, n)
-        dz = float(Q[2] - P[2])
-        if dz > 0.0:  # the hoist lags: no faster than climb_ratio x the trolley, nor the line
-            frac = np.minimum(u, u * L * self.config.climb_ratio / dz)
-        else:  # lowering: at the lower height at once
-            frac = np.where(u > 0.0, 1.0, 0.0)
-        z = P[2] + dz * np.minimum(frac, 1.0)
-        straight = np.column_stack([P[0] + u * d[0], P[1] + u * d[1], z])
-        # per-axis trapezoids from rest (equal limits): diagonal first, then one axis
-        m = min(abs(d[0]), abs(d[1]))
-        corner = P[:2] + m * np.sign(d)
-        s1 = math.sqrt(2.0) * m
-        tot = s1 + abs(abs(d[0]) - abs(d[1]))
-        if tot <= 0.0 or m <= 0.0:
-            return straight
-        s = u * tot
-        a = np.minimum(s / s1, 1.0)
-        b = np.maximum(s - s1, 0.0) / max(tot - s1, 1e-12)
-        xy = P[:2] + a[:, None] * (corner - P[:2]) + b[:, None] * (Q[:2] - corner)
-        return np.vstack([straight, np.column_stack([xy, z])])
 
     # ------------------------------------------------------------------ planning
     def _profile(self, route: Route) -> np.ndarray:
@@ -408,21 +337,6 @@ class RoutePlanner:
         md = self.config.view_near if min_dist is None else min_dist
         far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
         return pts[far[0]] if far.size else pts[bad[0]]
-
-    def blocking_cells(self, pt: np.ndarray, bound: np.ndarray) -> np.ndarray:
-        """Centres (x, y) [m] of the cells within reach of the load at ``pt`` whose
-        bound leaves less than the margin below it, shape (n, 2)."""
-        f = self.fine
-        nx, ny = bound.shape
-        bi = math.floor(pt[0] / f) + self._oi
-        bj = math.floor(pt[1] / f) + self._oj
-        ok = (bi >= 0) & (bi < nx) & (bj >= 0) & (bj < ny)
-        bi, bj = bi[ok], bj[ok]
-        cx, cy = (bi + 0.5) * f, (bj + 0.5) * f
-        near = (cx - pt[0]) ** 2 + (cy - pt[1]) ** 2 < self.reach**2
-        hb = bound[bi, bj]
-        blocks = near & (hb > 0.0) & (hb + self.margin > pt[2] + 1e-9)
-        return np.column_stack([cx[blocks], cy[blocks]])
 
     def _look_target(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
         """Where the fan should look: the cells that block the first unknown route
