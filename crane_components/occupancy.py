@@ -95,6 +95,11 @@ class OccupancyRecognizer:
     confirm_tol : float, optional
         A hypothesis counts once a free cone came down to within this of it [m];
         default ``0.01 + 2 free_margin + refute_tol``.
+    route_hits : int or None, optional
+        Unconfirmed occupied cells named by at least this many echoes count in
+        the route map (:meth:`route_heights`) as well as the confirmed ones
+        (default 2 = ``hits_required``: every occupied cell); None: the
+        confirmed cells only.
 
     Attributes
     ----------
@@ -120,6 +125,7 @@ class OccupancyRecognizer:
         hits_required: int = 2,
         confirm_tol: float | None = None,
         explain: bool = True,
+        route_hits: int | None = 2,
     ) -> None:
         self.workspace = ws = workspace or Workspace()
         self.config = c = config or SensorConfig()
@@ -132,6 +138,12 @@ class OccupancyRecognizer:
         if hr != hits_required or hr < 1:
             raise ParameterError("hits_required", hits_required, "must be an integer >= 1")
         self.hits_required = hr
+        if route_hits is not None:
+            rh = int(route_hits)
+            if rh != route_hits or rh < 1:
+                raise ParameterError("route_hits", route_hits, "must be an integer >= 1 or None")
+            route_hits = rh
+        self.route_hits = route_hits
         self.explain = bool(explain)
         #: an occupied cell explains a cap point at most this far above its hypothesis [m]
         self.explain_tol = 0.0
@@ -202,10 +214,19 @@ class OccupancyRecognizer:
         return np.where(occ, h, 0.0)
 
     def route_heights(self) -> np.ndarray:
-        """:meth:`heights` of the :attr:`confirmed` cells only, 0 elsewhere [m]: the
-        optimistic map (a hypothesis no cone has come down to may lie elsewhere
-        on its echo's cap; the guard map, :meth:`bound`, still blocks it)."""
-        return np.where(self.confirmed, self.heights(), 0.0)
+        """The route map [m]: :meth:`heights` of the :attr:`confirmed` cells and of the
+        occupied cells named by at least ``route_hits`` echoes, 0 elsewhere.
+
+        Optimistic (unknown space is free): a hypothesis left out may lie
+        elsewhere on its echo's cap; the guard map, :meth:`bound`, still blocks
+        every occupied cell. Hypotheses that many echoes name are kept in: a
+        route planned through a tall obstacle's unconfirmed top or face only
+        holds the load in front of it (the guard never lets it pass).
+        """
+        keep = self.confirmed
+        if self.route_hits is not None:
+            keep = keep | (self.occupied & (self.hits >= self.route_hits))
+        return np.where(keep, self.heights(), 0.0)
 
     def bound(self) -> np.ndarray:
         """Tallest obstacle each fine cell may hold [m] (the guard map).
@@ -316,36 +337,42 @@ class OccupancyRecognizer:
         inside = (II < i1[:, None])[:, :, None] & (JJ < j1[:, None])[:, None, :]
         II = np.minimum(II, self.nxf - 1)
         JJ = np.minimum(JJ, self.nyf - 1)
-        flat = II[:, :, None] * self.nyf + JJ[:, None, :]  # (s, W, H)
         # --- where the vertical line through each centre is inside the cone
         a = d[:, 0, :]  # axis (s, 3)
         dx = (self.xc[II] - ox)[:, :, None]
         dy = (self.yc[JJ] - oy)[:, None, :]
-        ax, ay, az = (a[:, k][:, None, None] for k in range(3))
-        b = dx * ax + dy * ay
+        b = dx * a[:, 0, None, None] + dy * a[:, 1, None, None]
         rho2 = dx * dx + dy * dy
         c2 = self._cos * self._cos
+        az_s = a[:, 2, None, None]
+        baz = b * az_s
+        disc = baz * baz - (az_s * az_s - c2) * (b * b - c2 * rho2)
+        # only the cells whose line meets the cone go on (1-D, sensor-major order)
+        sk, wk, hk = np.nonzero(inside & (disc >= 0.0) & (b > 0.0))
+        if sk.size == 0:
+            return
+        flat = (II[sk, wk] * self.nyf + JJ[sk, hk]).astype(np.intp)
+        b, rho2, disc = b[sk, wk, hk], rho2[sk, wk, hk], disc[sk, wk, hk]
+        az = a[sk, 2]
         A = az * az - c2  # < 0: no cone steeper than 90 deg - half angle
         baz = b * az
-        disc = baz * baz - A * (b * b - c2 * rho2)
-        sq = np.sqrt(np.maximum(disc, 0.0))
+        sq = np.sqrt(disc)
         w_lo = (sq - baz) / A
         w_hi = np.minimum((-baz - sq) / A, b / -az)  # the forward nappe: v . a >= 0
-        cone = inside & (disc >= 0.0) & (b > 0.0)
         ceil_flat = self.ceiling.reshape(-1)
         need_flat = self.need.reshape(-1)
         hits_flat = self.hits.reshape(-1)
         k_req = self.hits_required
         changed = False
         # --- free volume: the cone inside the ball of radius r - free_margin
-        fr = (rs - self.free_margin)[:, None, None]
+        fr = (rs - self.free_margin)[sk]
         fr2 = fr * fr
         ball = -np.sqrt(np.maximum(fr2 - rho2, 0.0))
         lo = np.maximum(np.maximum(w_lo, ball), -oz)
         hi = np.minimum(w_hi, Z - oz)
         z_free = np.maximum(oz + lo, 0.0)
-        carve = cone & (fr > 0.0) & (rho2 <= fr2) & (lo <= hi)
-        carve &= z_free < ceil_flat[flat]
+        ceil_here = ceil_flat[flat]
+        carve = (fr > 0.0) & (rho2 <= fr2) & (lo <= hi) & (z_free < ceil_here)
         if np.any(carve):
             idx = flat[carve]
             np.minimum.at(ceil_flat, idx, z_free[carve])
@@ -360,15 +387,16 @@ class OccupancyRecognizer:
                     hits_flat[g] = 0
                 if not changed:  # the height of an occupied cell went down
                     changed = bool(np.any(hits_flat[idx] >= k_req))
+            ceil_here = ceil_flat[flat]
         # --- echoes nearer than the floor could be: reflector candidates on the cap
         ev = echo[use] & (oz - rs * self._sin_steep > self.floor_tol)
         if np.any(ev):
-            r2 = (rs * rs)[:, None, None]
+            r2 = (rs * rs)[sk]
             wc = -np.sqrt(np.maximum(r2 - rho2, 0.0))
             pz = oz + wc
-            cand = cone & ev[:, None, None] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
+            cand = ev[sk] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
             cand &= (pz <= Z) & (pz >= 0.0)
-            cand &= ceil_flat[flat] >= pz - tol
+            cand &= ceil_here >= pz - tol
             if self.explain and np.any(cand):
                 # explaining away: an echo whose cap meets an occupied cell that can
                 # reach the cap there (hypothesis not above it) names only those cells
@@ -377,8 +405,9 @@ class OccupancyRecognizer:
                     (hits_flat[flat] >= k_req) & (nd <= pz + tol) & (nd >= pz - self.explain_tol)
                 )
                 expl = cand & occ_now
-                has = expl.reshape(expl.shape[0], -1).any(axis=1)
-                cand = np.where(has[:, None, None], expl, cand)
+                has = np.zeros(rs.size, dtype=bool)
+                has[sk[expl]] = True
+                cand = np.where(has[sk], expl, cand)
             if np.any(cand):
                 idx = flat[cand]
                 p = pz[cand]

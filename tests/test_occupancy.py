@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from crane_cosim.crane_components.errors import ParameterError
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.occupancy import OccupancyRecognizer
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
@@ -131,3 +132,53 @@ def test_floor_and_dropouts_mark_nothing() -> None:
     rec = sweep([], cfg, np.arange(0.1, 0.6, 0.01), 0.35)
     assert not np.any(rec.occupied)
     assert np.any(rec.bound() == 0.0)  # floor seen free
+
+
+def _tall_top_rec(route_hits):
+    """A tall box whose top (0.345 m) lies within the free margin of the workspace
+    top: its echoes name the top cells, but no free cone inside the workspace can
+    come down onto them, so they stay unconfirmed."""
+    box = Box(0.55, 0.75, 0.25, 0.50, 0.345)
+    cfg = SensorConfig(seed=5)
+    arr = UltrasonicArray([box], config=cfg)
+    rec = OccupancyRecognizer(config=cfg, route_hits=route_hits)
+    for x in np.arange(0.20, 0.45, 0.01):
+        for h in (0.0, 0.3, -0.3):
+            rec.update(arr.measure(x, 0.375, h), x, 0.375, h)
+    xs, ys = np.meshgrid(rec.xc, rec.yc, indexing="ij")
+    top = (xs > box.x_min) & (xs < box.x_max) & (ys > box.y_min) & (ys < box.y_max)
+    return rec, top
+
+
+def test_route_map_keeps_well_named_unconfirmed_hypotheses() -> None:
+    """Default ``route_hits`` (2): every occupied cell is in the route map, so a
+    route is not planned through a tall top that no cone could come down to;
+    ``route_hits=None`` (confirmed only) leaves those cells out. The guard map
+    blocks them either way (the rule only changes which route is tried)."""
+    rec, top = _tall_top_rec(2)
+    unconf = rec.occupied & ~rec.confirmed & top
+    assert np.count_nonzero(unconf) >= 20  # the crafted situation arises
+    assert np.all(np.isinf(rec.ceiling[unconf]))  # never carved: no free cone came down
+    rh = rec.route_heights()
+    np.testing.assert_array_equal(rh > 0.0, rec.occupied)
+    assert np.all(rh[unconf] >= 0.345 - 1e-9)  # at least the hypothesis
+    rec0, _ = _tall_top_rec(None)
+    np.testing.assert_array_equal(rec0.occupied, rec.occupied)  # same evidence
+    rh0 = rec0.route_heights()
+    assert np.all(rh0[unconf] == 0.0)
+    np.testing.assert_array_equal(rh0 > 0.0, rec0.confirmed)
+    for r in (rec, rec0):
+        assert np.all(r.bound()[unconf] >= 0.345 - 1e-9)
+
+
+def test_route_hits_counts_echoes() -> None:
+    """``route_hits = k`` keeps only the unconfirmed cells named by at least k echoes."""
+    rec, _ = _tall_top_rec(2)
+    k = int(np.median(rec.hits[rec.occupied & ~rec.confirmed]))
+    rec_k, _ = _tall_top_rec(k)
+    keep = rec_k.route_heights() > 0.0
+    want = rec_k.confirmed | (rec_k.occupied & (rec_k.hits >= k))
+    np.testing.assert_array_equal(keep, want)
+    assert np.any(rec_k.occupied & ~keep)  # some hypotheses have fewer echoes
+    with pytest.raises(ParameterError):
+        OccupancyRecognizer(route_hits=0)
