@@ -228,9 +228,21 @@ def _family_main(a: argparse.Namespace) -> int:
 
 def main_cost(seeds: str, family: str) -> int:
     """``--cost``: CPU time of recognition + planning per 50 ms period, both planners,
-    same process, on ``family`` and ``seeds`` (3 mm noise)."""
+    same process, on ``family`` and ``seeds`` (3 mm noise). The route mode's
+    recognition (``OccupancyRecognizer.update``) is also timed on its own."""
+    from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+
     tot = {"srinivas (beyond_paper options)": [0.0, 0], "route mode": [0.0, 0]}
     opts = {k: v for k, v in BEYOND_PLANNER.items() if k != "algorithm"}
+    rec_cpu = [0.0]
+    update = OccupancyRecognizer.update
+
+    def timed(self: OccupancyRecognizer, *args: Any, **kw: Any) -> None:
+        c0 = time.process_time()
+        update(self, *args, **kw)
+        rec_cpu[0] += time.process_time() - c0
+
+    OccupancyRecognizer.update = timed  # type: ignore[method-assign]
     for seed in parse_seeds(seeds):
         lay = family_layout(family, seed)
         sensor = SensorConfig(noise_std=NOISE, seed=seed)
@@ -241,8 +253,11 @@ def main_cost(seeds: str, family: str) -> int:
         for k, r in zip(tot, (r0, r1), strict=True):
             tot[k][0] += r.cpu_s
             tot[k][1] += r.steps
+    OccupancyRecognizer.update = update  # type: ignore[method-assign]
     for k, (cpu, n) in tot.items():
         print(f"{k}: {1e3 * cpu / max(n, 1):.2f} ms CPU per period over {n} periods")
+    n = max(tot["route mode"][1], 1)
+    print(f"  of which the occupancy recognizer's update: {1e3 * rec_cpu[0] / n:.2f} ms per period")
     return 0
 
 

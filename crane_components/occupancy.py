@@ -42,8 +42,16 @@ margins is the route planner's job (:mod:`crane_cosim.crane_components.route`). 
 wider than the load plus its margins therefore stays open once the fan has
 looked through it (tests/test_occupancy.py).
 
-Each update touches only the fine cells in the bounding box of each sensor's
-cone (inside the workspace); everything is vectorised per sensor.
+Each update looks only at the fine cells in the bounding box of each sensor's
+cone (inside the workspace), vectorised over the sensors; after the cone test
+only the cells whose vertical line meets a cone are carried on (one flat
+array for all sensors), and only the cells a beam carves or names are written.
+
+The route map (:meth:`OccupancyRecognizer.route_heights`) holds the confirmed
+cells and the occupied cells named by at least ``route_hits`` echoes: the top
+of a tall obstacle near the workspace top is never confirmed (no free cone
+inside the workspace comes down onto it), and a route planned through it only
+holds the load in front of it.
 """
 
 from __future__ import annotations
