@@ -70,6 +70,11 @@ from .uss import SensorConfig, cone_directions
 __all__ = ["OccupancyRecognizer"]
 
 
+def _clip(a: np.ndarray, hi: int) -> np.ndarray:
+    """``a`` clipped to ``[0, hi]`` (cheaper than :func:`numpy.clip` on small arrays)."""
+    return np.minimum(np.maximum(a, 0), hi)
+
+
 class OccupancyRecognizer:
     """Fuses range readings into fine occupancy evidence (see the module docstring).
 
@@ -333,10 +338,10 @@ class OccupancyRecognizer:
         t_top = np.minimum(np.maximum((oz - Z) / dz, 0.0), t_end)
         px = np.concatenate([ox + t_top * d[..., 0], ox + t_end * d[..., 0]], axis=1)
         py = np.concatenate([oy + t_top * d[..., 1], oy + t_end * d[..., 1]], axis=1)
-        i0 = np.clip(np.floor(px.min(axis=1) / f).astype(int) - 1, 0, self.nxf)
-        i1 = np.clip(np.ceil(px.max(axis=1) / f).astype(int) + 1, 0, self.nxf)
-        j0 = np.clip(np.floor(py.min(axis=1) / f).astype(int) - 1, 0, self.nyf)
-        j1 = np.clip(np.ceil(py.max(axis=1) / f).astype(int) + 1, 0, self.nyf)
+        i0 = _clip(np.floor(px.min(axis=1) / f).astype(int) - 1, self.nxf)
+        i1 = _clip(np.ceil(px.max(axis=1) / f).astype(int) + 1, self.nxf)
+        j0 = _clip(np.floor(py.min(axis=1) / f).astype(int) - 1, self.nyf)
+        j1 = _clip(np.ceil(py.max(axis=1) / f).astype(int) + 1, self.nyf)
         W, Hh = int((i1 - i0).max()), int((j1 - j0).max())
         if W <= 0 or Hh <= 0:
             return
@@ -381,31 +386,31 @@ class OccupancyRecognizer:
         z_free = np.maximum(oz + lo, 0.0)
         ceil_here = ceil_flat[flat]
         carve = (fr > 0.0) & (rho2 <= fr2) & (lo <= hi) & (z_free < ceil_here)
-        if np.any(carve):
+        if carve.any():
             idx = flat[carve]
             np.minimum.at(ceil_flat, idx, z_free[carve])
             held = np.isfinite(need_flat[idx])
-            if np.any(held):
+            if held.any():
                 idx = idx[held]
                 gone = ceil_flat[idx] < need_flat[idx] - tol
-                if np.any(gone):
+                if gone.any():
                     g = idx[gone]
-                    changed = bool(np.any(hits_flat[g] >= k_req))
+                    changed = bool((hits_flat[g] >= k_req).any())
                     need_flat[g] = np.inf
                     hits_flat[g] = 0
                 if not changed:  # the height of an occupied cell went down
-                    changed = bool(np.any(hits_flat[idx] >= k_req))
+                    changed = bool((hits_flat[idx] >= k_req).any())
             ceil_here = ceil_flat[flat]
         # --- echoes nearer than the floor could be: reflector candidates on the cap
         ev = echo[use] & (oz - rs * self._sin_steep > self.floor_tol)
-        if np.any(ev):
+        if ev.any():
             r2 = (rs * rs)[sk]
             wc = -np.sqrt(np.maximum(r2 - rho2, 0.0))
             pz = oz + wc
             cand = ev[sk] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
             cand &= (pz <= Z) & (pz >= 0.0)
             cand &= ceil_here >= pz - tol
-            if self.explain and np.any(cand):
+            if self.explain and cand.any():
                 # explaining away: an echo whose cap meets an occupied cell that can
                 # reach the cap there (hypothesis not above it) names only those cells
                 nd = need_flat[flat]
@@ -416,7 +421,7 @@ class OccupancyRecognizer:
                 has = np.zeros(rs.size, dtype=bool)
                 has[sk[expl]] = True
                 cand = np.where(has[sk], expl, cand)
-            if np.any(cand):
+            if cand.any():
                 idx = flat[cand]
                 p = pz[cand]
                 if idx.size:
@@ -427,7 +432,7 @@ class OccupancyRecognizer:
                     after = hits_flat[idx] >= k_req
                     if not changed:
                         changed = bool(
-                            np.any(after & ~before) or np.any(before & (need_flat[idx] < old_need))
+                            (after & ~before).any() or (before & (need_flat[idx] < old_need)).any()
                         )
         if changed:
             self.version += 1
