@@ -42,8 +42,16 @@ margins is the route planner's job (:mod:`crane_cosim.crane_components.route`). 
 wider than the load plus its margins therefore stays open once the fan has
 looked through it (tests/test_occupancy.py).
 
-Each update touches only the fine cells in the bounding box of each sensor's
-cone (inside the workspace); everything is vectorised per sensor.
+Each update looks only at the fine cells in the bounding box of each sensor's
+cone (inside the workspace), vectorised over the sensors; after the cone test
+only the cells whose vertical line meets a cone are carried on (one flat
+array for all sensors), and only the cells a beam carves or names are written.
+
+The route map (:meth:`OccupancyRecognizer.route_heights`) holds the confirmed
+cells and the occupied cells named by at least ``route_hits`` echoes: the top
+of a tall obstacle near the workspace top is never confirmed (no free cone
+inside the workspace comes down onto it), and a route planned through it only
+holds the load in front of it.
 """
 
 from __future__ import annotations
@@ -60,6 +68,11 @@ from .params import DEFAULT_PARAMETERS, CraneParameters
 from .uss import SensorConfig, cone_directions
 
 __all__ = ["OccupancyRecognizer"]
+
+
+def _clip(a: np.ndarray, hi: int) -> np.ndarray:
+    """``a`` clipped to ``[0, hi]`` (cheaper than :func:`numpy.clip` on small arrays)."""
+    return np.minimum(np.maximum(a, 0), hi)
 
 
 class OccupancyRecognizer:
@@ -95,6 +108,11 @@ class OccupancyRecognizer:
     confirm_tol : float, optional
         A hypothesis counts once a free cone came down to within this of it [m];
         default ``0.01 + 2 free_margin + refute_tol``.
+    route_hits : int or None, optional
+        Unconfirmed occupied cells named by at least this many echoes count in
+        the route map (:meth:`route_heights`) as well as the confirmed ones
+        (default 2 = ``hits_required``: every occupied cell); None: the
+        confirmed cells only.
 
     Attributes
     ----------
@@ -120,6 +138,7 @@ class OccupancyRecognizer:
         hits_required: int = 2,
         confirm_tol: float | None = None,
         explain: bool = True,
+        route_hits: int | None = 2,
     ) -> None:
         self.workspace = ws = workspace or Workspace()
         self.config = c = config or SensorConfig()
@@ -132,6 +151,12 @@ class OccupancyRecognizer:
         if hr != hits_required or hr < 1:
             raise ParameterError("hits_required", hits_required, "must be an integer >= 1")
         self.hits_required = hr
+        if route_hits is not None:
+            rh = int(route_hits)
+            if rh != route_hits or rh < 1:
+                raise ParameterError("route_hits", route_hits, "must be an integer >= 1 or None")
+            route_hits = rh
+        self.route_hits = route_hits
         self.explain = bool(explain)
         #: an occupied cell explains a cap point at most this far above its hypothesis [m]
         self.explain_tol = 0.0
@@ -202,10 +227,19 @@ class OccupancyRecognizer:
         return np.where(occ, h, 0.0)
 
     def route_heights(self) -> np.ndarray:
-        """:meth:`heights` of the :attr:`confirmed` cells only, 0 elsewhere [m]: the
-        optimistic map (a hypothesis no cone has come down to may lie elsewhere
-        on its echo's cap; the guard map, :meth:`bound`, still blocks it)."""
-        return np.where(self.confirmed, self.heights(), 0.0)
+        """The route map [m]: :meth:`heights` of the :attr:`confirmed` cells and of the
+        occupied cells named by at least ``route_hits`` echoes, 0 elsewhere.
+
+        Optimistic (unknown space is free): a hypothesis left out may lie
+        elsewhere on its echo's cap; the guard map, :meth:`bound`, still blocks
+        every occupied cell. Hypotheses that many echoes name are kept in: a
+        route planned through a tall obstacle's unconfirmed top or face only
+        holds the load in front of it (the guard never lets it pass).
+        """
+        keep = self.confirmed
+        if self.route_hits is not None:
+            keep = keep | (self.occupied & (self.hits >= self.route_hits))
+        return np.where(keep, self.heights(), 0.0)
 
     def bound(self) -> np.ndarray:
         """Tallest obstacle each fine cell may hold [m] (the guard map).
@@ -304,10 +338,10 @@ class OccupancyRecognizer:
         t_top = np.minimum(np.maximum((oz - Z) / dz, 0.0), t_end)
         px = np.concatenate([ox + t_top * d[..., 0], ox + t_end * d[..., 0]], axis=1)
         py = np.concatenate([oy + t_top * d[..., 1], oy + t_end * d[..., 1]], axis=1)
-        i0 = np.clip(np.floor(px.min(axis=1) / f).astype(int) - 1, 0, self.nxf)
-        i1 = np.clip(np.ceil(px.max(axis=1) / f).astype(int) + 1, 0, self.nxf)
-        j0 = np.clip(np.floor(py.min(axis=1) / f).astype(int) - 1, 0, self.nyf)
-        j1 = np.clip(np.ceil(py.max(axis=1) / f).astype(int) + 1, 0, self.nyf)
+        i0 = _clip(np.floor(px.min(axis=1) / f).astype(int) - 1, self.nxf)
+        i1 = _clip(np.ceil(px.max(axis=1) / f).astype(int) + 1, self.nxf)
+        j0 = _clip(np.floor(py.min(axis=1) / f).astype(int) - 1, self.nyf)
+        j1 = _clip(np.ceil(py.max(axis=1) / f).astype(int) + 1, self.nyf)
         W, Hh = int((i1 - i0).max()), int((j1 - j0).max())
         if W <= 0 or Hh <= 0:
             return
@@ -316,60 +350,67 @@ class OccupancyRecognizer:
         inside = (II < i1[:, None])[:, :, None] & (JJ < j1[:, None])[:, None, :]
         II = np.minimum(II, self.nxf - 1)
         JJ = np.minimum(JJ, self.nyf - 1)
-        flat = II[:, :, None] * self.nyf + JJ[:, None, :]  # (s, W, H)
         # --- where the vertical line through each centre is inside the cone
         a = d[:, 0, :]  # axis (s, 3)
         dx = (self.xc[II] - ox)[:, :, None]
         dy = (self.yc[JJ] - oy)[:, None, :]
-        ax, ay, az = (a[:, k][:, None, None] for k in range(3))
-        b = dx * ax + dy * ay
+        b = dx * a[:, 0, None, None] + dy * a[:, 1, None, None]
         rho2 = dx * dx + dy * dy
         c2 = self._cos * self._cos
+        az_s = a[:, 2, None, None]
+        baz = b * az_s
+        disc = baz * baz - (az_s * az_s - c2) * (b * b - c2 * rho2)
+        # only the cells whose line meets the cone go on (1-D, sensor-major order)
+        sk, wk, hk = np.nonzero(inside & (disc >= 0.0) & (b > 0.0))
+        if sk.size == 0:
+            return
+        flat = (II[sk, wk] * self.nyf + JJ[sk, hk]).astype(np.intp)
+        b, rho2, disc = b[sk, wk, hk], rho2[sk, wk, hk], disc[sk, wk, hk]
+        az = a[sk, 2]
         A = az * az - c2  # < 0: no cone steeper than 90 deg - half angle
         baz = b * az
-        disc = baz * baz - A * (b * b - c2 * rho2)
-        sq = np.sqrt(np.maximum(disc, 0.0))
+        sq = np.sqrt(disc)
         w_lo = (sq - baz) / A
         w_hi = np.minimum((-baz - sq) / A, b / -az)  # the forward nappe: v . a >= 0
-        cone = inside & (disc >= 0.0) & (b > 0.0)
         ceil_flat = self.ceiling.reshape(-1)
         need_flat = self.need.reshape(-1)
         hits_flat = self.hits.reshape(-1)
         k_req = self.hits_required
         changed = False
         # --- free volume: the cone inside the ball of radius r - free_margin
-        fr = (rs - self.free_margin)[:, None, None]
+        fr = (rs - self.free_margin)[sk]
         fr2 = fr * fr
         ball = -np.sqrt(np.maximum(fr2 - rho2, 0.0))
         lo = np.maximum(np.maximum(w_lo, ball), -oz)
         hi = np.minimum(w_hi, Z - oz)
         z_free = np.maximum(oz + lo, 0.0)
-        carve = cone & (fr > 0.0) & (rho2 <= fr2) & (lo <= hi)
-        carve &= z_free < ceil_flat[flat]
-        if np.any(carve):
+        ceil_here = ceil_flat[flat]
+        carve = (fr > 0.0) & (rho2 <= fr2) & (lo <= hi) & (z_free < ceil_here)
+        if carve.any():
             idx = flat[carve]
             np.minimum.at(ceil_flat, idx, z_free[carve])
             held = np.isfinite(need_flat[idx])
-            if np.any(held):
+            if held.any():
                 idx = idx[held]
                 gone = ceil_flat[idx] < need_flat[idx] - tol
-                if np.any(gone):
+                if gone.any():
                     g = idx[gone]
-                    changed = bool(np.any(hits_flat[g] >= k_req))
+                    changed = bool((hits_flat[g] >= k_req).any())
                     need_flat[g] = np.inf
                     hits_flat[g] = 0
                 if not changed:  # the height of an occupied cell went down
-                    changed = bool(np.any(hits_flat[idx] >= k_req))
+                    changed = bool((hits_flat[idx] >= k_req).any())
+            ceil_here = ceil_flat[flat]
         # --- echoes nearer than the floor could be: reflector candidates on the cap
         ev = echo[use] & (oz - rs * self._sin_steep > self.floor_tol)
-        if np.any(ev):
-            r2 = (rs * rs)[:, None, None]
+        if ev.any():
+            r2 = (rs * rs)[sk]
             wc = -np.sqrt(np.maximum(r2 - rho2, 0.0))
             pz = oz + wc
-            cand = cone & ev[:, None, None] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
+            cand = ev[sk] & (rho2 <= r2) & (wc >= w_lo) & (wc <= w_hi)
             cand &= (pz <= Z) & (pz >= 0.0)
-            cand &= ceil_flat[flat] >= pz - tol
-            if self.explain and np.any(cand):
+            cand &= ceil_here >= pz - tol
+            if self.explain and cand.any():
                 # explaining away: an echo whose cap meets an occupied cell that can
                 # reach the cap there (hypothesis not above it) names only those cells
                 nd = need_flat[flat]
@@ -377,9 +418,10 @@ class OccupancyRecognizer:
                     (hits_flat[flat] >= k_req) & (nd <= pz + tol) & (nd >= pz - self.explain_tol)
                 )
                 expl = cand & occ_now
-                has = expl.reshape(expl.shape[0], -1).any(axis=1)
-                cand = np.where(has[:, None, None], expl, cand)
-            if np.any(cand):
+                has = np.zeros(rs.size, dtype=bool)
+                has[sk[expl]] = True
+                cand = np.where(has[sk], expl, cand)
+            if cand.any():
                 idx = flat[cand]
                 p = pz[cand]
                 if idx.size:
@@ -390,7 +432,7 @@ class OccupancyRecognizer:
                     after = hits_flat[idx] >= k_req
                     if not changed:
                         changed = bool(
-                            np.any(after & ~before) or np.any(before & (need_flat[idx] < old_need))
+                            (after & ~before).any() or (before & (need_flat[idx] < old_need)).any()
                         )
         if changed:
             self.version += 1
