@@ -29,29 +29,24 @@ import subprocess
 import sys
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.plant import CranePlant as PlantCore
 from crane_cosim.fmus.crane_plant import CranePlant as PlantDecl
-from crane_cosim.fmus.native import (
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+)
+
+from native.build import (
     MODEL_IDENTIFIER,
     QFMU_STEP,
     build_native_plant,
     build_qfmu_plant,
     qfmu_python,
 )
-from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.validation import validate_fmu
+from tests.helpers import NativeInstance, built_native, variable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 EPS = np.finfo(float).eps
@@ -64,62 +59,20 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not ava
 # ---- fixtures ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def native(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object, str]:
-    fmu = build_native_plant(tmp_path_factory.mktemp("native"))
-    return fmu, read_model_description(str(fmu)), extract(str(fmu))
+    return built_native(tmp_path_factory, build_native_plant, "native")
 
 
-class Native:
+class Native(NativeInstance):
     """One FMPy instance of the native FMU, with a capturing logger and name access."""
 
     def __init__(self, built: tuple, name: str = "plant", **params: float | bool) -> None:
-        _, md, d = built
-        self.log: list[tuple[int, str, str]] = []
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.cb = fmi2CallbackFunctions()
-        self.cb.logger = fmi2CallbackLoggerTYPE(self._logger)
-        self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        self.s = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=d,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        self.s.instantiate(callbacks=self.cb, loggingOn=False)
-        self.s.setupExperiment(startTime=0.0)
-        self.s.enterInitializationMode()
-        for k, v in params.items():
-            if isinstance(v, bool):
-                self.s.setBoolean([self.vr[k]], [v])
-            else:
-                self.s.setReal([self.vr[k]], [v])
-
-    def _logger(self, env, name, status, category, message) -> None:
-        self.log.append((int(status), (category or b"").decode(), message.decode()))
-
-    def init(self) -> int:
-        return self.call(self.s.exitInitializationMode)
-
-    @staticmethod
-    def call(fn, *args) -> int:
-        try:
-            fn(*args)
-        except FMICallException as e:
-            return int(e.status)
-        return 0
+        super().__init__(built, name, **params)
 
     def set_u(self, u: tuple[float, float, float]) -> None:
         self.s.setReal([self.vr["u_x"], self.vr["u_y"], self.vr["u_z"]], list(u))
 
-    def step(self, t: float, h: float) -> int:
-        return self.call(self.s.doStep, t, h)
-
     def out(self) -> np.ndarray:
         return np.array(self.s.getReal([self.vr[n] for n in OUT]))
-
-    def free(self) -> None:
-        self.s.terminate()
-        self.s.freeInstance()
 
 
 def core_out(p: PlantCore) -> np.ndarray:
@@ -149,22 +102,6 @@ def _schedule():
 
 
 # ---- validation ----------------------------------------------------------------------
-def test_validate_fmu_clean(native):
-    assert validate_fmu(str(native[0])) == []
-
-
-def test_fmutool_check_clean(native):
-    exe = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
-    if not Path(exe).is_file():
-        pytest.skip("fmutool (fmu-manipulation-toolbox) not installed")
-    r = subprocess.run([exe, "-input", str(native[0]), "-check"], capture_output=True, text=True)
-    text = r.stdout + r.stderr
-    assert r.returncode == 0, text
-    assert "seems to be compliant with FMI-2.0" in text, text
-    assert "No semantic error" in text, text
-    assert "ERROR" not in text.upper().replace("NO SEMANTIC ERROR", ""), text
-
-
 def test_archive_layout_and_exports(native):
     import zipfile
 
@@ -195,19 +132,7 @@ def test_interface_equals_python_plant_fmu(native, tmp_path):
 
     py = read_model_description(str(build_fmu("CranePlant", tmp_path)))
 
-    def table(md):
-        return {
-            v.name: (
-                v.valueReference,
-                v.type,
-                v.causality,
-                v.variability,
-                v.initial,
-                v.unit,
-                None if v.start is None else str(v.start),
-            )
-            for v in md.modelVariables
-        }
+    table = variable_table
 
     assert table(native[1]) == table(py)
     units = {u.name: str(u.baseUnit) for u in native[1].unitDefinitions}

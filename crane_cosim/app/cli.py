@@ -27,6 +27,7 @@ from crane_cosim.master.errors import (
     OutputError,
 )
 from crane_cosim.master.numbers import plain_text
+from crane_cosim.master.system import ALGORITHMS
 
 __all__ = ["main"]
 
@@ -320,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
     r.add_argument("--out", metavar="DIR", help="output folder (default: results/<scenario>)")
-    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), help="override")
+    r.add_argument("--algorithm", choices=ALGORITHMS, help="override")
     r.add_argument(
         "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
     )
@@ -358,8 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="S",
         help=(
-            "stop S seconds after the planner reports reached, stuck or too close "
-            "(use >= 3 s: residual swing is measured from 2 s after arrival)"
+            "stop S seconds after the planner reports reached, stuck or too close, "
+            "once the trolley rests (at most 10 s later; use >= 3 s: residual swing "
+            "is measured from 2 s after arrival)"
         ),
     )
     r.add_argument(
