@@ -579,13 +579,13 @@ def test_step_multiples(base, step, ok):
 
 def test_step_multiples_are_judged_by_the_engine_clock(monkeypatch):
     """One tick rule: the SSP check asks the engine's Clock (its tolerance decides)."""
-    from crane_cosim.master.engine import schedule
+    from crane_cosim.master import clock
 
     spec = SystemSpec(
         "s", (Component("c", Path("c.fmu"), step_size=0.3003),), (), stop_time=6.006, base_step=0.1
     )
     assert any("integer multiple" in p for p in timing_problems(spec))
-    monkeypatch.setattr(schedule, "TICK_TOLERANCE", 1e-3)  # 3.003 ticks: within 1e-3 * 3
+    monkeypatch.setattr(clock, "TICK_TOLERANCE", 1e-3)  # 3.003 ticks: within 1e-3 * 3
     assert not any("integer multiple" in p for p in timing_problems(spec))
 
 
