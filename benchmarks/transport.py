@@ -5,7 +5,7 @@ and ``--layouts N`` random obstacle layouts (:func:`crane_cosim.app.layouts.rand
 seeds ``0 .. N-1``, each with and without sensor noise) are run through the
 four FMUs and our master, several at a time, each in a warm worker process
 (:func:`master.sweep.execute_run`, :mod:`master.warm`: the FMUs are loaded once
-per worker and reset between runs; progress on stderr in runs per minute). Each run stops
+per worker and reset between runs; a progress bar on a terminal). Each run stops
 ``settle_after_s`` after the planner reports reached / stuck / too close.
 
 Columns: transport time, peak swing, residual swing 2 s after arrival, final
@@ -13,8 +13,8 @@ position error, minimum clearance and collisions of the paper experiment; the
 success rate (goal reached, no collision), collision count and the planner's
 stop reasons over the layouts.
 
-    .venv/bin/python benchmarks/transport.py                 # table, 200 layouts
-    .venv/bin/python benchmarks/transport.py --layouts 20 --json
+    .venv/bin/python -m benchmarks.transport                 # table, 200 layouts
+    .venv/bin/python -m benchmarks.transport --layouts 20 --json
 
 ``--family NAME|all`` runs the layout families of :mod:`crane_cosim.app.families`
 instead (seeds ``--seeds``, default 1000-1039: reporting seeds; tune on seeds
@@ -24,7 +24,7 @@ map with the planner's margin) drops the layouts without a route; success
 (reached, no collision) is reported per family on the feasible ones, with and
 without noise, one row each:
 
-    .venv/bin/python benchmarks/transport.py --family wall --seeds 1000-1003 --json
+    .venv/bin/python -m benchmarks.transport --family wall --seeds 1000-1003 --json
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ import argparse
 import json
 import math
 import shutil
-import sys
 import tempfile
 import threading
 import time
@@ -43,8 +42,8 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+
+from crane_cosim.master.progress import progress_bar  # noqa: E402
 
 from crane_cosim.app.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
 from crane_cosim.app.sweep import RunPoint, RunTask, execute_run  # noqa: E402
@@ -162,19 +161,15 @@ _JOURNAL_KEYS = (
 
 
 class _Progress:
-    """Runs done and runs per minute on stderr (the runs go to warm workers, master.warm)."""
+    """Runs done as the project's bar (:func:`master.progress.progress_bar`)."""
 
     def __init__(self, total: int, label: str) -> None:
-        self.total, self.label, self.n, self.t0 = total, label, 0, time.perf_counter()
+        self.bar = progress_bar(total, unit=" runs", desc=label, delay=0.0)
 
     def done(self) -> None:
-        self.n += 1
-        rate = 60.0 * self.n / max(time.perf_counter() - self.t0, 1e-9)
-        print(
-            f"  [{self.label}] {self.n}/{self.total} runs, {rate:.1f} runs/min",
-            file=sys.stderr,
-            flush=True,
-        )
+        self.bar.update(1)
+        if self.bar.n >= self.bar.total:
+            self.bar.close()
 
 
 def _ok(s: dict[str, Any]) -> bool:
@@ -302,7 +297,6 @@ def run_family(
     of the sweep parameters); the run stops 2.5 s after the planner's verdict,
     at ``stop_time`` at the latest.
     """
-    import time
 
     base = dict(COMBINATIONS[label])
     ok, infeasible = feasible_seeds(family, seeds)

@@ -16,8 +16,10 @@ byte-for-byte reproducible and loads next to any other build in one process:
   ``unit=`` on every Real that has one, descriptions, exact (``repr``) start
   values, ``ModelStructure`` with ``Outputs`` and ``InitialUnknowns``,
   ``DefaultExperiment`` and the capability flags;
-* ``documentation/index.html`` (the FMI 2.0 entry point) is rendered from
-  ``fmus/doc/<Name>.md`` plus the variable table generated from the declarations.
+* ``documentation/index.html`` (the FMI 2.0 entry point, so the HTML is kept) is
+  rendered by markdown-it-py (CommonMark and tables; raw HTML escaped) from
+  ``fmus/doc/<Name>.md`` plus the variable table generated from the declarations;
+  the Markdown itself ships beside it.
 """
 
 from __future__ import annotations
@@ -175,67 +177,17 @@ def variable_table(cls: type) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _inline(text: str) -> str:
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text, quote=False))
-
-
 def markdown_to_html(md: str, title: str) -> str:
-    """Render the small markdown subset used by the FMU pages (headings, lists, tables, code)."""
-    out: list[str] = []
-    block: list[str] = []  # paragraph lines, or list items
-    kind = ""  # "", "p", "ul", "table"
+    """The FMU page as a standalone HTML document (CommonMark plus tables, by markdown-it-py).
 
-    def flush() -> None:
-        nonlocal kind
-        if kind == "p":
-            out.append(f"<p>{_inline(' '.join(block))}</p>")
-        elif kind == "ul":
-            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in block) + "</ul>")
-        elif kind == "table":
-            out.append("<table border='1' cellspacing='0' cellpadding='3'>")
-            out.extend(block)
-            out.append("</table>")
-        block.clear()
-        kind = ""
+    Raw HTML in the Markdown is escaped, not passed through.
+    """
+    from markdown_it import MarkdownIt
 
-    in_code = False
-    for line in md.splitlines():
-        if line.startswith("```"):
-            flush()
-            out.append("</pre>" if in_code else "<pre>")
-            in_code = not in_code
-        elif in_code:
-            out.append(html.escape(line, quote=False))
-        elif m := re.match(r"(#{1,4}) (.*)", line):
-            flush()
-            n = len(m.group(1))
-            out.append(f"<h{n}>{_inline(m.group(2))}</h{n}>")
-        elif line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if kind != "table":
-                flush()
-                kind = "table"
-            if not all(set(c) <= set("-: ") for c in cells):
-                block.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
-        elif line.startswith(("- ", "* ")):
-            if kind != "ul":
-                flush()
-                kind = "ul"
-            block.append(line[2:].strip())
-        elif not line.strip():
-            flush()
-        elif kind == "ul" and line.startswith(" "):
-            block[-1] += " " + line.strip()
-        else:
-            if kind != "p":
-                flush()
-                kind = "p"
-            block.append(line.strip())
-    flush()
-    body = "\n".join(out)
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md)
     return (
         "<!DOCTYPE html>\n<html><head><meta charset='utf-8'>"
-        f"<title>{html.escape(title)}</title></head>\n<body>\n{body}\n</body></html>\n"
+        f"<title>{html.escape(title)}</title></head>\n<body>\n{body}</body></html>\n"
     )
 
 
@@ -383,7 +335,11 @@ def finish_archive(
 def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tuple[type, Path]]:
     """Write the ``resources/`` entries to a temporary folder and import the slave class.
 
-    Yields ``(class, resources folder)``; the folder is on ``sys.path`` meanwhile.
+    Yields ``(class, resources folder)``. The bundled packages of ``resources/``
+    (``crane_components_<tag>``, ``fmus_<tag>``: unique names) are loaded from
+    their folders by importlib, as the FMU's host would find them there; the
+    module search path is not changed. A name already loaded (the same sources,
+    or ``pythonfmu``) is reused.
     """
     with tempfile.TemporaryDirectory(prefix="crane_fmu_") as tmp:
         res = Path(tmp) / "resources"
@@ -392,16 +348,23 @@ def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tu
                 dest = Path(tmp) / arc
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 dest.write_bytes(data)
-        sys.path.insert(0, str(res))
-        try:
-            spec = importlib.util.spec_from_file_location(module, res / f"{module}.py")
-            mod = sys.modules.get(module) or importlib.util.module_from_spec(spec)
-            if module not in sys.modules:
-                sys.modules[module] = mod
-                spec.loader.exec_module(mod)
-            yield getattr(mod, name), res
-        finally:
-            sys.path.remove(str(res))
+        new = []  # register every package first, then run them: they import each other
+        for pkg in sorted(d.name for d in res.iterdir() if (d / "__init__.py").is_file()):
+            if pkg not in sys.modules:
+                init = res / pkg / "__init__.py"
+                spec = importlib.util.spec_from_file_location(
+                    pkg, init, submodule_search_locations=[str(res / pkg)]
+                )
+                sys.modules[pkg] = importlib.util.module_from_spec(spec)
+                new.append((pkg, spec))
+        for pkg, spec in new:  # crane_components_* before fmus_* (the layers' order)
+            spec.loader.exec_module(sys.modules[pkg])
+        spec = importlib.util.spec_from_file_location(module, res / f"{module}.py")
+        mod = sys.modules.get(module) or importlib.util.module_from_spec(spec)
+        if module not in sys.modules:
+            sys.modules[module] = mod
+            spec.loader.exec_module(mod)
+        yield getattr(mod, name), res
 
 
 def write_archive(files: dict[str, bytes], out_dir: Path, name: str) -> Path:

@@ -16,8 +16,8 @@ from crane_cosim.crane_components.planner import (
     SrinivasPlanner,
     grid_from_boxes,
 )
+from crane_cosim.crane_components.recognition import ObstacleRecognizer
 from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
-from crane_cosim.crane_components.uss import ObstacleRecognizer
 from crane_cosim.fmus._common import crane_parameter_vars
 from crane_cosim.fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
 from crane_cosim.fmus._slave import CraneSlave, Var

@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 from crane_cosim.master.errors import MasterError
 from crane_cosim.master.fmucheck import fmu_problems
-from crane_cosim.master.ssp import _read_md, load_system
+from crane_cosim.master.ssp import load_system
+from crane_cosim.master.ssp.validate import _read_md
 from fault_fmus.scenario import fake_fmu, ssd_text
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st

@@ -64,6 +64,7 @@ from crane_cosim.master.outdir import lock_folder
 
 from .resources import ROOT
 from .scenario import FMU_FILES, VARIANTS, CraneScenario
+from .sweep_schema import check_sweep_shape
 
 __all__ = [
     "FIGURES",
@@ -117,24 +118,6 @@ _INSTANCES = tuple(FMU_FILES)
 _SPECIAL = ("variant", "obstacles", "start", "goal", "weights", "layout_seed", "rope_length_error")
 _WEIGHT_RE = re.compile(r"^weights\.(Q\[([1-4])\]|R)$")
 _DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
-_TOP_KEYS = {
-    "name",
-    "description",
-    "seed",
-    "base",
-    "grid",
-    "zip",
-    "case",
-    "random",
-    "layout",
-    "keep_runs",
-    "run_plots",
-    "timeout_s",
-    "settle_after_s",
-    "interval",
-    "retry_failed",
-    "plot",
-}
 
 
 # ---------------------------------------------------------------------------
@@ -330,9 +313,7 @@ def parse_sweep(data: Mapping[str, Any], source: Path | None = None) -> SweepSpe
         Unknown keys or parameters, malformed values or distributions.
     """
     src = source
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise ConfigError(f"{_where(src)}unknown keys {unknown}; allowed: {sorted(_TOP_KEYS)}")
+    check_sweep_shape(data, src)  # sections, keys and kinds (app.sweep_schema)
     base = dict(data.get("base", {}))
     if "extra" in base:  # [base.extra] "plant.L0" = ... is allowed for readability
         extra = base.pop("extra")
@@ -366,19 +347,7 @@ def parse_sweep(data: Mapping[str, Any], source: Path | None = None) -> SweepSpe
         for b in groups[i + 1 :]:
             if a & b:
                 raise ConfigError(f"{_where(src)}{sorted(a & b)} varied in two sections")
-    layout = dict(data.get("layout", {}))
-    allowed = {
-        "n_boxes",
-        "min_boxes",
-        "max_boxes",
-        "load_radius",
-        "margin",
-        "min_gap",
-        "size",
-        "path_spread",
-    }
-    if set(layout) - allowed:
-        raise ConfigError(f"{_where(src)}layout: unknown keys {sorted(set(layout) - allowed)}")
+    layout = dict(data.get("layout", {}))  # its keys: app.sweep_schema
     plots = []
     for p in data.get("plot", []):
         if not isinstance(p, dict) or set(p) - {"x", "y", "by"} or "x" not in p or "y" not in p:
@@ -1019,36 +988,21 @@ def _write_parquet(path: Path, rows: list[dict[str, Any]], columns: list[str]) -
 
 
 class _Bar:
-    """Progress over runs on stderr (a terminal only)."""
+    """Runs done, with the count of each status, as the project's bar (master.progress)."""
 
     def __init__(self, total: int, done: int, enabled: bool) -> None:
-        self.total, self.done = total, done
+        from crane_cosim.master.progress import progress_bar
+
         self.counts = dict.fromkeys(STATUSES, 0)
-        self.enabled = enabled and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-        self.draw()
+        self.bar = progress_bar(total, unit=" runs", desc="sweep", initial=done, enabled=enabled)
 
     def add(self, status: str) -> None:
-        self.done += 1
         self.counts[status] = self.counts.get(status, 0) + 1
-        self.draw()
-
-    def draw(self) -> None:
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        counts = "  ".join(f"{k} {v}" for k, v in self.counts.items())
-        wall = time.perf_counter() - self.t0
-        rate = 60.0 * sum(self.counts.values()) / wall if wall > 0 else 0.0
-        sys.stderr.write(
-            f"\r[{'#' * int(30 * frac):<30}] {self.done}/{self.total} runs  {counts}  "
-            f"{wall:6.0f} s  {rate:5.1f} runs/min"
-        )
-        sys.stderr.flush()
+        self.bar.set_postfix_str("  ".join(f"{k} {v}" for k, v in self.counts.items()), False)
+        self.bar.update(1)
 
     def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
+        self.bar.close()
 
 
 @contextlib.contextmanager
@@ -1324,22 +1278,35 @@ def _plots(spec: SweepSpec, rows: list[dict[str, Any]], folder: Path) -> list[Pa
 # Command line
 
 
-def sweep_command(args: argparse.Namespace) -> int:
+def sweep_command(
+    sweep_file: Path,
+    out: Path | None = None,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    keep_runs: bool = False,
+) -> int:
     """``crane-cosim sweep``: run a sweep file; exit code 0 if every run is ok, else 1.
 
     Parameters
     ----------
-    args : argparse.Namespace
-        ``sweep_file``, ``scheduler``, ``workers``, ``out`` (and optionally
-        ``keep_runs``).
+    sweep_file : Path
+        The sweep file (TOML or JSON).
+    out : Path, optional
+        Output folder (default: ``results/<sweep>``).
+    scheduler : str, optional
+        Address of a running Dask scheduler (default: a local cluster).
+    workers : int, optional
+        Local worker processes.
+    keep_runs : bool
+        Keep each run's folder (False: as the sweep file says).
     """
-    keep = getattr(args, "keep_runs", None)
     res = sweep(
-        Path(args.sweep_file),
-        Path(args.out) if args.out else None,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        keep_runs=True if keep else None,
+        Path(sweep_file),
+        Path(out) if out else None,
+        scheduler=scheduler,
+        workers=workers,
+        keep_runs=True if keep_runs else None,
     )
     n = len(res.rows)
     print(f"table: {res.table}")
@@ -1372,7 +1339,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.sweep_file:
         p.error("SWEEP_FILE or --run-one RUN_DIR is required")
     try:
-        return sweep_command(args)
+        return sweep_command(
+            Path(args.sweep_file),
+            Path(args.out) if args.out else None,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            keep_runs=args.keep_runs,
+        )
     except ConfigError as exc:
         print(f"crane-cosim sweep: error: {exc}", file=sys.stderr)
         return 2
