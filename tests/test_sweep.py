@@ -32,16 +32,10 @@ from crane_cosim.master.errors import ConfigError
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from crane_cosim.app.crane_sweep import scenario_for
 from crane_cosim.app.layouts import LOW_HEIGHT, TALL_HEIGHT, random_layout
 from crane_cosim.app.scenario import FMU_FILES, PAPER_GOAL, PAPER_LAYOUT, PAPER_START
-from crane_cosim.app.sweep import (
-    WALL_COLUMNS,
-    expand,
-    load_sweep,
-    parse_sweep,
-    scenario_for,
-    sweep,
-)
+from crane_cosim.app.sweep import WALL_COLUMNS, expand, load_sweep, parse_sweep, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "fmus" / "build"

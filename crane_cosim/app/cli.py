@@ -27,6 +27,7 @@ from crane_cosim.master.errors import (
     OutputError,
 )
 from crane_cosim.master.numbers import plain_text
+from crane_cosim.master.system import ALGORITHMS
 
 __all__ = ["main"]
 
@@ -198,7 +199,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_layout(args: argparse.Namespace) -> int:
     from .layout_file import layout_command
 
-    return int(layout_command(args))
+    if args.layout_command == "family":
+        return int(layout_command("family", family=args.family, seed=args.seed))
+    return int(layout_command("check", file=Path(args.file), margin=args.margin))
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -242,15 +245,37 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from .crosscheck import crosscheck_command
+    """``crane-cosim crosscheck``: print the table; 0 if everything passed, else 1."""
+    from .crosscheck import crosscheck, format_table
 
-    return int(crosscheck_command(args))
+    tools = [t for t in str(args.tools or "ours").split(",") if t.strip()]
+    report = crosscheck(
+        args.scenario,
+        tools=tools,
+        swaps=tuple(args.swap or ()),
+        stop_time=args.stop_time,
+        out_dir=args.out,
+        interval=getattr(args, "interval", None),
+    )
+    print(format_table(report))
+    print(f"results: {report.out_dir}")
+    for f in report.failures:
+        print(f"crane-cosim crosscheck: {f}", file=sys.stderr)
+    return 0 if report.passed else 1
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import sweep_command
 
-    return int(sweep_command(args))
+    return int(
+        sweep_command(
+            Path(args.sweep_file),
+            Path(args.out) if args.out else None,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            keep_runs=bool(args.keep_runs),
+        )
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -296,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
     r.add_argument("--out", metavar="DIR", help="output folder (default: results/<scenario>)")
-    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), help="override")
+    r.add_argument("--algorithm", choices=ALGORITHMS, help="override")
     r.add_argument(
         "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
     )
@@ -334,8 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="S",
         help=(
-            "stop S seconds after the planner reports reached, stuck or too close "
-            "(use >= 3 s: residual swing is measured from 2 s after arrival)"
+            "stop S seconds after the planner reports reached, stuck or too close, "
+            "once the trolley rests (at most 10 s later; use >= 3 s: residual swing "
+            "is measured from 2 s after arrival)"
         ),
     )
     r.add_argument(
