@@ -17,7 +17,7 @@ of 0.05 m cells. Everything else is a reconstruction, documented in
   points at bearing ``heading + (k - (count - 1) / 2) * spacing`` and is
   depressed by ``depression_deg`` (55°) below the horizontal, so its cone
   meets the floor 0.35 .. 0.51 m ahead of the trolley.
-* **Recognition**: see :class:`crane_components.recognition.ObstacleRecognizer`.
+* **Recognition**: see :class:`crane_cosim.crane_components.recognition.ObstacleRecognizer`.
 
 The floor is the infinite plane z = 0 (the lab floor continues beyond the
 workspace); the rope, the load and the crane frame are not reflectors.
