@@ -13,7 +13,8 @@ from crane_cosim.crane_components.planner import PlanReason, PlanStatus
 from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
 from crane_cosim.crane_components.route_views import occupied_boxes
 from crane_cosim.crane_components.uss import UltrasonicArray
-from crane_cosim.master.families import family_layout
+
+from crane_cosim.app.families import family_layout
 
 START = np.array([0.05, 0.1, 0.0])
 GOAL = np.array([1.05, 0.65, 0.32])
