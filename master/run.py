@@ -72,7 +72,9 @@ class RunOptions:
         What to do when an FMU returns fmi2Discard.
     settle_after_s : float, optional
         Stop this long [s] after the stop signal (``stop_signal``, or the
-        profile's) turns non-zero, instead of running to the stop time.
+        profile's) turns non-zero, instead of running to the stop time; with a
+        profile that has a ``settled(ex, due)`` hook, only once it agrees (the
+        crane's: the trolley at rest, :func:`crane_cosim.app.outcome.settled`).
     interval : float, optional
         Recording interval [s] of ``results.csv``; default every base tick.
     on_nonfinite : {"stop", "continue"}
@@ -162,7 +164,12 @@ class RunProfile(Protocol):
         """The system to run, once opened (e.g. with a layout applied); re-validated."""
 
     def stop_signal(self, spec: SystemSpec) -> str | None:
-        """Default ``"instance.variable"`` for ``settle_after_s`` (None: none)."""
+        """Default ``"instance.variable"`` for ``settle_after_s`` (None: none).
+
+        A profile may also define ``settled(ex, due) -> bool``: once ``due`` [s]
+        (the signal's first non-zero time plus ``settle_after_s``) is past, the
+        run stops only when it returns True (checked every ~50 ms).
+        """
 
     def summarise(
         self, spec: SystemSpec, cols: dict[str, Any], signal_value: int | None
@@ -379,6 +386,12 @@ def run_ssp(
         return _run_in_folder(path, name, opts, out, folder, profile, fmu_slave)
 
 
+def _settled(profile: RunProfile | None, ex: Execution, due: float) -> bool:
+    """The profile's optional ``settled(ex, due)`` hook; True without one."""
+    hook = getattr(profile, "settled", None)
+    return True if hook is None else bool(hook(ex, due))
+
+
 def _open(path: Path, opts: RunOptions, profile: RunProfile | None) -> tuple[Any, list[str]]:
     """Open the system (the profile's preparation and adaptation included)."""
     peek = peek_spec(path)
@@ -480,7 +493,8 @@ def _run_in_folder(
                         if signal is not None and opts.settle_after_s is not None:
                             if done_at is None and int(ex.get(*signal)) != 0:
                                 done_at = ex.time
-                            if done_at is not None and ex.time >= done_at + opts.settle_after_s:
+                            due = None if done_at is None else done_at + opts.settle_after_s
+                            if due is not None and ex.time >= due and _settled(profile, ex, due):
                                 ended = profile.signal_ended if profile else "signal_done"
                                 break
                     if signal is not None:

@@ -40,6 +40,7 @@ SWEEP_SCHEMA: dict[str, Any] = {
     "type": "object",
     "properties": {
         "name": {"type": "string", "x-expect": "a string"},
+        "app": {"type": "string", "x-expect": "a string (an application name)"},
         "description": {"type": "string", "x-expect": "a string"},
         "seed": {"type": "integer", "x-messages": {"type": "expected an integer, got {value!r}"}},
         "base": {**_TABLE, "properties": {"extra": _TABLE}},
