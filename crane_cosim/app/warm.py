@@ -177,7 +177,7 @@ def _watch_parent(parent: int) -> None:
 
 
 def serve() -> int:
-    """``python -m master.warm --serve``: run the run folders named on stdin, one per line.
+    """``python -m crane_cosim.app.warm --serve``: run the run folders named on stdin, one per line.
 
     Each request is one JSON line ``{"run_dir": ..., "fresh": bool}``; each reply
     one JSON line on the original stdout: ``{"rc": int, "error": str, "created":
@@ -375,7 +375,7 @@ class WarmPool:
         w.stop(kill=kill)
 
     def run(self, run_dir: str | os.PathLike[str], timeout: float) -> WarmResult:
-        """Run the prepared run folder ``run_dir`` (see ``master.sweep``) in a warm worker.
+        """Run the prepared run folder ``run_dir`` (see ``.sweep_run``) in a warm worker.
 
         Parameters
         ----------
