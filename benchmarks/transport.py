@@ -16,8 +16,8 @@ position error, minimum clearance and collisions of the paper experiment; the
 success rate (goal reached, no collision), collision count and the planner's
 stop reasons over the layouts.
 
-    .venv/bin/python benchmarks/transport.py                 # table, 200 layouts
-    .venv/bin/python benchmarks/transport.py --layouts 20 --json
+    .venv/bin/python -m benchmarks.transport                 # table, 200 layouts
+    .venv/bin/python -m benchmarks.transport --layouts 20 --json
 
 ``--family NAME|all`` runs the layout families of :mod:`crane_cosim.app.families`
 instead (seeds ``--seeds``, default 1000-1039: reporting seeds; tune on seeds
@@ -27,7 +27,7 @@ map with the planner's margin) drops the layouts without a route; success
 (reached, no collision) is reported per family on the feasible ones, with and
 without noise, one row each:
 
-    .venv/bin/python benchmarks/transport.py --family wall --seeds 1000-1003 --json
+    .venv/bin/python -m benchmarks.transport --family wall --seeds 1000-1003 --json
 """
 
 from __future__ import annotations
@@ -46,8 +46,8 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+
+from crane_cosim.master.progress import progress_bar  # noqa: E402
 
 from crane_cosim.app.crane_sweep import SETTLE_AFTER_S  # noqa: E402
 from crane_cosim.app.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
@@ -171,22 +171,20 @@ _JOURNAL_KEYS = (
 
 
 class _Progress:
-    """Runs done, runs per minute and CPU per run on stderr (the runs go to warm workers)."""
+    """Runs done, runs per minute and CPU per run, as the project's bar (master.progress)."""
 
     def __init__(self, total: int, label: str) -> None:
-        self.total, self.label, self.n, self.t0 = total, label, 0, time.perf_counter()
-        self.cpu = 0.0
+        self.bar = progress_bar(total, unit=" runs", desc=label, delay=0.0)
+        self.n, self.t0, self.cpu = 0, time.perf_counter(), 0.0
 
     def done(self, cpu: float | None = None) -> None:
         self.n += 1
-        rate = 60.0 * self.n / max(time.perf_counter() - self.t0, 1e-9)
         self.cpu += cpu or 0.0
-        print(
-            f"  [{self.label}] {self.n}/{self.total} runs, {rate:.1f} runs/min, "
-            f"{self.cpu / self.n:.1f} s CPU per run",
-            file=sys.stderr,
-            flush=True,
-        )
+        rate = 60.0 * self.n / max(time.perf_counter() - self.t0, 1e-9)
+        self.bar.set_postfix_str(f"{rate:.1f} runs/min, {self.cpu / self.n:.1f} s CPU/run", False)
+        self.bar.update(1)
+        if self.n >= self.bar.total:
+            self.bar.close()
 
 
 def _ok(s: dict[str, Any]) -> bool:

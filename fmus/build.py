@@ -16,8 +16,10 @@ byte-for-byte reproducible and loads next to any other build in one process:
   ``unit=`` on every Real that has one, descriptions, exact (``repr``) start
   values, ``ModelStructure`` with ``Outputs`` and ``InitialUnknowns``,
   ``DefaultExperiment`` and the capability flags;
-* ``documentation/index.html`` (the FMI 2.0 entry point) is rendered from
-  ``fmus/doc/<Name>.md`` plus the variable table generated from the declarations.
+* ``documentation/index.html`` (the FMI 2.0 entry point, so the HTML is kept) is
+  rendered by markdown-it-py (CommonMark and tables; raw HTML escaped) from
+  ``fmus/doc/<Name>.md`` plus the variable table generated from the declarations;
+  the Markdown itself ships beside it.
 """
 
 from __future__ import annotations
@@ -33,20 +35,25 @@ import sys
 import tempfile
 import uuid
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 import pythonfmu
-from crane_cosim.fmus._slave import UNITS
+from crane_cosim.fmus.model_description import (
+    adapter_description,
+    format_start,
+    model_description,
+)
 
 __all__ = [
     "ADAPTERS",
     "DEFAULT_OUT",
     "build_all",
     "build_fmu",
+    "doc_page",
     "markdown_to_html",
     "variable_table",
+    "write_archive",
 ]
 
 HERE = Path(__file__).resolve().parent
@@ -109,34 +116,28 @@ def _rewrite(text: str, names: dict[str, str]) -> str:
 
 
 # ---- modelDescription.xml ----------------------------------------------------------
-def _fmt(value: object, typ: str) -> str:
-    if typ == "Real":
-        return repr(float(value))
-    if typ == "Boolean":
-        return "true" if value else "false"
-    return str(int(value))
-
-
 def _model_description(slave: object, cls: type, guid: str) -> bytes:
-    stock = slave.to_xml()  # what pythonfmu writes; completed below
+    """The XML of :mod:`crane_cosim.fmus.model_description`, checked against the staged adapter:
+    pythonfmu's own description (``to_xml``) has the pinned value references and
+    the instance reports the declared start values."""
+    stock = slave.to_xml()
     decl = {v.name: v for v in cls.VARIABLES}
-    if len(decl) != len(cls.VARIABLES) or len({v.vr for v in cls.VARIABLES}) != len(decl):
-        raise RuntimeError(f"{cls.__name__}: duplicate variable name or value reference")
-    root = ET.Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "2.0",
-            "modelName": cls.__name__,
-            "guid": guid,
-            "description": cls.DESCRIPTION,
-            "version": "0.1.0",
-            "generationTool": f"crane-cosim fmus.build (PythonFMU {pythonfmu.__version__})",
-            "variableNamingConvention": "structured",
-        },
-    )
-    cs = dict(stock.find("CoSimulation").attrib)
-    cs.update(
-        modelIdentifier=cls.__name__,
+    if len(decl) != len(cls.VARIABLES):
+        raise RuntimeError(f"{cls.__name__}: duplicate variable name")
+    getters = {"Real": slave.get_real, "Integer": slave.get_integer, "Boolean": slave.get_boolean}
+    if {sv.get("name") for sv in stock.find("ModelVariables")} != set(decl):
+        raise RuntimeError(f"{cls.__name__}: pythonfmu registered other variables than declared")
+    for sv in stock.find("ModelVariables"):
+        v = decl[sv.get("name")]
+        if int(sv.get("valueReference")) != v.vr:
+            raise RuntimeError(f"{cls.__name__}.{v.name}: value reference is not the pinned one")
+        if v.initial != "calculated":
+            start = getters[v.type]([v.vr])[0]
+            if start != v.start or next(iter(sv)).get("start") is None:
+                raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
+    cosim = dict(stock.find("CoSimulation").attrib)
+    cosim.pop("modelIdentifier", None)
+    cosim.update(
         needsExecutionTool="true",
         canHandleVariableCommunicationStepSize="true",
         canInterpolateInputs="false",
@@ -145,65 +146,19 @@ def _model_description(slave: object, cls: type, guid: str) -> bytes:
         canGetAndSetFMUstate="true",
         canSerializeFMUstate="true",
     )
-    ET.SubElement(root, "CoSimulation", dict(sorted(cs.items())))
-    unit_definitions(root, {v.unit for v in cls.VARIABLES if v.unit})
-    root.append(stock.find("LogCategories"))
-    ET.SubElement(
-        root,
-        "DefaultExperiment",
-        startTime="0.0",
-        stopTime=repr(float(cls.STOP_TIME)),
-        stepSize=repr(float(cls.STEP_SIZE)),
-    )
-    mv = ET.SubElement(root, "ModelVariables")
-    index: dict[str, int] = {}
-    for sv in stock.find("ModelVariables"):
-        v = decl[sv.get("name")]
-        if int(sv.get("valueReference")) != v.vr:
-            raise RuntimeError(f"{cls.__name__}.{v.name}: value reference is not the pinned one")
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description}
-        attrs.update(causality=v.causality, variability=v.variability)
-        if v.initial:
-            attrs["initial"] = v.initial
-        el = ET.SubElement(mv, "ScalarVariable", attrs)
-        tattrs = {}
-        if v.unit:
-            tattrs["unit"] = v.unit
-        if v.initial != "calculated":
-            (stock_type,) = list(sv)
-            start = {"Real": slave.get_real, "Integer": slave.get_integer}.get(
-                v.type, slave.get_boolean
-            )([v.vr])[0]
-            if start != v.start or stock_type.get("start") is None:
-                raise RuntimeError(f"{cls.__name__}.{v.name}: start {start!r} != {v.start!r}")
-            tattrs["start"] = _fmt(start, v.type)
-        ET.SubElement(el, v.type, tattrs)
-        index[v.name] = len(index) + 1
-    ms = ET.SubElement(root, "ModelStructure")
-    outs = [v for v in cls.VARIABLES if v.causality == "output"]
-    if outs:
-        node = ET.SubElement(ms, "Outputs")
-        for v in sorted(outs, key=lambda v: index[v.name]):
-            # outputs are computed in fmi2DoStep only: no direct feed-through
-            ET.SubElement(node, "Unknown", index=str(index[v.name]), dependencies="")
-    node = ET.SubElement(ms, "InitialUnknowns")
-    for v in sorted(
-        (v for v in cls.VARIABLES if v.initial == "calculated"), key=lambda v: index[v.name]
-    ):
-        ET.SubElement(node, "Unknown", index=str(index[v.name]))
-    ET.indent(root, "  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
-
-
-def unit_definitions(root: ET.Element, units: set[str]) -> None:
-    """Append ``<UnitDefinitions>`` with the SI base units of ``units`` (FMI 2.0 and 3.0)."""
-    node = ET.SubElement(root, "UnitDefinitions")
-    for name in sorted(units):
-        ET.SubElement(
-            ET.SubElement(node, "Unit", name=name),
-            "BaseUnit",
-            {k: str(e) for k, e in UNITS[name].items()},
+    tool = f"crane-cosim fmus.build (PythonFMU {pythonfmu.__version__})"
+    # pythonfmu's order of the variables (registration), which the FMUs have always had
+    order = [decl[sv.get("name")] for sv in stock.find("ModelVariables")]
+    return model_description(
+        adapter_description(
+            cls,
+            fmi=2,
+            token=guid,
+            generation_tool=tool,
+            cosimulation=dict(sorted(cosim.items())),
+            variables=order,
         )
+    )
 
 
 # ---- documentation -----------------------------------------------------------------
@@ -214,7 +169,7 @@ def variable_table(cls: type) -> str:
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for v in sorted(cls.VARIABLES, key=lambda v: v.vr):
-        start = "" if v.start is None else _fmt(v.start, v.type)
+        start = "" if v.start is None else format_start(v.start, v.type)
         rows.append(
             f"| `{v.name}` | {v.vr} | {v.causality} | {v.variability} | {v.type} | "
             f"{v.unit or '-'} | {start} | {v.description} |"
@@ -222,82 +177,52 @@ def variable_table(cls: type) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _inline(text: str) -> str:
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text, quote=False))
-
-
 def markdown_to_html(md: str, title: str) -> str:
-    """Render the small markdown subset used by the FMU pages (headings, lists, tables, code)."""
-    out: list[str] = []
-    block: list[str] = []  # paragraph lines, or list items
-    kind = ""  # "", "p", "ul", "table"
+    """The FMU page as a standalone HTML document (CommonMark plus tables, by markdown-it-py).
 
-    def flush() -> None:
-        nonlocal kind
-        if kind == "p":
-            out.append(f"<p>{_inline(' '.join(block))}</p>")
-        elif kind == "ul":
-            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in block) + "</ul>")
-        elif kind == "table":
-            out.append("<table border='1' cellspacing='0' cellpadding='3'>")
-            out.extend(block)
-            out.append("</table>")
-        block.clear()
-        kind = ""
+    Raw HTML in the Markdown is escaped, not passed through.
+    """
+    from markdown_it import MarkdownIt
 
-    in_code = False
-    for line in md.splitlines():
-        if line.startswith("```"):
-            flush()
-            out.append("</pre>" if in_code else "<pre>")
-            in_code = not in_code
-        elif in_code:
-            out.append(html.escape(line, quote=False))
-        elif m := re.match(r"(#{1,4}) (.*)", line):
-            flush()
-            n = len(m.group(1))
-            out.append(f"<h{n}>{_inline(m.group(2))}</h{n}>")
-        elif line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if kind != "table":
-                flush()
-                kind = "table"
-            if not all(set(c) <= set("-: ") for c in cells):
-                block.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
-        elif line.startswith(("- ", "* ")):
-            if kind != "ul":
-                flush()
-                kind = "ul"
-            block.append(line[2:].strip())
-        elif not line.strip():
-            flush()
-        elif kind == "ul" and line.startswith(" "):
-            block[-1] += " " + line.strip()
-        else:
-            if kind != "p":
-                flush()
-                kind = "p"
-            block.append(line.strip())
-    flush()
-    body = "\n".join(out)
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md)
     return (
         "<!DOCTYPE html>\n<html><head><meta charset='utf-8'>"
-        f"<title>{html.escape(title)}</title></head>\n<body>\n{body}\n</body></html>\n"
+        f"<title>{html.escape(title)}</title></head>\n<body>\n{body}</body></html>\n"
+    )
+
+
+#: What a machine needs to run a Python FMU (its documentation page says so).
+PYTHON_REQUIREMENTS = (
+    "Python >= 3.11 (the FMU runs inside the host's interpreter; a non-Python host"
+    " needs libpython preloaded)",
+    "numpy, scipy, control 0.10 (`resources/requirements.txt`)",
+    "the pythonfmu 0.7.0 runtime is bundled in `resources/pythonfmu`",
+)
+
+
+def doc_page(intro: Path, cls: type, requirements: tuple[str, ...]) -> str:
+    """An FMU's documentation page (Markdown).
+
+    Parameters
+    ----------
+    intro : Path
+        The hand-written part (a Markdown file).
+    cls : type
+        Anything with the FMU's ``VARIABLES`` (their table is appended).
+    requirements : tuple of str
+        What the machine that runs the FMU needs, one bullet each.
+    """
+    return (
+        intro.read_text(encoding="utf-8").rstrip()
+        + "\n\n## Variables\n\n"
+        + variable_table(cls)
+        + "\n## Requirements of the machine that runs it\n\n"
+        + "".join(f"- {r}\n" for r in requirements)
     )
 
 
 def _doc_page(cls: type) -> str:
-    page = (HERE / "doc" / f"{cls.__name__}.md").read_text(encoding="utf-8")
-    return (
-        page.rstrip()
-        + "\n\n## Variables\n\n"
-        + variable_table(cls)
-        + "\n## Requirements of the machine that runs it\n\n"
-        "- Python >= 3.11 (the FMU runs inside the host's interpreter; a non-Python host"
-        " needs libpython preloaded)\n"
-        "- numpy, scipy, control 0.10 (`resources/requirements.txt`)\n"
-        "- the pythonfmu 0.7.0 runtime is bundled in `resources/pythonfmu`\n"
-    )
+    return doc_page(HERE / "doc" / f"{cls.__name__}.md", cls, PYTHON_REQUIREMENTS)
 
 
 # ---- assembly ----------------------------------------------------------------------
@@ -332,14 +257,8 @@ def build_fmu(name: str, out_dir: Path) -> Path:
     if dll.is_file():
         files[f"binaries/win64/{name}.dll"] = dll.read_bytes()
 
-    with staged_class(files, module, name) as (cls, res):
-        slave = cls(instance_name="build", resources=str(res))
-        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{name}/{h}")) + "}"
-        files["modelDescription.xml"] = _model_description(slave, cls, guid)
-        page = _doc_page(cls)
-    files[f"documentation/{name}.md"] = page.encode()
-    files["documentation/index.html"] = markdown_to_html(page, name).encode()
-    return write_archive(files, Path(out_dir), name)
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"crane-cosim/{name}/{h}")) + "}"
+    return finish_archive(files, module, name, out_dir, guid, _model_description, _doc_page)
 
 
 # ---- helpers shared with the FMI 3.0 build (crane_cosim.fmus.build3) ---------------------------
@@ -377,11 +296,50 @@ def bundle_sources(
     return files
 
 
+def finish_archive(
+    files: dict[str, bytes],
+    module: str,
+    name: str,
+    out_dir: Path,
+    token: str,
+    describe: Callable[[object, type, str], bytes],
+    document: Callable[[type], str],
+) -> Path:
+    """Stage and instantiate the slave, add its description and pages, write the FMU.
+
+    Parameters
+    ----------
+    files : dict
+        The archive entries so far (sources, runtime, binaries).
+    module, name : str
+        The slave script's module and the class (= FMU) name.
+    out_dir : Path
+        Destination folder.
+    token : str
+        GUID or instantiation token.
+    describe : callable
+        ``(slave, cls, token) -> modelDescription.xml``.
+    document : callable
+        ``cls -> Markdown page``.
+    """
+    with staged_class(files, module, name) as (cls, res):
+        slave = cls(instance_name="build", resources=str(res))
+        files["modelDescription.xml"] = describe(slave, cls, token)
+        page = document(cls)
+    files[f"documentation/{name}.md"] = page.encode()
+    files["documentation/index.html"] = markdown_to_html(page, name).encode()
+    return write_archive(files, Path(out_dir), name)
+
+
 @contextlib.contextmanager
 def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tuple[type, Path]]:
     """Write the ``resources/`` entries to a temporary folder and import the slave class.
 
-    Yields ``(class, resources folder)``; the folder is on ``sys.path`` meanwhile.
+    Yields ``(class, resources folder)``. The bundled packages of ``resources/``
+    (``crane_components_<tag>``, ``fmus_<tag>``: unique names) are loaded from
+    their folders by importlib, as the FMU's host would find them there; the
+    module search path is not changed. A name already loaded (the same sources,
+    or ``pythonfmu``) is reused.
     """
     with tempfile.TemporaryDirectory(prefix="crane_fmu_") as tmp:
         res = Path(tmp) / "resources"
@@ -390,16 +348,23 @@ def staged_class(files: dict[str, bytes], module: str, name: str) -> Iterator[tu
                 dest = Path(tmp) / arc
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 dest.write_bytes(data)
-        sys.path.insert(0, str(res))
-        try:
-            spec = importlib.util.spec_from_file_location(module, res / f"{module}.py")
-            mod = sys.modules.get(module) or importlib.util.module_from_spec(spec)
-            if module not in sys.modules:
-                sys.modules[module] = mod
-                spec.loader.exec_module(mod)
-            yield getattr(mod, name), res
-        finally:
-            sys.path.remove(str(res))
+        new = []  # register every package first, then run them: they import each other
+        for pkg in sorted(d.name for d in res.iterdir() if (d / "__init__.py").is_file()):
+            if pkg not in sys.modules:
+                init = res / pkg / "__init__.py"
+                spec = importlib.util.spec_from_file_location(
+                    pkg, init, submodule_search_locations=[str(res / pkg)]
+                )
+                sys.modules[pkg] = importlib.util.module_from_spec(spec)
+                new.append((pkg, spec))
+        for pkg, spec in new:  # crane_components_* before fmus_* (the layers' order)
+            spec.loader.exec_module(sys.modules[pkg])
+        spec = importlib.util.spec_from_file_location(module, res / f"{module}.py")
+        mod = sys.modules.get(module) or importlib.util.module_from_spec(spec)
+        if module not in sys.modules:
+            sys.modules[module] = mod
+            spec.loader.exec_module(mod)
+        yield getattr(mod, name), res
 
 
 def write_archive(files: dict[str, bytes], out_dir: Path, name: str) -> Path:

@@ -27,29 +27,11 @@ from crane_cosim.master.errors import ConfigError
 from crane_cosim.master.numbers import json_loads, number
 
 from .sweep_app import DEFAULT_APP, get_app
+from .sweep_schema import check_sweep_shape
 
 __all__ = ["RunPoint", "SweepSpec", "expand", "load_sweep", "parse_sweep"]
 
 _DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
-_TOP_KEYS = {
-    "name",
-    "description",
-    "seed",
-    "base",
-    "grid",
-    "zip",
-    "case",
-    "random",
-    "layout",
-    "keep_runs",
-    "run_plots",
-    "timeout_s",
-    "settle_after_s",
-    "interval",
-    "retry_failed",
-    "plot",
-    "app",
-}
 
 
 # ---------------------------------------------------------------------------
@@ -243,9 +225,7 @@ def parse_sweep(
         Unknown keys or parameters, malformed values or distributions.
     """
     src = source
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise ConfigError(f"{_where(src)}unknown keys {unknown}; allowed: {sorted(_TOP_KEYS)}")
+    check_sweep_shape(data, src)  # sections, keys and kinds (app.sweep_schema)
     app_name = app or data.get("app") or DEFAULT_APP
     try:
         the_app = get_app(str(app_name))
