@@ -20,17 +20,16 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from .engine import Execution, ExecutionConfig, RunResult, Slave
 from .errors import ConfigError, MasterError, OutputError, ValidationError
 from .generic_report import generic_summary, read_results_csv
 from .guards import NONFINITE_ACTIONS, NonFiniteGuard
-from .limits import Limits
 from .observers import CsvObserver
 from .outdir import OutputFolder, atomic_write, check_stop, signals_interrupt
+from .run_types import RunOptions, RunProfile, RunReport
 from .ssp import open_system
 from .system import Component, SystemSpec
 
@@ -48,140 +47,6 @@ __all__ = [
 #: Files a generic run writes into its folder (a rerun removes them first; see
 #: :mod:`.outdir`); a profile adds its own (:attr:`RunProfile.files`).
 RUN_FILES = ("results.csv", "results.csv.part", "summary.json", "signals.png")
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """Options of :func:`run_scenario` (all optional).
-
-    Parameters
-    ----------
-    out_dir : Path, optional
-        Output folder; default ``results/<scenario name>`` in the working directory.
-    algorithm : {"jacobi", "gauss-seidel"}, optional
-        Overrides the scenario's algorithm.
-    swaps : tuple of str
-        ``"INSTANCE=FILE.fmu"`` replacements.
-    stop_time, step : float, optional
-        Override the stop time and the base step [s].
-    progress : bool
-        Show a progress bar on a terminal for runs longer than a second.
-    plots : bool
-        Write the PNG figures.
-    on_discard : {"stop", "continue"}
-        What to do when an FMU returns fmi2Discard.
-    settle_after_s : float, optional
-        Stop this long [s] after the stop signal (``stop_signal``, or the
-        profile's) turns non-zero, instead of running to the stop time; with a
-        profile that has a ``settled(ex, due)`` hook, only once it agrees (the
-        crane's: the trolley at rest, :func:`crane_cosim.app.outcome.settled`).
-    interval : float, optional
-        Recording interval [s] of ``results.csv``; default every base tick.
-    on_nonfinite : {"stop", "continue"}
-        What to do when an FMU reports a NaN or infinite Real output: stop the
-        run (an error naming component, variable and time) or log it once per
-        variable and go on.
-    isolate : bool or tuple of str
-        Run FMUs out of process (:class:`~crane_cosim.master.isolation.IsolatedSlave`):
-        True for all components, or the instance names to isolate. A crash
-        of an isolated FMU is reported instead of killing the master.
-    step_timeout : float, optional
-        Wall-time limit of one ``do_step`` [s]. Enforced by killing the FMU's
-        process, so it isolates every component not already isolated.
-    strict_order : bool
-        Gauss-Seidel: refuse an algebraic loop instead of cutting it.
-    stop_signal : str, optional
-        ``"instance.variable"`` (Integer or Boolean) whose turning non-zero
-        starts the ``settle_after_s`` countdown; default: the profile's.
-    limits : Limits
-        Resource bounds checked before the run (:class:`~crane_cosim.master.limits.Limits`;
-        ``crane_cosim.master.limits.NO_LIMITS`` lifts them all).
-    real_time : float, optional
-        Pace the run to the wall clock, ``real_time`` simulated seconds per
-        wall-clock second (1 = real time; :class:`~crane_cosim.master.engine.pacing.Pacer`);
-        None: as fast as possible. The figures go to ``summary["real_time"]``.
-    real_time_tolerance : float
-        Largest lateness of a step [s] for which a paced run still keeps up.
-    """
-
-    out_dir: Path | None = None
-    algorithm: str | None = None
-    swaps: tuple[str, ...] = ()
-    stop_time: float | None = None
-    step: float | None = None
-    progress: bool = True
-    plots: bool = True
-    on_discard: str = "stop"
-    settle_after_s: float | None = None
-    interval: float | None = None
-    on_nonfinite: str = "stop"
-    isolate: bool | tuple[str, ...] = False
-    step_timeout: float | None = None
-    strict_order: bool = False
-    stop_signal: str | None = None
-    limits: Limits = field(default_factory=Limits)
-    real_time: float | None = None
-    real_time_tolerance: float = 0.1
-
-
-@dataclass
-class RunReport:
-    """What a run produced: its folder, its summary, the engine's result and the error."""
-
-    out_dir: Path
-    summary: dict[str, Any]
-    result: RunResult | None = None
-    files: list[Path] = field(default_factory=list)
-    error: MasterError | None = None
-
-
-class RunProfile(Protocol):
-    """What an application adds to a generic run (all hooks are called by :func:`run_ssp`).
-
-    Attributes
-    ----------
-    kind : str
-        ``summary["system_kind"]`` of a system the profile recognises.
-    files : tuple of str
-        File names the profile may write into the run folder (figures).
-    contract_dir : Path or None
-        Folder of block contracts that ``--swap`` FMUs are checked against
-        (:mod:`.contracts`); None: no contract check.
-    signal_ended : str
-        ``summary["ended"]`` of a run stopped ``settle_after_s`` after the stop
-        signal (generic runs: ``"signal_done"``).
-    """
-
-    kind: str
-    files: tuple[str, ...]
-    contract_dir: Path | None
-    signal_ended: str
-
-    def prepare(self, peek: SystemSpec | None) -> None:
-        """Before the system is opened (e.g. build the application's missing FMUs)."""
-
-    def adapt(self, spec: SystemSpec) -> SystemSpec:
-        """The system to run, once opened (e.g. with a layout applied); re-validated."""
-
-    def stop_signal(self, spec: SystemSpec) -> str | None:
-        """Default ``"instance.variable"`` for ``settle_after_s`` (None: none).
-
-        A profile may also define ``settled(ex, due) -> bool``: once ``due`` [s]
-        (the signal's first non-zero time plus ``settle_after_s``) is past, the
-        run stops only when it returns True (checked every ~50 ms).
-        """
-
-    def summarise(
-        self, spec: SystemSpec, cols: dict[str, Any], signal_value: int | None
-    ) -> dict[str, Any] | None:
-        """The application's summary entries; None: not one of its systems.
-
-        ``signal_value`` is the stop signal's last value (None without one).
-        Raises OSError, KeyError or ValueError when the results do not allow it.
-        """
-
-    def plot(self, spec: SystemSpec, cols: dict[str, Any], out: Path, title: str) -> list[Path]:
-        """Write the application's figures into ``out``; the files written."""
 
 
 def _check_options(opts: RunOptions) -> None:
@@ -312,13 +177,6 @@ def _pacer(opts: RunOptions) -> Any:
     return Pacer(opts.real_time, tolerance=opts.real_time_tolerance)
 
 
-def _params(spec: SystemSpec, name: str) -> dict[str, Any]:
-    try:
-        return dict(spec.component(name).parameters)
-    except KeyError:
-        return {}
-
-
 def _json_safe(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
@@ -424,6 +282,43 @@ def _split_signal(signal: str | None, spec: SystemSpec) -> tuple[str, str] | Non
     return inst, var
 
 
+def _step_to_end(
+    ex: Execution,
+    spec: SystemSpec,
+    opts: RunOptions,
+    signal: tuple[str, str] | None,
+    profile: RunProfile | None,
+    progress: _Progress,
+) -> tuple[str, MasterError | None, KeyboardInterrupt | None, int | None]:
+    """Initialise, step to the stop time or the settle rule; (ended, error, interrupt, signal)."""
+    ended, error, interrupted, value = "completed", None, None, None
+    try:
+        ex.initialize()
+        chunk = max(1, round(0.05 / spec.base_step))  # progress every ~50 ms
+        done_at = None
+        while ex.tick < ex.stop_tick:
+            check_stop()  # SIGINT / SIGTERM / SIGHUP, between steps
+            ex.step(min(chunk, ex.stop_tick - ex.tick))
+            progress.update(ex.time)
+            if signal is None or opts.settle_after_s is None:
+                continue
+            if done_at is None and int(ex.get(*signal)) != 0:
+                done_at = ex.time
+            due = None if done_at is None else done_at + opts.settle_after_s
+            if due is not None and ex.time >= due and _settled(profile, ex, due):
+                ended = profile.signal_ended if profile else "signal_done"
+                break
+        if signal is not None:
+            value = int(ex.get(*signal))
+    except MasterError as exc:
+        ended, error = "error", exc
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (RunInterrupted)
+        ended, interrupted = "interrupted", exc
+    finally:
+        progress.close()
+    return ended, error, interrupted, value
+
+
 def _run_in_folder(
     path: Path,
     name: str,
@@ -474,39 +369,21 @@ def _run_in_folder(
         except MasterError as exc:
             ex, error, ended = None, exc, "error"
         if ex is not None:
-            with ex:
-                try:  # a bad --interval is reported by the CSV observer, as before
-                    every = ex.ticks(opts.interval, "--interval") if opts.interval else 1
-                except ConfigError:
-                    every = 1
-                opts.limits.check_results(
-                    ticks // max(1, every) + 1, len(ex.output_names()), "results.csv"
-                )
-                try:
-                    ex.initialize()
-                    chunk = max(1, round(0.05 / spec.base_step))  # progress every ~50 ms
-                    done_at = None
-                    while ex.tick < ex.stop_tick:
-                        check_stop()  # SIGINT / SIGTERM / SIGHUP, between steps
-                        ex.step(min(chunk, ex.stop_tick - ex.tick))
-                        progress.update(ex.time)
-                        if signal is not None and opts.settle_after_s is not None:
-                            if done_at is None and int(ex.get(*signal)) != 0:
-                                done_at = ex.time
-                            due = None if done_at is None else done_at + opts.settle_after_s
-                            if due is not None and ex.time >= due and _settled(profile, ex, due):
-                                ended = profile.signal_ended if profile else "signal_done"
-                                break
-                    if signal is not None:
-                        signal_value = int(ex.get(*signal))
-                except MasterError as exc:
-                    error = exc
-                    ended = "error"
-                except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (RunInterrupted)
-                    ended, interrupted = "interrupted", exc
-                finally:
-                    progress.close()
-                result = ex.result(results=csv.path)
+            try:
+                with ex:
+                    try:  # a bad --interval is reported by the CSV observer, as before
+                        every = ex.ticks(opts.interval, "--interval") if opts.interval else 1
+                    except ConfigError:
+                        every = 1
+                    opts.limits.check_results(
+                        ticks // max(1, every) + 1, len(ex.output_names()), "results.csv"
+                    )
+                    ended, error, interrupted, signal_value = _step_to_end(
+                        ex, spec, opts, signal, profile, progress
+                    )
+                    result = ex.result(results=csv.path)
+            except OutputError as exc:  # raised while closing: the last rows not written
+                error, ended = error or exc, "error"
     wall = time.perf_counter() - wall0
 
     summary: dict[str, Any] = {"scenario": name, "source": str(path), "ended": ended}

@@ -426,7 +426,7 @@ def run_in_process(capsys, *args: str) -> tuple[int, str]:
 
 
 def test_d7_disk_full_while_streaming_results(tmp_path, fault_fmu, monkeypatch, capsys):
-    import crane_cosim.master.observers as observers
+    import crane_cosim.master.engine.observers as observers
 
     real_open = open
     monkeypatch.setattr(
@@ -612,7 +612,7 @@ def test_d11_no_library_warning_before_the_error_line(monkeypatch, capsys, fails
 
     import crane_cosim.app.run
 
-    def noisy(path, opts):
+    def noisy(path, opts, **kwargs):
         with np.errstate(divide="warn", invalid="warn"):
             x = np.float64(1.0) / np.zeros(1)  # numpy's RuntimeWarning, for real
             _ = np.zeros(1) / np.zeros(1)
