@@ -75,3 +75,43 @@ def test_cache_key_names_version_and_sources(monkeypatch: pytest.MonkeyPatch) ->
     assert d.parent == Path("/somewhere/crane-cosim")
     version, digest = d.name.rsplit("-", 1)
     assert version and len(digest) == 12 and int(digest, 16) >= 0
+
+
+def test_installed_layout_and_sweep_files_by_name(installed: Path) -> None:
+    from crane_cosim.app.resources import find_shipped_file
+
+    shipped = installed / "scenarios" / "layouts" / "zigzag.toml"
+    for typed in ("zigzag", "zigzag.toml", "layouts/zigzag.toml", "scenarios/layouts/zigzag.toml"):
+        assert find_shipped_file(typed, "layouts") == shipped, typed
+    assert shipped.read_bytes() == (ROOT / "scenarios" / "layouts" / "zigzag.toml").read_bytes()
+    assert find_shipped_file("quick", "sweeps") == installed / "scenarios" / "sweeps" / "quick.toml"
+    assert find_shipped_file("no_such", "layouts") == Path("no_such")
+    assert find_shipped_file("zigzag", "sweeps") == Path("zigzag")  # not a sweep
+    Path("zigzag.toml").write_text("# the user's own file wins\n")
+    assert find_shipped_file("zigzag.toml", "layouts") == Path("zigzag.toml")
+
+
+def test_installed_layout_check_by_name(installed: Path, capsys: pytest.CaptureFixture) -> None:
+    from crane_cosim.app.cli import main
+
+    assert main(["layout", "check", "zigzag"]) == 0
+    assert "feasible" in capsys.readouterr().out
+
+
+def test_sweep_without_the_sweep_extra_is_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    import importlib.util
+
+    from crane_cosim.app.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda n, *a: None if n == "distributed" else real(n, *a)
+    )
+    assert main(["sweep", str(ROOT / "scenarios" / "sweeps" / "quick.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "crane-cosim sweep: error: Python package 'distributed' not installed "
+        "(pip install crane-cosim[sweep])"
+    ]

@@ -94,6 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from crane_cosim.master.limits import Limits
     from crane_cosim.master.run import RunOptions
 
+    from .resources import find_shipped_file
     from .run import run_scenario
 
     isolate: bool | tuple[str, ...] = False
@@ -122,7 +123,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     report = run_scenario(
         Path(args.scenario) if args.scenario else None,
         opts,
-        layout=Path(args.layout) if args.layout else None,
+        layout=find_shipped_file(args.layout, "layouts") if args.layout else None,
     )
     s = report.summary
     if report.error is not None:
@@ -201,7 +202,10 @@ def _cmd_layout(args: argparse.Namespace) -> int:
 
     if args.layout_command == "family":
         return int(layout_command("family", family=args.family, seed=args.seed))
-    return int(layout_command("check", file=Path(args.file), margin=args.margin))
+    from .resources import find_shipped_file
+
+    file = find_shipped_file(args.file, "layouts")
+    return int(layout_command("check", file=file, margin=args.margin))
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -265,11 +269,18 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    from .resources import find_shipped_file
     from .sweep import sweep_command
 
+    if importlib.util.find_spec("distributed") is None:
+        raise MasterError(
+            "Python package 'distributed' not installed (pip install crane-cosim[sweep])"
+        )
     return int(
         sweep_command(
-            Path(args.sweep_file),
+            find_shipped_file(args.sweep_file, "sweeps"),
             Path(args.out) if args.out else None,
             scheduler=args.scheduler,
             workers=args.workers,

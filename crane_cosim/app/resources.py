@@ -35,6 +35,7 @@ __all__ = [
     "build_dir",
     "cache_dir",
     "find_scenario",
+    "find_shipped_file",
     "is_source_checkout",
     "scenario_dir",
     "shipped_scenario",
@@ -160,3 +161,41 @@ def find_scenario(path: str | os.PathLike[str] | None) -> Path:
     except FileNotFoundError:
         return p
     return shipped if (shipped / "SystemStructure.ssd").is_file() else p
+
+
+def find_shipped_file(path: str | os.PathLike[str], kind: str) -> Path:
+    """The layout or sweep file a user means: ``path`` if it exists, else a shipped one.
+
+    Parameters
+    ----------
+    path
+        What the user typed. When it names no file here, a shipped file of
+        that name is meant, from any folder: ``zigzag``, ``zigzag.toml``,
+        ``layouts/zigzag.toml`` or the README's ``scenarios/layouts/zigzag.toml``
+        (``kind = "layouts"``) all mean the shipped ``zigzag.toml``.
+    kind
+        The shipped folder: ``"layouts"`` or ``"sweeps"``.
+
+    Returns
+    -------
+    Path
+        The shipped file, or ``path`` unchanged (refused later as missing).
+    """
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    parts = p.parts
+    if parts[:1] == ("scenarios",):
+        parts = parts[1:]
+    if parts[:1] == (kind,):
+        parts = parts[1:]
+    if len(parts) != 1:
+        return p
+    try:
+        folder = scenario_dir() / kind
+    except FileNotFoundError:
+        return p
+    for name in (parts[0], parts[0] + ".toml"):
+        if (folder / name).is_file():
+            return folder / name
+    return p
