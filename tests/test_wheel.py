@@ -67,7 +67,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str,
     wheel = next((tmp / "dist").glob("crane_cosim-*.whl"))
     with zipfile.ZipFile(wheel) as zf:
         names = zf.namelist()
-    assert "master/_scenarios/paper_2dof_case2/SystemStructure.ssd" in names
+    assert "crane_cosim/app/_scenarios/paper_2dof_case2/SystemStructure.ssd" in names
     assert not any(n.endswith(".fmu") for n in names)
 
     venv = tmp / "venv"
@@ -141,3 +141,6 @@ def test_run_default_scenario_and_export(installed: tuple[Path, dict[str, str], 
     assert code in (EXIT_OK, EXIT_NO_SUCCESS), out
     s2 = json.loads((other / "results" / "case2" / "summary.json").read_text())
     assert s2["ended"] == "completed" and s2["sim_time_s"] == pytest.approx(1.0)
+
+    code, out = _run([cli, "layout", "check", "zigzag"], other, env)  # a shipped layout by name
+    assert code == EXIT_OK and "feasible" in out, out
