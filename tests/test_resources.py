@@ -52,6 +52,27 @@ def test_installed_scenarios_are_copied_beside_the_fmu_cache(installed: Path) ->
     assert find_scenario("no_such_scenario") == Path("no_such_scenario")
 
 
+def test_a_set_cache_folder_forgets_another_installations_files(installed: Path) -> None:
+    """CRANE_COSIM_CACHE names one folder for every version: a new installation clears it."""
+    old_fmu = installed / "fmus" / "build" / "CranePlant.fmu"
+    old_ssd = installed / "scenarios" / "paper_2dof_case2" / "SystemStructure.ssd"
+    for f in (old_fmu, old_ssd):
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text("from an older installation")
+    (installed / "installation.txt").write_text("0.0.1-000000000000\n")
+    assert build_dir() == installed / "fmus" / "build"
+    assert not old_fmu.exists() and not old_ssd.exists()
+    tag = (installed / "installation.txt").read_text().strip()
+    assert tag.endswith(resources._install_hash())
+    fresh = find_scenario("paper_2dof_case2") / "SystemStructure.ssd"
+    shipped = ROOT / "scenarios" / "paper_2dof_case2" / "SystemStructure.ssd"
+    assert fresh.read_bytes() == shipped.read_bytes()
+    old_fmu.parent.mkdir(parents=True, exist_ok=True)
+    old_fmu.write_text("built by this installation")  # same installation: kept
+    build_dir()
+    assert old_fmu.read_text() == "built by this installation"
+
+
 def test_installed_build_goes_to_the_cache(installed: Path, monkeypatch: pytest.MonkeyPatch):
     import crane_cosim.fmus.build
 

@@ -80,21 +80,50 @@ def cache_dir() -> Path:
     explicit = os.environ.get("CRANE_COSIM_CACHE")
     if explicit:
         return Path(explicit)
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "crane-cosim" / _installation_tag()
+
+
+def _installation_tag() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         ver = version("crane-cosim")
     except PackageNotFoundError:
         ver = "0"
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "crane-cosim" / f"{ver}-{_install_hash()}"
+    return f"{ver}-{_install_hash()}"
+
+
+def fresh_cache() -> Path:
+    """The cache folder, cleared of scenarios and FMUs that another installation left there.
+
+    The default folder is named after the installation already; a folder set by
+    ``CRANE_COSIM_CACHE`` is not, so the installation's ``<version>-<hash>`` is
+    written into ``installation.txt`` there, and the copied scenarios and the
+    built FMUs of a different one are removed (then copied and built again).
+    """
+    root = cache_dir()
+    stamp = root / "installation.txt"
+    tag = _installation_tag()
+    try:
+        old = stamp.read_text(encoding="utf-8").strip()
+    except OSError:
+        old = None
+    if old != tag:
+        for sub in ("scenarios", "fmus"):
+            shutil.rmtree(root / sub, ignore_errors=True)
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = root / f".installation.{os.getpid()}.txt"
+        tmp.write_text(tag + "\n", encoding="utf-8")
+        os.replace(tmp, stamp)
+    return root
 
 
 def build_dir() -> Path:
     """Where our FMUs are built on first use: ``fmus/build`` or the cache's ``fmus/build``."""
     if is_source_checkout():
         return ROOT / "fmus" / "build"
-    return cache_dir() / "fmus" / "build"
+    return fresh_cache() / "fmus" / "build"
 
 
 def _copy_tree(src: Traversable, dst: Path) -> None:
@@ -118,7 +147,7 @@ def scenario_dir() -> Path:
     """
     if is_source_checkout():
         return ROOT / "scenarios"
-    target = cache_dir() / "scenarios"
+    target = fresh_cache() / "scenarios"
     if target.is_dir():
         return target
     src = _packaged()
