@@ -33,7 +33,6 @@ from crane_cosim.app.crosscheck import (
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
-BUILD = ROOT / "fmus" / "build"
 FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
 
 
@@ -222,12 +221,10 @@ def test_ecos_environment_puts_tbb_first():
 
 
 @pytest.fixture(scope="session")
-def paper_fmus() -> Path:
-    if not all((BUILD / f).is_file() for f in FMUS):
-        from crane_cosim.fmus.build import build_all
-
-        build_all(BUILD)
-    return BUILD
+def paper_fmus(built_fmus: Path) -> Path:
+    """The four FMUs in fmus/build, built once per run (safe beside other xdist workers)."""
+    assert all((built_fmus / f).is_file() for f in FMUS)
+    return built_fmus
 
 
 def test_paper_experiment_agrees_in_ours_libcosim_and_ecos(paper_fmus, tmp_path, capsys):

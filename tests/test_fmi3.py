@@ -39,10 +39,11 @@ def _python(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="session")
-def built_fmus3(built_fmus: Path) -> Path:
-    """The FMI 3.0 build in ``fmus/build/fmi3`` (next to the FMI 2.0 build), in a subprocess."""
-    r = _python("-m", "crane_cosim.app.cli", "build", "--fmi", "3")
-    assert r.returncode == 0, r.stderr
+def built_fmus3(built_fmus: Path, build_once_per_run) -> Path:
+    """The FMI 3.0 build in ``fmus/build/fmi3`` (next to the FMI 2.0 build), in a
+    subprocess, once per run under a lock (pytest-xdist workers share the folder)."""
+    cmd = [sys.executable, "-m", "crane_cosim.app.cli", "build", "--fmi", "3"]
+    build_once_per_run(BUILD3, cmd)  # (it checks the exit code)
     for n in NAMES:
         assert (BUILD3 / f"{n}.fmu").is_file()
     return BUILD3

@@ -1,9 +1,10 @@
 """The paper's transport experiment (§5) end to end, through ``crane-cosim run``.
 
-Builds the FMUs into ``fmus/build`` (where the committed scenarios point), then
-runs the three paper variants (2-DOF Case 2, feed-forward, 2-DOF Case 1) in
-fresh subprocesses (a rebuilt pythonfmu FMU must not be loaded into a process
-that already ran the old one) and checks the claims of §5 on their
+Builds the FMUs into ``fmus/build`` (where the committed scenarios point) with
+``crane-cosim build`` (the session's ``built_fmus``), then runs the three paper
+variants (2-DOF Case 2, feed-forward, 2-DOF Case 1) in fresh subprocesses (a
+rebuilt pythonfmu FMU must not be loaded into a process that already ran the old
+one) and checks the claims of §5 on their
 ``summary.json``: all reach the goal without touching an obstacle, and the 2-DOF
 controller swings less than the feed-forward one. About 40-60 s on two cores
 (Case 1 simulates 75 s). The first tests check, on the
@@ -99,9 +100,9 @@ def test_a_polytope_step_is_not_replanned_for_an_obstacle_off_its_segment() -> N
 
 
 @pytest.fixture(scope="module")
-def summaries(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
-    build = subprocess.run(_cli("build"), cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert build.returncode == 0, build.stderr
+def summaries(tmp_path_factory: pytest.TempPathFactory, built_fmus: Path) -> dict[str, dict]:
+    # built_fmus: ``crane-cosim build`` into fmus/build, its exit code and the four
+    # archives checked, once per test run (tests/conftest.py)
     out = tmp_path_factory.mktemp("paper")
     procs = {
         v: subprocess.Popen(

@@ -44,7 +44,6 @@ from crane_cosim.app.sweep import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILD = ROOT / "fmus" / "build"
 PY = sys.executable
 WORKER_ARGS = ("--nworkers", "1", "--nthreads", "2", "--no-dashboard", "--host", "127.0.0.1")
 
@@ -375,10 +374,10 @@ def test_same_seed_same_table_and_local_cluster_by_default(
 
 
 @pytest.fixture(scope="session")
-def fmus_built() -> Path:
-    if not all((BUILD / f).exists() for f in FMU_FILES.values()):
-        subprocess.run([PY, "-m", "master.cli", "build"], check=True, cwd=ROOT, timeout=600)
-    return BUILD
+def fmus_built(built_fmus: Path) -> Path:
+    """The FMUs in fmus/build, built once per run (safe beside other xdist workers)."""
+    assert all((built_fmus / f).exists() for f in FMU_FILES.values())
+    return built_fmus
 
 
 def _free_port() -> int:
