@@ -21,7 +21,7 @@ Cases
       compiled C cores (``crane_components.ccore``; same numbers, the difference
       is reported);
     - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
-      ``AntiSwayControllerNative.fmu``, built by ``crane_cosim.fmus.native``) swapped in;
+      ``AntiSwayControllerNative.fmu``, built by ``native.build``) swapped in;
     - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
       driven from Python without FMI.
 
@@ -50,10 +50,10 @@ Cases
 
 Usage::
 
-    .venv/bin/python benchmarks/cosim_speed.py                   # paper case, 3 runs
-    .venv/bin/python benchmarks/cosim_speed.py --runs 5 --json
-    .venv/bin/python benchmarks/cosim_speed.py --chain --calls --memory --shares
-    .venv/bin/python benchmarks/cosim_speed.py --contenders ours,direct --stop-time 10
+    .venv/bin/python -m benchmarks.cosim_speed                   # paper case, 3 runs
+    .venv/bin/python -m benchmarks.cosim_speed --runs 5 --json
+    .venv/bin/python -m benchmarks.cosim_speed --chain --calls --memory --shares
+    .venv/bin/python -m benchmarks.cosim_speed --contenders ours,direct --stop-time 10
 """
 
 from __future__ import annotations
@@ -73,8 +73,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 from benchmarks.cosim_contenders import CHAIN_SCRIPT, _adapters, child_main  # noqa: E402
 
@@ -139,7 +137,8 @@ def _child(job: dict[str, Any], work: Path, timeout: float) -> dict[str, Any]:
     job_path.write_text(json.dumps(job))
     try:
         proc = subprocess.run(
-            [sys.executable, str(Path(__file__).resolve()), "--child", str(job_path)],
+            [sys.executable, "-m", "benchmarks.cosim_speed", "--child", str(job_path)],
+            cwd=ROOT,  # the checkout's packages first on the module path
             env=_env(job["contender"]),
             capture_output=True,
             text=True,
@@ -175,11 +174,12 @@ def _build_crane(work: Path, fmu_dir: Path | None, stop: float) -> tuple[Path, d
 
 
 def _build_native(work: Path, ssp: Path) -> Path:
-    """The paper SSP with the native (C) plant and controller swapped in (``fmus.native``)."""
+    """The paper SSP with the native (C) plant and controller swapped in (``native.build``)."""
     from dataclasses import replace
 
-    from crane_cosim.fmus.native import build_native_controller, build_native_plant
     from crane_cosim.master.ssp import open_system, write_ssp
+
+    from native.build import build_native_controller, build_native_plant
 
     out = work / "native"
     swap = {"plant": build_native_plant(out), "controller": build_native_controller(out)}
