@@ -10,7 +10,10 @@ import json
 import math
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,15 +70,20 @@ def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Pat
     assert all(ln["run_cpu_s"] > 0 and ln["sim_time_s"] > 0 for ln in lines)
 
 
-def test_transport_rejects_an_unknown_combination() -> None:
-    r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.transport", "--only", "nope"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 2 and "unknown combination 'nope'" in r.stderr
+def _refused(main: Callable[[list[str]], int], argv: list[str], capsys) -> str:
+    """A benchmark's ``main(argv)`` in this process (as ``python -m benchmarks.X`` runs
+    it, without a fresh interpreter's imports): argparse's exit code 2; its stderr."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_transport_rejects_an_unknown_combination(capsys) -> None:
+    from benchmarks.transport import main
+
+    assert "unknown combination 'nope'" in _refused(main, ["--only", "nope"], capsys)
 
 
 def test_kinematic_layouts_json(tmp_path: Path) -> None:
@@ -122,7 +130,8 @@ def test_kinematic_layouts_family_json() -> None:
     assert doc["planner"]["escape"] is True  # the beyond_paper planner
 
 
-def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> None:
+def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments(capsys) -> None:
+    from benchmarks import kinematic_layouts, transport
     from benchmarks.transport import BEYOND, run_family
     from crane_cosim.app.families import feasible_seeds, parse_seeds
 
@@ -133,16 +142,10 @@ def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> No
     rows = run_family(BEYOND, "block", [1018], 1, None, 60.0)
     assert [(r["noise"], r["feasible"], r["runs"]) for r in rows] == [(0.0, 0, 0), (0.003, 0, 0)]
     assert all(r["cpu_s"] == 0 and r["sim_s"] == 0 for r in rows)  # nothing was run
-    for script, bad_args, words in (
-        ("transport.py", ["--family", "walls"], "unknown layout family"),
-        ("transport.py", ["--family", "wall", "--seeds", "9-3"], "--seeds"),
-        ("kinematic_layouts.py", ["--family", "all", "--seeds", "x"], "--seeds"),
+    for module, bad_args, words in (
+        (transport, ["--family", "walls"], "unknown layout family"),
+        (transport, ["--family", "wall", "--seeds", "9-3"], "--seeds"),
+        (kinematic_layouts, ["--family", "all", "--seeds", "x"], "--seeds"),
     ):
-        r = subprocess.run(
-            [sys.executable, "-m", f"benchmarks.{script.removesuffix('.py')}", *bad_args],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert r.returncode == 2 and words in r.stderr, r.stderr
+        err = _refused(module.main, bad_args, capsys)
+        assert words in err, err
