@@ -11,8 +11,8 @@ both see the same load; the report holds medians over ``--runs``.
 
 Usage::
 
-    .venv/bin/python benchmarks/direct_split.py --runs 3 --json
-    .venv/bin/python benchmarks/direct_split.py --tree before=/tmp/main --tree after=. --runs 3
+    .venv/bin/python -m benchmarks.direct_split --runs 3 --json
+    .venv/bin/python -m benchmarks.direct_split --tree before=/tmp/main --tree after=. --runs 3
 """
 
 from __future__ import annotations
@@ -36,7 +36,6 @@ def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
     """In the fresh interpreter: both drives of the direct floor, timed in CPU."""
     import hashlib
 
-    sys.path[:0] = [str(Path(tree)), str(Path(tree) / "benchmarks")]
     try:  # the contenders' own module (benchmarks/cosim_contenders.py), or the older layout
         from benchmarks import cosim_contenders as cs
 
@@ -72,7 +71,7 @@ def _run(tree: Path, ssp: Path, sig: Path, work: Path) -> dict[str, Any]:
     )
     env = {
         **os.environ,
-        "PYTHONPATH": str(tree),
+        "PYTHONPATH": os.pathsep.join((str(tree), str(tree / "benchmarks"))),  # old layouts too
         "OPENBLAS_NUM_THREADS": "1",
         "OMP_NUM_THREADS": "1",
     }
@@ -106,8 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     trees = dict(t.split("=", 1) for t in args.tree) or {"this": str(_ROOT)}
     trees = {k: Path(v).resolve() for k, v in trees.items()}
-    sys.path[:0] = [str(_ROOT), str(_ROOT / "benchmarks")]
-    import cosim_speed as cs
+    from benchmarks import cosim_speed as cs
 
     report: dict[str, Any] = {"runs": args.runs, "load_average_1min": [os.getloadavg()[0]]}
     with tempfile.TemporaryDirectory(prefix="direct-split-") as tmp:
