@@ -342,30 +342,34 @@ class OccupancyRecognizer:
         i1 = _clip(np.ceil(px.max(axis=1) / f).astype(int) + 1, self.nxf)
         j0 = _clip(np.floor(py.min(axis=1) / f).astype(int) - 1, self.nyf)
         j1 = _clip(np.ceil(py.max(axis=1) / f).astype(int) + 1, self.nyf)
-        W, Hh = int((i1 - i0).max()), int((j1 - j0).max())
-        if W <= 0 or Hh <= 0:
+        nw, nh = np.maximum(i1 - i0, 0), np.maximum(j1 - j0, 0)
+        size = nw * nh
+        total = int(size.sum())
+        if total == 0:
             return
-        II = i0[:, None] + np.arange(W)  # (s, W)
-        JJ = j0[:, None] + np.arange(Hh)
-        inside = (II < i1[:, None])[:, :, None] & (JJ < j1[:, None])[:, None, :]
-        II = np.minimum(II, self.nxf - 1)
-        JJ = np.minimum(JJ, self.nyf - 1)
+        # every sensor's window cells in one flat array (sensor-major, then i, then j)
+        sk = np.repeat(np.arange(size.size), size)
+        k = np.arange(total) - np.repeat(np.cumsum(size) - size, size)
+        hs = nh[sk]
+        II = i0[sk] + k // hs
+        JJ = j0[sk] + k % hs
         # --- where the vertical line through each centre is inside the cone
         a = d[:, 0, :]  # axis (s, 3)
-        dx = (self.xc[II] - ox)[:, :, None]
-        dy = (self.yc[JJ] - oy)[:, None, :]
-        b = dx * a[:, 0, None, None] + dy * a[:, 1, None, None]
+        dx = self.xc[II] - ox
+        dy = self.yc[JJ] - oy
+        b = dx * a[sk, 0] + dy * a[sk, 1]
         rho2 = dx * dx + dy * dy
         c2 = self._cos * self._cos
-        az_s = a[:, 2, None, None]
+        az_s = a[sk, 2]
         baz = b * az_s
         disc = baz * baz - (az_s * az_s - c2) * (b * b - c2 * rho2)
-        # only the cells whose line meets the cone go on (1-D, sensor-major order)
-        sk, wk, hk = np.nonzero(inside & (disc >= 0.0) & (b > 0.0))
-        if sk.size == 0:
+        # only the cells whose line meets the cone go on
+        keep = np.flatnonzero((disc >= 0.0) & (b > 0.0))
+        if keep.size == 0:
             return
-        flat = (II[sk, wk] * self.nyf + JJ[sk, hk]).astype(np.intp)
-        b, rho2, disc = b[sk, wk, hk], rho2[sk, wk, hk], disc[sk, wk, hk]
+        sk = sk[keep]
+        flat = (II[keep] * self.nyf + JJ[keep]).astype(np.intp)
+        b, rho2, disc = b[keep], rho2[keep], disc[keep]
         az = a[sk, 2]
         A = az * az - c2  # < 0: no cone steeper than 90 deg - half angle
         baz = b * az
