@@ -106,6 +106,15 @@ class CraneProfile:
         """``planner.status``: ``settle_after_s`` counts from the planner's verdict."""
         return "planner.status" if any(c.name == "planner" for c in spec.components) else None
 
+    def settled(self, ex: Any, due: float) -> bool:
+        """Stop ``settle_after_s`` after the verdict only once the trolley rests.
+
+        :func:`.outcome.settled`: strict arrival needs a record that ends at rest.
+        """
+        from .outcome import settled
+
+        return settled(ex, due)
+
     def summarise(
         self, spec: SystemSpec, cols: dict[str, Any], signal_value: int | None
     ) -> dict[str, Any] | None:
