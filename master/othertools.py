@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+import crane_cosim
+
 from .errors import ConfigError, MasterError
 
 __all__ = [
@@ -148,7 +150,7 @@ def tool_environment(tool: str, base: Mapping[str, str] | None = None) -> dict[s
     process starts, so it cannot be set from inside the child.
     """
     env = dict(os.environ if base is None else base)
-    root = str(Path(__file__).resolve().parents[1])
+    root = str(Path(crane_cosim.__file__).resolve().parents[1])  # holds crane_cosim
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
     if tool == "ecos":
         d = _tbb_dir()
