@@ -33,7 +33,12 @@ stays the default). Each planner period:
 4. **Active sensing.** The steered fan looks at the first route point whose
    surroundings are not yet known at the planned height (else
    ``fan_lookahead`` along the route).
-5. **Stuck** only when the route map holds no route (code 4), when unseen
+5. **Held.** When no next position is clear, the route is searched again
+   every ``HELD_SEARCH_EVERY`` periods (its penalties refreshed), and the
+   load moves to a viewpoint (:class:`~crane_cosim.crane_components.route_views.ViewPlanner`):
+   a position reached through seen space and a fan heading from which the
+   cells that hold it are predicted to be seen (``viewpoints``).
+6. **Stuck** only when the route map holds no route (code 4), when unseen
    space has held the load for ``unseen_time`` (code 11), or by the time rules
    (codes 12, 13).
 """
@@ -42,162 +47,29 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.ndimage
 
-from ._checks import finite_input, nonnegative, positive
+from ._checks import finite_input
 from .errors import InputError, ParameterError
 from .geometry import Workspace
 from .occupancy import OccupancyRecognizer
 from .params import DEFAULT_PARAMETERS, CraneParameters
 from .planner import PlanReason, PlanStatus, PlanStep
 from .route import Route, RouteSearch
+from .route_config import RouteConfig
+from .route_guard import GuardMixin
+from .route_views import ViewPlanner
 
 __all__ = ["RouteConfig", "RoutePlanner"]
-
-
-@dataclass(frozen=True)
-class RouteConfig:
-    """Tuning of the route mode (SI units).
-
-    Parameters
-    ----------
-    swing_angle_max, tracking_margin, sensor_margin : float
-        The margin as in :class:`~crane_cosim.crane_components.planner.PlannerConfig`:
-        swing chord ``2 L0 sin(swing/2)`` + tracking + sensor [rad, m, m].
-    wall_margin : float or None
-        Clearance of the load's edge to the side walls [m]; None: swing chord + tracking.
-    top_margin : float
-        Clearance of the load's top below the workspace top while travelling [m]
-        (the goal itself may be higher).
-    step : float
-        Longest horizontal distance to the next position [m].
-    lookahead : float
-        Hand-over: plan the next NP when the rest position is this close to NP [m]
-        (0: stop-and-go).
-    handover_margin : float
-        Extra clearance of a hand-over NP's way [m] (the reference turns a corner).
-    climb_ratio : float
-        Hoist speed over trolley speed assumed in the way check (the hoist lags it).
-    goal_tol, arrive_tol, settle_speed : float
-        Goal reached / NP arrived: rest position within the tolerance [m] and
-        trolley speed below ``settle_speed`` [m/s] (arrival only).
-    fan_lookahead : float
-        The steered fan looks this far along the route when all is known ahead [m].
-    sense_range : float
-        Unknown route points farther than this along the route are not looked for [m].
-    view_min : float
-        A next position keeps this horizontal distance from every route point
-        whose surroundings are not yet known; the load backs off to it [m]
-        (0.30: the cells within reach of such a point are then at least
-        ``view_near`` away).
-    shadow : float
-        Unknown cells within this of a recognised column count as free in the
-        guard map [m]: the beam-width shadow beside an obstacle's edge, which
-        no cone containing the edge can look into. Precondition: no obstacle
-        stands closer than this to another (0: off, every cell must be seen).
-    hypothesis_cost : float
-        Route cost factor per echo naming an unconfirmed hypothesis within
-        reach of a node (such cells are free for the route, blocked for the
-        guard): the route avoids well-supported echoes (0: off).
-    descent_slope : float
-        The load travels at the top limit and comes down to a lower goal over
-        the last stretch, this many metres down per metre along [-].
-    unknown_cost : float
-        Route cost factor of nodes with unseen space within reach that would
-        block the load at the top height (0: off).
-    view_near : float
-        The fan cannot see down to 0.26 m (what the load needs at the top of
-        the workspace) closer than this to the trolley [m] (0.21, the steepest
-        ray); it looks at the first unseen route point beyond it.
-    start_zone, start_zone_height : float
-        Start-zone precondition (guarded policy): unseen cells within
-        ``start_zone`` of the start axis hold at most ``start_zone_height`` [m];
-        cells within load radius + margin are free.
-    unseen_time : float
-        STUCK (code 11) when unseen space has held the load this long [s].
-    stuck_time, time_limit : float
-        Time rules as in the paper planner (codes 12, 13) [s]; 0 or inf: off.
-    stuck_progress : float
-        Route-length progress that resets the stuck clock [m].
-    """
-
-    swing_angle_max: float = math.radians(2.0)
-    tracking_margin: float = 0.01
-    sensor_margin: float = 0.01
-    wall_margin: float | None = None
-    top_margin: float = 0.01
-    step: float = 0.3
-    lookahead: float = 0.1
-    handover_margin: float = 0.02
-    climb_ratio: float = 0.4
-    goal_tol: float = 0.005
-    arrive_tol: float = 0.005
-    settle_speed: float = 0.01
-    fan_lookahead: float = 0.43
-    sense_range: float = 1.0
-    view_min: float = 0.21
-    shadow: float = 0.0
-    hypothesis_cost: float = 0.2
-    descent_slope: float = 1.0
-    unknown_cost: float = 1.0
-    view_near: float = 0.21
-    start_zone: float = 0.25
-    start_zone_height: float = 0.15
-    unseen_time: float = 20.0
-    stuck_time: float = 30.0
-    time_limit: float = 300.0
-    stuck_progress: float = 0.01
-
-    def __post_init__(self) -> None:
-        for name in ("step", "goal_tol", "arrive_tol", "settle_speed", "fan_lookahead"):
-            positive(name, getattr(self, name))
-        for name in (
-            "tracking_margin",
-            "sensor_margin",
-            "top_margin",
-            "lookahead",
-            "handover_margin",
-            "start_zone",
-            "start_zone_height",
-            "stuck_progress",
-            "sense_range",
-            "view_min",
-            "view_near",
-            "shadow",
-            "hypothesis_cost",
-            "descent_slope",
-            "unknown_cost",
-        ):
-            nonnegative(name, getattr(self, name))
-        positive("climb_ratio", self.climb_ratio)
-        a = nonnegative("swing_angle_max", self.swing_angle_max)
-        if a >= 0.5 * math.pi:
-            raise ParameterError("swing_angle_max", a, "must be < pi/2 rad")
-        if self.wall_margin is not None:
-            nonnegative("wall_margin", self.wall_margin)
-        for name in ("unseen_time", "stuck_time", "time_limit"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0.0:
-                raise ParameterError(name, v, "must be >= 0 [s] (0 or inf: off)")
-
-    def margin(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
-        """Clearance to every recognised column [m]: swing chord + tracking + sensor."""
-        return self.swing(params) + self.tracking_margin + self.sensor_margin
-
-    def swing(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
-        """Swing chord ``2 L0 sin(swing_angle_max / 2)`` [m]."""
-        return 2.0 * params.L0 * math.sin(0.5 * self.swing_angle_max)
 
 
 def _on(v: float) -> bool:
     return 0.0 < v < math.inf
 
 
-class RoutePlanner:
+class RoutePlanner(GuardMixin):
     """The route mode's planner (module docstring).
 
     Parameters
@@ -218,16 +90,23 @@ class RoutePlanner:
     FULL_EVERY = 20
     #: the fan's look point is recomputed every this many periods
     LOOK_EVERY = 4
+    #: while held, the route is searched again (penalties refreshed) every this many periods
+    HELD_SEARCH_EVERY = 20
+    #: periods a held load looks from a reached viewpoint before the next is chosen
+    VIEW_DWELL = 8
+    #: periods before trying again when no viewpoint promised a gain
+    VIEW_RETRY = 20
 
     def __init__(
         self,
         goal: np.ndarray,
         workspace: Workspace | None = None,
-        config: RouteConfig = RouteConfig(),
+        config: RouteConfig | None = None,
         params: CraneParameters = DEFAULT_PARAMETERS,
         fine: float = 0.01,
         start: np.ndarray | None = None,
     ) -> None:
+        config = RouteConfig() if config is None else config
         if not isinstance(config, RouteConfig):
             raise ParameterError("config", config, "must be a RouteConfig")
         self.workspace = ws = workspace or Workspace()
@@ -254,6 +133,7 @@ class RoutePlanner:
         K = math.ceil(self.reach / self.fine) + 1
         oi, oj = np.meshgrid(np.arange(-K, K + 1), np.arange(-K, K + 1), indexing="ij")
         self._oi, self._oj = oi.ravel(), oj.ravel()
+        self.views = ViewPlanner(self)
         self._start0 = None if start is None else np.asarray(start, dtype=float).ravel()[:2].copy()
         self.reset()
 
@@ -275,6 +155,11 @@ class RoutePlanner:
         self._steps = 0
         self._since_full = 0
         self._tick = 0
+        self._searched_at = 0
+        self._view: np.ndarray | None = None
+        self._view_heading: float | None = None
+        self._view_at = 0
+        self._visited: list[tuple[float, float, float]] = []
         self._shadow_at = -1
         self._shadow = np.zeros((0, 0), dtype=bool)
 
@@ -303,82 +188,6 @@ class RoutePlanner:
     def route(self) -> Route | None:
         """The last route (from the position of its computation)."""
         return self._route
-
-    # ------------------------------------------------------------------ maps
-    def guard_map(self, rec: OccupancyRecognizer) -> np.ndarray:
-        """The recognizer's bound with the two preconditions applied [m].
-
-        Start zone: as in the guarded policy. Shadow: unknown cells that no
-        echo named, within ``shadow`` of a recognised column, count as free
-        (module docstring).
-        """
-        b = rec.bound()
-        sh = self.config.shadow
-        if sh > 0.0:
-            if self._shadow_at != rec.version:
-                occ = rec.occupied
-                k = round(sh / self.fine)
-                ii, jj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
-                disc = ii * ii + jj * jj <= k * k
-                self._shadow = (
-                    scipy.ndimage.binary_dilation(occ, structure=disc)
-                    if np.any(occ)
-                    else np.zeros(occ.shape, dtype=bool)
-                )
-                self._shadow_at = rec.version
-            b = np.where(self._shadow & (rec.hits == 0) & (b > 0.0), 0.0, b)
-        if self._start is not None:
-            if self._zone is None:
-                d = np.hypot(rec.xc[:, None] - self._start[0], rec.yc[None, :] - self._start[1])
-                self._zone = d <= self.config.start_zone
-                self._pad = d <= self.reach + self.fine
-            b = np.where(self._zone, np.minimum(b, self.config.start_zone_height), b)
-            b = np.where(self._pad & ~rec.occupied, 0.0, b)
-        return b
-
-    def clearance_ok(self, pts: np.ndarray, bound: np.ndarray, extra: float = 0.0) -> np.ndarray:
-        """True per load position (rows of ``pts``, [m]) that keeps the margin (plus
-        ``extra``) to every column of ``bound`` whose cell centre is within reach."""
-        p = np.atleast_2d(pts)
-        f = self.fine
-        nx, ny = bound.shape
-        bi = np.floor(p[:, 0] / f).astype(int)[:, None] + self._oi[None, :]
-        bj = np.floor(p[:, 1] / f).astype(int)[:, None] + self._oj[None, :]
-        inside = (bi >= 0) & (bi < nx) & (bj >= 0) & (bj < ny)
-        bi = np.clip(bi, 0, nx - 1)
-        bj = np.clip(bj, 0, ny - 1)
-        dx = (bi + 0.5) * f - p[:, 0:1]
-        dy = (bj + 0.5) * f - p[:, 1:2]
-        near = inside & (dx * dx + dy * dy < (self.reach + extra) ** 2)
-        hb = np.where(near, bound[bi, bj], 0.0)
-        need = np.where(hb > 0.0, hb + self.margin + extra, -np.inf).max(axis=1)
-        return p[:, 2] >= need - 1e-9
-
-    def _way(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-        """Load positions along both shapes of the way P -> Q (straight, per-axis)."""
-        d = Q[:2] - P[:2]
-        L = float(np.hypot(d[0], d[1]))
-        n = max(2, math.ceil(L / self.fine) + 1)
-        u = np.linspace(0.0, 1.0, n)
-        dz = float(Q[2] - P[2])
-        if dz > 0.0:  # the hoist lags: no faster than climb_ratio x the trolley, nor the line
-            frac = np.minimum(u, u * L * self.config.climb_ratio / dz)
-        else:  # lowering: at the lower height at once
-            frac = np.where(u > 0.0, 1.0, 0.0)
-        z = P[2] + dz * np.minimum(frac, 1.0)
-        straight = np.column_stack([P[0] + u * d[0], P[1] + u * d[1], z])
-        # per-axis trapezoids from rest (equal limits): diagonal first, then one axis
-        m = min(abs(d[0]), abs(d[1]))
-        corner = P[:2] + m * np.sign(d)
-        s1 = math.sqrt(2.0) * m
-        tot = s1 + abs(abs(d[0]) - abs(d[1]))
-        if tot <= 0.0 or m <= 0.0:
-            return straight
-        s = u * tot
-        a = np.minimum(s / s1, 1.0)
-        b = np.maximum(s - s1, 0.0) / max(tot - s1, 1e-12)
-        xy = P[:2] + a[:, None] * (corner - P[:2]) + b[:, None] * (Q[:2] - corner)
-        return np.vstack([straight, np.column_stack([xy, z])])
 
     # ------------------------------------------------------------------ planning
     def _profile(self, route: Route) -> np.ndarray:
@@ -529,21 +338,6 @@ class RoutePlanner:
         far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
         return pts[far[0]] if far.size else pts[bad[0]]
 
-    def blocking_cells(self, pt: np.ndarray, bound: np.ndarray) -> np.ndarray:
-        """Centres (x, y) [m] of the cells within reach of the load at ``pt`` whose
-        bound leaves less than the margin below it, shape (n, 2)."""
-        f = self.fine
-        nx, ny = bound.shape
-        bi = math.floor(pt[0] / f) + self._oi
-        bj = math.floor(pt[1] / f) + self._oj
-        ok = (bi >= 0) & (bi < nx) & (bj >= 0) & (bj < ny)
-        bi, bj = bi[ok], bj[ok]
-        cx, cy = (bi + 0.5) * f, (bj + 0.5) * f
-        near = (cx - pt[0]) ** 2 + (cy - pt[1]) ** 2 < self.reach**2
-        hb = bound[bi, bj]
-        blocks = near & (hb > 0.0) & (hb + self.margin > pt[2] + 1e-9)
-        return np.column_stack([cx[blocks], cy[blocks]])
-
     def _look_target(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
         """Where the fan should look: the cells that block the first unknown route
         point (those at least ``view_near`` from P), else that point itself."""
@@ -568,6 +362,8 @@ class RoutePlanner:
 
     def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
         """Bearing a steered fan should face [rad]: toward the look point of the last update."""
+        if self._view_heading is not None:
+            return self._view_heading
         look = self._look
         if look is None:
             return float(current)
@@ -641,13 +437,20 @@ class RoutePlanner:
                     f"time_limit = {cfg.time_limit:g} s exceeded at t = {t_now:.2f} s",
                 )
         new_map = rec.version != self._ver
-        if new_map:
+        held_long = (
+            self._step is not None
+            and self._step.code == int(PlanReason.HOLDING)
+            and self._tick - self._searched_at >= self.HELD_SEARCH_EVERY
+        )
+        if new_map or held_long:
             heights = rec.route_heights()
             if (
                 self._route is None
+                or held_long
                 or self._since_full >= self.FULL_EVERY
                 or not self._route_ok(P, heights)
             ):
+                self._searched_at = self._tick
                 self.search.update(heights, self._penalty(rec))
                 self._route = self.search.route(P)
                 self._since_full = 0
@@ -663,7 +466,8 @@ class RoutePlanner:
             )
         cur = self._step
         replan = cur is None or (
-            cur.code == int(PlanReason.HOLDING) and self._tick % self.LOOK_EVERY == 0
+            (cur.code == int(PlanReason.HOLDING) or self._view is not None)
+            and self._tick % self.LOOK_EVERY == 0
         )
         extra = 0.0
         look_due = (self._tick + 1) % self.LOOK_EVERY == 0
@@ -687,14 +491,14 @@ class RoutePlanner:
             if Q is None and extra > 0.0:
                 step = cur  # keep going to the current NP (stop-and-go)
             elif Q is None:
-                step = PlanStep(
-                    P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING)
-                )
+                step = self._held(P, v, cur, guard(), rec, why)
                 if self._held_since is None:
                     self._held_since = t_now
             else:
                 self._steps += 1
                 self._held_since = None
+                self._view = self._view_heading = None
+                self._visited.clear()
                 step = PlanStep(
                     Q,
                     PlanStatus.MOVING,
@@ -735,6 +539,43 @@ class RoutePlanner:
                 )
         assert self._step is not None
         return self._step
+
+    def _held(
+        self,
+        P: np.ndarray,
+        v: float,
+        cur: PlanStep | None,
+        bound: np.ndarray,
+        rec: OccupancyRecognizer,
+        why: str,
+    ) -> PlanStep:
+        """The plan of a held load: on to its viewpoint, look from it, or choose the next
+        (:class:`~crane_cosim.crane_components.route_views.ViewPlanner`); else hold where it is."""
+        cfg = self.config
+        if self._view is not None:
+            if cur is not None and (
+                float(np.linalg.norm(P - self._view)) > cfg.arrive_tol or v >= cfg.settle_speed
+            ):
+                return cur  # on the way to the viewpoint
+            self._view = None
+            self._view_at = self._tick + self.VIEW_DWELL  # look from it first
+        if cfg.viewpoints and self._tick >= self._view_at:
+            found = self.views.choose(P, bound, rec, self._visited)
+            if found is None:
+                self._view_at = self._tick + self.VIEW_RETRY
+            else:
+                Q, heading, gain = found
+                self._view, self._view_heading = Q, heading
+                return PlanStep(
+                    Q,
+                    PlanStatus.MOVING,
+                    float(np.linalg.norm(Q - P)),
+                    None,
+                    f"held: moving to a viewpoint ({Q[0]:.3f}, {Q[1]:.3f}) m, fan at "
+                    f"{math.degrees(heading):.0f} deg, predicted to clear {gain} holding cells",
+                    int(PlanReason.STEP),
+                )
+        return PlanStep(P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING))
 
     def _vec(self, name: str, x: np.ndarray) -> np.ndarray:
         a = np.asarray(x, dtype=float)

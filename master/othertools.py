@@ -297,7 +297,7 @@ def _drive_ours(job: dict[str, Any], early: bool) -> dict[str, Any]:
 
 
 def _signal_parts(signals: Sequence[str], instances: Sequence[str]) -> list[tuple[str, str]]:
-    from .ssp import _split_component
+    from .ssp.read import _split_component
 
     out = []
     for s in signals:

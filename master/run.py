@@ -72,7 +72,9 @@ class RunOptions:
         What to do when an FMU returns fmi2Discard.
     settle_after_s : float, optional
         Stop this long [s] after the stop signal (``stop_signal``, or the
-        profile's) turns non-zero, instead of running to the stop time.
+        profile's) turns non-zero, instead of running to the stop time; with a
+        profile that has a ``settled(ex, due)`` hook, only once it agrees (the
+        crane's: the trolley at rest, :func:`crane_cosim.app.outcome.settled`).
     interval : float, optional
         Recording interval [s] of ``results.csv``; default every base tick.
     on_nonfinite : {"stop", "continue"}
@@ -162,7 +164,12 @@ class RunProfile(Protocol):
         """The system to run, once opened (e.g. with a layout applied); re-validated."""
 
     def stop_signal(self, spec: SystemSpec) -> str | None:
-        """Default ``"instance.variable"`` for ``settle_after_s`` (None: none)."""
+        """Default ``"instance.variable"`` for ``settle_after_s`` (None: none).
+
+        A profile may also define ``settled(ex, due) -> bool``: once ``due`` [s]
+        (the signal's first non-zero time plus ``settle_after_s``) is past, the
+        run stops only when it returns True (checked every ~50 ms).
+        """
 
     def summarise(
         self, spec: SystemSpec, cols: dict[str, Any], signal_value: int | None
@@ -281,26 +288,19 @@ def peek_spec(path: Path) -> SystemSpec | None:
 
 
 class _Progress:
-    """A one-line progress bar on stderr, shown on a terminal after 1 s of wall time."""
+    """Simulated time as the project's bar (:func:`master.progress.progress_bar`)."""
 
     def __init__(self, t0: float, t1: float, enabled: bool) -> None:
-        self.t0, self.t1 = t0, t1
-        self.enabled = enabled and sys.stderr.isatty()
-        self.start = time.perf_counter()
-        self.shown = False
+        from .progress import progress_bar
+
+        self.t0 = t0
+        self.bar = progress_bar(max(t1 - t0, 0.0), unit=" s", desc="run", enabled=enabled)
 
     def update(self, t: float) -> None:
-        if not self.enabled or time.perf_counter() - self.start < 1.0:
-            return
-        frac = min(1.0, (t - self.t0) / (self.t1 - self.t0)) if self.t1 > self.t0 else 1.0
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:8.3f} s")
-        sys.stderr.flush()
-        self.shown = True
+        self.bar.update(min(t - self.t0, self.bar.total) - self.bar.n)
 
     def close(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
+        self.bar.close()
 
 
 def _pacer(opts: RunOptions) -> Any:
@@ -384,6 +384,12 @@ def run_ssp(
     # one run at a time per folder, never two runs' files mixed; SIGTERM/SIGHUP as Ctrl-C
     with OutputFolder(out, "run", files) as folder, signals_interrupt():
         return _run_in_folder(path, name, opts, out, folder, profile, fmu_slave)
+
+
+def _settled(profile: RunProfile | None, ex: Execution, due: float) -> bool:
+    """The profile's optional ``settled(ex, due)`` hook; True without one."""
+    hook = getattr(profile, "settled", None)
+    return True if hook is None else bool(hook(ex, due))
 
 
 def _open(path: Path, opts: RunOptions, profile: RunProfile | None) -> tuple[Any, list[str]]:
@@ -487,7 +493,8 @@ def _run_in_folder(
                         if signal is not None and opts.settle_after_s is not None:
                             if done_at is None and int(ex.get(*signal)) != 0:
                                 done_at = ex.time
-                            if done_at is not None and ex.time >= done_at + opts.settle_after_s:
+                            due = None if done_at is None else done_at + opts.settle_after_s
+                            if due is not None and ex.time >= due and _settled(profile, ex, due):
                                 ended = profile.signal_ended if profile else "signal_done"
                                 break
                     if signal is not None:

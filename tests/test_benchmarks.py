@@ -30,7 +30,8 @@ def _json(*args: str, timeout: float = 600.0) -> list[dict]:
 def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Path) -> None:
     journal = tmp_path / "runs.jsonl"
     rows = _json(
-        "benchmarks/transport.py",
+        "-m",
+        "benchmarks.transport",
         "--layouts",
         "1",
         "--only",
@@ -62,11 +63,13 @@ def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Pat
     lines = [json.loads(x) for x in journal.read_text().splitlines()]
     assert len(lines) == 3  # the paper run and one layout with and without noise
     assert {ln["params"].get("layout_seed") for ln in lines} == {None, 0}
+    # the warm workers' CPU time per run is journaled (the throughput figures use it)
+    assert all(ln["run_cpu_s"] > 0 and ln["sim_time_s"] > 0 for ln in lines)
 
 
 def test_transport_rejects_an_unknown_combination() -> None:
     r = subprocess.run(
-        [sys.executable, "benchmarks/transport.py", "--only", "nope"],
+        [sys.executable, "-m", "benchmarks.transport", "--only", "nope"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -76,7 +79,7 @@ def test_transport_rejects_an_unknown_combination() -> None:
 
 
 def test_kinematic_layouts_json(tmp_path: Path) -> None:
-    rows = _json("benchmarks/kinematic_layouts.py", "--layouts", "1", "--workers", "1")
+    rows = _json("-m", "benchmarks.kinematic_layouts", "--layouts", "1", "--workers", "1")
     assert [(r["fan"], r["noise"]) for r in rows] == [
         ("fixed", 0.0),
         ("fixed", 0.003),
@@ -94,7 +97,8 @@ def test_kinematic_layouts_family_json() -> None:
     r = subprocess.run(
         [
             sys.executable,
-            "benchmarks/kinematic_layouts.py",
+            "-m",
+            "benchmarks.kinematic_layouts",
             "--family",
             "low",
             "--seeds",
@@ -119,7 +123,6 @@ def test_kinematic_layouts_family_json() -> None:
 
 
 def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> None:
-    sys.path.insert(0, str(ROOT))
     from benchmarks.transport import BEYOND, run_family
     from crane_cosim.app.families import feasible_seeds, parse_seeds
 
@@ -129,13 +132,14 @@ def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments() -> No
     assert ok == [] and bad[0]["seed"] == 1018 and bad[0]["spare_mm"] < 0
     rows = run_family(BEYOND, "block", [1018], 1, None, 60.0)
     assert [(r["noise"], r["feasible"], r["runs"]) for r in rows] == [(0.0, 0, 0), (0.003, 0, 0)]
+    assert all(r["cpu_s"] == 0 and r["sim_s"] == 0 for r in rows)  # nothing was run
     for script, bad_args, words in (
         ("transport.py", ["--family", "walls"], "unknown layout family"),
         ("transport.py", ["--family", "wall", "--seeds", "9-3"], "--seeds"),
         ("kinematic_layouts.py", ["--family", "all", "--seeds", "x"], "--seeds"),
     ):
         r = subprocess.run(
-            [sys.executable, f"benchmarks/{script}", *bad_args],
+            [sys.executable, "-m", f"benchmarks.{script.removesuffix('.py')}", *bad_args],
             cwd=ROOT,
             capture_output=True,
             text=True,
