@@ -18,7 +18,7 @@ from typing import Any
 
 from lxml import etree
 
-from ..engine.schedule import TICK_TOLERANCE
+from ..clock import TICK_TOLERANCE
 from .names import NS_CC, NS_OSP, NS_SSC, NS_SSD, child, children, q
 
 __all__ = [
@@ -38,7 +38,7 @@ OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 #: Name of the parameter set written for every component (Ecos applies sets by name).
 DEFAULT_PARAMETER_SET = "default"
 
-#: Relative tolerance of the step tests: the engine clock's (``master.engine.schedule``).
+#: Relative tolerance of the step tests: the engine clock's (``master.clock``).
 STEP_RTOL = TICK_TOLERANCE
 
 #: ``read_float(element, attribute, what)``: the attribute as a finite float, or None

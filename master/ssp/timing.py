@@ -1,7 +1,7 @@
 """Timing checks of a system: experiment, base step, component steps (no FMU needed).
 
 Step sizes become whole numbers of base ticks by the engine clock's rule
-(:class:`crane_cosim.master.engine.schedule.Clock`): the decimals the user wrote
+(:class:`crane_cosim.master.clock.Clock`): the decimals the user wrote
 are read exactly, and a quotient may miss an integer by ``STEP_RTOL`` relative.
 :func:`step_factors` also reproduces how libcosim and Ecos turn the written
 steps into factors. Times are in seconds [s].
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
-from ..engine.schedule import Clock
+from ..clock import Clock  # not via the engine package: no import cycle
 from ..errors import ConfigError
 from ..system import (
     ALGORITHMS,  # the one definition
@@ -114,7 +114,7 @@ def _tick_range(duration: float | Fraction, base: float) -> str:
 def _ticks(duration: float, base: float) -> int | None:
     """``duration / base`` as a positive integer, or None if not a whole multiple.
 
-    The engine's own rule (:meth:`crane_cosim.master.engine.schedule.Clock.ticks`), so that
+    The engine's own rule (:meth:`crane_cosim.master.clock.Clock.ticks`), so that
     what validates here is what the engine runs.
     """
     try:
