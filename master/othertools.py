@@ -450,7 +450,7 @@ def _version(pkg: str) -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Child entry point: ``python -m master.othertools JOB.json``; returns the exit code."""
+    """Child entry point, ``python -m crane_cosim.master.othertools JOB.json``: the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     if len(args) != 1:
         print("usage: python -m crane_cosim.master.othertools JOB.json", file=sys.stderr)

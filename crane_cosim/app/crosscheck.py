@@ -1,7 +1,7 @@
 """Cross-check: run one SSP system in our master, libcosim and Ecos and compare.
 
 ``crane-cosim crosscheck SCENARIO [--tools ours,libcosim,ecos] [--swap I=F.fmu]
-[--stop-time S] [--out DIR]`` (:mod:`master.cli`); the report is written by
+[--stop-time S] [--out DIR]`` (:mod:`crane_cosim.app.cli`); the report is written by
 :mod:`crane_cosim.app.crosscheck_table`.
 
 1. The scenario is read and checked (with the swaps and the stop time), the
