@@ -23,6 +23,20 @@ if TYPE_CHECKING:
 
 _AXIS_STATE = 10  # trapezoid 4 + notch 2 + reference model 4
 
+L_SCHEDULE_TOL = 1e-9
+"""Rope-length tolerance of the scheduled designs [m].
+
+With ``schedule_L`` the shaper's impulses, the LQR gains and the reference
+model's swing rows are redesigned only once the rope length has moved by more
+than this from the length of the last design (a NaN, after :meth:`_Axis.reset`,
+always redesigns). The pendulum frequency ``sqrt(g/L)`` changes by the relative
+``dL / (2 L)``: 1e-9 m at ``L >= L_min = 0.1 m`` is at most 5e-9, which moves
+the ZVD impulses (at most ~1 s) by ~5e-9 s, a few millionths of the 1 ms tick,
+and the gains and model coefficients by the same relative amount -- far below
+the rope-length measurement itself. Without it the hoist servo's convergence,
+which moves ``L`` by ~2e-14 m per tick for seconds, redesigned at every tick.
+"""
+
 
 class _Axis:
     """One horizontal axis: trapezoid -> notch or shaper -> (LQR) and its reference model."""
@@ -140,7 +154,7 @@ class _Axis:
         traj = self.traj
         if target != traj._target:
             traj.set_target(target)
-        if L != self._L_last:  # new coefficients only when the rope length changed
+        if not abs(L - self._L_last) <= L_SCHEDULE_TOL:  # redesign once L moved (NaN: always)
             self._L_last = L
             w = self._w = math.sqrt(self.g / L)
             self._zeta = self.D_m / (2.0 * L * L * w)
