@@ -7,6 +7,7 @@ for X and Y (paper §4.3: the axes are independent), with its reference model
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -36,6 +37,9 @@ and the gains and model coefficients by the same relative amount -- far below
 the rope-length measurement itself. Without it the hoist servo's convergence,
 which moves ``L`` by ~2e-14 m per tick for seconds, redesigned at every tick.
 """
+
+_impulses_at = functools.lru_cache(maxsize=8)(shaper_impulses)
+""":func:`shaper_impulses` memoised: X and Y with equal friction share one design per L."""
 
 
 class _Axis:
@@ -107,6 +111,10 @@ class _Axis:
                     _sampled_loop_check(r[:16].reshape(4, 4), r[16:], F, axis, h)
             # the L-dependent coefficients of the reference model (swing rows)
             self._model_table = _CubicTable(grid, rows[:, [9, 10, 11, 18, 13, 14, 15, 19]])
+            # gains and model on one grid: one log and bisection per redesign
+            self._same_grid = self.schedule is not None and self.schedule._table.x == (
+                self._model_table.x
+            )
             if kind == "notch":
                 self.snotch = ScheduledNotch(h, config.notch_damping)
         if kind in ("zv", "zvd", "ei"):
@@ -159,10 +167,17 @@ class _Axis:
             w = self._w = math.sqrt(self.g / L)
             self._zeta = self.D_m / (2.0 * L * L * w)
             if self.shaper is not None:
-                self.shaper.set_impulses(shaper_impulses(self.kind, w, self._zeta, self.vtol))
-            if self.schedule is not None:
-                self._gains = self.schedule._table(L)
-            self._model = self._model_table(L)  # type: ignore[misc]
+                self.shaper.set_impulses(_impulses_at(self.kind, w, self._zeta, self.vtol))
+            table = self._model_table
+            assert table is not None
+            if self._same_grid:
+                j, d = table.locate(L)
+                self._gains = self.schedule._table.at(j, d)  # type: ignore[union-attr]
+                self._model = table.at(j, d)
+            else:
+                if self.schedule is not None:
+                    self._gains = self.schedule._table(L)
+                self._model = table(L)
         if self.shaper is not None:
             traj.step()
             sh = self.shaper

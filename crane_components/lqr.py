@@ -147,11 +147,18 @@ class _CubicTable:
             for j in range(len(x) - 1)
         ]
 
-    def __call__(self, L: float) -> list[float]:
+    def locate(self, L: float) -> tuple[int, float]:
+        """Interval ``j`` of ``L`` [m] (clamped to the range) and ``log L - x_j``."""
         x = math.log(min(max(L, self.lo), self.hi))
         j = min(max(bisect.bisect_right(self.x, x) - 1, 0), len(self.c) - 1)
-        d = x - self.x[j]
+        return j, x - self.x[j]
+
+    def at(self, j: int, d: float) -> list[float]:
+        """The quantities at a :meth:`locate` result (of this table or one on the same grid)."""
         return [((a * d + b) * d + e) * d + f for a, b, e, f in self.c[j]]
+
+    def __call__(self, L: float) -> list[float]:
+        return self.at(*self.locate(L))
 
 
 class GainSchedule:

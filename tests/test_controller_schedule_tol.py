@@ -79,4 +79,16 @@ def test_reset_redesigns_at_the_next_tick() -> None:
     first = _design(ctrl)
     ctrl.reset()
     _stepped(0.5, ctrl)
-    assert _design(ctrl)[0] is not first[0] and _design(ctrl) == first
+    # new gain and model lists (the impulses of equal arguments may be one memoised object)
+    assert _design(ctrl)[1] is not first[1] and _design(ctrl)[2] is not first[2]
+    assert _design(ctrl) == first
+
+
+def test_shared_grid_lookup_equals_each_table() -> None:
+    ctrl = AntiSwayController(config=CFG)
+    a = ctrl._x
+    assert a._same_grid
+    for L in (0.1, 0.2345, 0.65, 0.9, 2.0):
+        j, d = a._model_table.locate(L)
+        assert a._model_table.at(j, d) == a._model_table(L)
+        assert a.schedule._table.at(j, d) == a.schedule._table(L)
