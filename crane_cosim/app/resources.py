@@ -35,6 +35,7 @@ __all__ = [
     "build_dir",
     "cache_dir",
     "find_scenario",
+    "find_shipped_file",
     "is_source_checkout",
     "scenario_dir",
     "shipped_scenario",
@@ -79,21 +80,50 @@ def cache_dir() -> Path:
     explicit = os.environ.get("CRANE_COSIM_CACHE")
     if explicit:
         return Path(explicit)
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "crane-cosim" / _installation_tag()
+
+
+def _installation_tag() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         ver = version("crane-cosim")
     except PackageNotFoundError:
         ver = "0"
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "crane-cosim" / f"{ver}-{_install_hash()}"
+    return f"{ver}-{_install_hash()}"
+
+
+def fresh_cache() -> Path:
+    """The cache folder, cleared of scenarios and FMUs that another installation left there.
+
+    The default folder is named after the installation already; a folder set by
+    ``CRANE_COSIM_CACHE`` is not, so the installation's ``<version>-<hash>`` is
+    written into ``installation.txt`` there, and the copied scenarios and the
+    built FMUs of a different one are removed (then copied and built again).
+    """
+    root = cache_dir()
+    stamp = root / "installation.txt"
+    tag = _installation_tag()
+    try:
+        old = stamp.read_text(encoding="utf-8").strip()
+    except OSError:
+        old = None
+    if old != tag:
+        for sub in ("scenarios", "fmus"):
+            shutil.rmtree(root / sub, ignore_errors=True)
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = root / f".installation.{os.getpid()}.txt"
+        tmp.write_text(tag + "\n", encoding="utf-8")
+        os.replace(tmp, stamp)
+    return root
 
 
 def build_dir() -> Path:
     """Where our FMUs are built on first use: ``fmus/build`` or the cache's ``fmus/build``."""
     if is_source_checkout():
         return ROOT / "fmus" / "build"
-    return cache_dir() / "fmus" / "build"
+    return fresh_cache() / "fmus" / "build"
 
 
 def _copy_tree(src: Traversable, dst: Path) -> None:
@@ -117,7 +147,7 @@ def scenario_dir() -> Path:
     """
     if is_source_checkout():
         return ROOT / "scenarios"
-    target = cache_dir() / "scenarios"
+    target = fresh_cache() / "scenarios"
     if target.is_dir():
         return target
     src = _packaged()
@@ -160,3 +190,41 @@ def find_scenario(path: str | os.PathLike[str] | None) -> Path:
     except FileNotFoundError:
         return p
     return shipped if (shipped / "SystemStructure.ssd").is_file() else p
+
+
+def find_shipped_file(path: str | os.PathLike[str], kind: str) -> Path:
+    """The layout or sweep file a user means: ``path`` if it exists, else a shipped one.
+
+    Parameters
+    ----------
+    path
+        What the user typed. When it names no file here, a shipped file of
+        that name is meant, from any folder: ``zigzag``, ``zigzag.toml``,
+        ``layouts/zigzag.toml`` or the README's ``scenarios/layouts/zigzag.toml``
+        (``kind = "layouts"``) all mean the shipped ``zigzag.toml``.
+    kind
+        The shipped folder: ``"layouts"`` or ``"sweeps"``.
+
+    Returns
+    -------
+    Path
+        The shipped file, or ``path`` unchanged (refused later as missing).
+    """
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    parts = p.parts
+    if parts[:1] == ("scenarios",):
+        parts = parts[1:]
+    if parts[:1] == (kind,):
+        parts = parts[1:]
+    if len(parts) != 1:
+        return p
+    try:
+        folder = scenario_dir() / kind
+    except FileNotFoundError:
+        return p
+    for name in (parts[0], parts[0] + ".toml"):
+        if (folder / name).is_file():
+            return folder / name
+    return p
