@@ -22,6 +22,9 @@ from .shapers import Impulses, PositionShaper, ScheduledNotch, shaper_impulses
 if TYPE_CHECKING:
     from .controller import ControllerConfig
 
+__all__: list[str] = []  # internal: used by the plant and the controller
+
+
 _AXIS_STATE = 10  # trapezoid 4 + notch 2 + reference model 4
 
 L_SCHEDULE_TOL = 1e-9

@@ -251,6 +251,15 @@ class NativeCranePlant(_CObject, CranePlant):
     bookkeeping, :meth:`set_state` validation and the step-size coefficients are
     the Python core's; the state lives in a C buffer.
 
+    Parameters
+    ----------
+    params : CraneParameters
+        The crane's physical parameters (SI units).
+    linear : bool
+        The linear model (paper eq. 12) if True, else the nonlinear one.
+    max_substep : float
+        Largest internal integration step [s].
+
     Raises
     ------
     NativeCoreUnavailable

@@ -44,12 +44,32 @@ class _NamedValueError(CraneError, ValueError):
 
 
 class ParameterError(_NamedValueError):
-    """A parameter is out of its valid range (e.g. a rope length <= 0)."""
+    """A parameter is out of its valid range (e.g. a rope length <= 0).
+
+    Parameters
+    ----------
+    name : str
+        Name of the parameter, e.g. ``"L0"``.
+    value : object
+        The rejected value.
+    reason : str
+        What the value must satisfy, e.g. ``"must be > 0"``.
+    """
 
     kind = "parameter"
 
 
 class InputError(_NamedValueError):
-    """An input signal is invalid (NaN, infinite, wrong shape)."""
+    """An input signal is invalid (NaN, infinite, wrong shape).
+
+    Parameters
+    ----------
+    name : str
+        Name of the input, e.g. ``"u_x"``.
+    value : object
+        The rejected value.
+    reason : str
+        What the value must satisfy, e.g. ``"must be finite"``.
+    """
 
     kind = "input"

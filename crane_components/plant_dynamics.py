@@ -12,6 +12,9 @@ import numpy as np
 import scipy.linalg
 
 # (row, column) of Phi's non-zero pattern, then Gamma's four rows (column 4 of the expm)
+__all__: list[str] = []  # internal: used by the plant and the controller
+
+
 _ZOH_ENTRIES = ((0, 1), (1, 1), (2, 1), (2, 2), (2, 3), (3, 1), (3, 2), (3, 3))
 _ZOH_ENTRIES += ((0, 4), (1, 4), (2, 4), (3, 4))
 

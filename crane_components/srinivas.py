@@ -112,7 +112,19 @@ def load_clearance(
 def load_gaps(
     T: np.ndarray, lower: np.ndarray, upper: np.ndarray, radius: float, height: float
 ) -> np.ndarray:
-    """The gaps of :func:`load_clearance` alone [m], shape (n,) (no separation directions)."""
+    """The gaps of :func:`load_clearance` alone [m], shape (n,) (no separation directions).
+
+    Parameters
+    ----------
+    T : ndarray
+        The load's reference point (x, y, z) [m].
+    lower, upper : ndarray
+        The boxes' lower and upper corners, shape (n, 3) [m].
+    radius : float
+        The load's radius [m].
+    height : float
+        The load's height [m].
+    """
     return _gap_terms(T, lower, upper, radius, height)[-1]
 
 
