@@ -14,8 +14,9 @@ may catch ``ValueError`` / ``RuntimeError`` as well as :class:`MasterError`.
 
 Exit codes of the command line (:data:`EXIT_CODES`): 0 success, 1 a run that
 started and was stopped by a fault (its results are kept), 2 bad input or
-configuration (nothing ran), 3 a crane run that completed without success
-(stuck, time limit, collision or out of bounds: ``summary.json`` says which),
+configuration (nothing ran), 3 a run that completed without success by its
+application's verdict (for the crane: stuck, time limit, collision or out of
+bounds; ``summary.json`` says which),
 130 interrupted; ``validate`` exits with the number of problems. Every message
 is catalogued in ``docs/errors.md``.
 """
@@ -54,8 +55,8 @@ EXIT_OK = 0
 EXIT_FAULT = 1
 #: Bad input or configuration: nothing was run.
 EXIT_INPUT = 2
-#: A crane run completed, but its transport did not succeed (issue 13): stuck,
-#: time limit, collision or out of bounds (``summary.json``: ``outcome``).
+#: A run completed, but the application's verdict is not success (the crane:
+#: stuck, time limit, collision or out of bounds; ``summary.json``: ``outcome``).
 EXIT_NO_SUCCESS = 3
 #: Interrupted by the user (Ctrl-C).
 EXIT_INTERRUPTED = 130

@@ -17,7 +17,7 @@ The estimate of the results is ``rows * (columns + 1) * 25`` bytes: a float
 prints in at most 24 characters plus its separator. A limit is lifted on
 purpose with ``--limit NAME=VALUE`` (``RunOptions(limits=Limits(ticks=1e9))``)
 or all of them with ``--no-limits``. The limits are generic: a bound that
-depends on what an FMU does with its parameters (a planner's grid) is the
+depends on what an FMU does with its parameters (e.g. the size of a grid it allocates) is the
 FMU's own check (see ``docs/errors.md``).
 """
 

@@ -278,7 +278,7 @@ def test_paper_experiment_agrees_in_ours_libcosim_and_ecos(paper_fmus, tmp_path,
     # ... and Ecos against plain ours is visibly different (its multi-rate rule)
     info = {c["signal"]: c for c in doc["informational"]}
     assert not info["controller.u_x"]["passed"]
-    assert doc["step_factors"]["planner"] == {"crane": 50, "libcosim": 50, "ecos": 50}
+    assert doc["step_factors"]["planner"] == {"ours": 50, "libcosim": 50, "ecos": 50}
 
 
 def test_swap_reaches_every_tool(paper_fmus, tmp_path):

@@ -624,11 +624,11 @@ def test_step_factors_reproduce_libcosim_and_ecos_arithmetic():
         )
 
     # Hand-checked: 0.05 / 0.001 is exact in both tools.
-    assert step_factors(spec(0.001, 0.05))["c"] == {"crane": 50, "libcosim": 50, "ecos": 50}
+    assert step_factors(spec(0.001, 0.05))["c"] == {"ours": 50, "libcosim": 50, "ecos": 50}
     # 0.07 / 0.01 = 7.000000000000001: Ecos' ceil() gives 8 (a 0.08 s step).
-    assert step_factors(spec(0.01, 0.07))["c"] == {"crane": 7, "libcosim": 7, "ecos": 8}
+    assert step_factors(spec(0.01, 0.07))["c"] == {"ours": 7, "libcosim": 7, "ecos": 8}
     # 0.0157 s truncates to 15699999 ns in libcosim: no longer a multiple of 100000 ns.
-    assert step_factors(spec(1e-4, 0.0157))["c"] == {"crane": 157, "libcosim": None, "ecos": 157}
+    assert step_factors(spec(1e-4, 0.0157))["c"] == {"ours": 157, "libcosim": None, "ecos": 157}
     with pytest.raises(ConfigError, match="ecos=8"):
         write_ssd(spec(0.01, 0.07), Path("/nonexistent/x.ssd"))
 

@@ -134,7 +134,7 @@ def step_factors(spec: SystemSpec) -> dict[str, dict[str, int | None]]:
     Returns
     -------
     dict
-        ``{component: {"crane": k, "libcosim": k, "ecos": k}}``; None where the
+        ``{component: {"ours": k, "libcosim": k, "ecos": k}}``; None where the
         factor is undefined (no positive finite step).
     """
     out: dict[str, dict[str, int | None]] = {}
@@ -142,7 +142,7 @@ def step_factors(spec: SystemSpec) -> dict[str, dict[str, int | None]]:
     for c in spec.components:
         h = base if c.step_size is None else c.step_size
         if not (math.isfinite(base) and base > 0 and math.isfinite(h) and h > 0):
-            out[c.name] = {"crane": None, "libcosim": None, "ecos": None}
+            out[c.name] = {"ours": None, "libcosim": None, "ecos": None}
             continue
         ours = 1 if c.step_size is None else _ticks(h, base)
         base_ns = int(base * 1e9)  # std::chrono::duration_cast truncates toward zero
@@ -154,18 +154,18 @@ def step_factors(spec: SystemSpec) -> dict[str, dict[str, int | None]]:
         else:
             lib = max(1, h_ns // base_ns) if h_ns % base_ns == 0 else None
         ecos = 1 if c.step_size is None else max(1, math.ceil(h / base))
-        out[c.name] = {"crane": ours, "libcosim": lib, "ecos": ecos}
+        out[c.name] = {"ours": ours, "libcosim": lib, "ecos": ecos}
     return out
 
 
 def _check_compat(spec: SystemSpec) -> None:
     bad = []
     for name, f in step_factors(spec).items():
-        if f["crane"] is None:
+        if f["ours"] is None:
             continue  # timing_problems reports it at validation
-        if f["libcosim"] != f["crane"] or f["ecos"] != f["crane"]:
+        if f["libcosim"] != f["ours"] or f["ecos"] != f["ours"]:
             bad.append(
-                f"component {name!r}: step factor crane={f['crane']} libcosim={f['libcosim']} "
+                f"component {name!r}: step factor ours={f['ours']} libcosim={f['libcosim']} "
                 f"ecos={f['ecos']}"
             )
     if bad:
