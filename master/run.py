@@ -339,12 +339,8 @@ def _run_in_folder(
     slaves: dict[str, Slave] = {}
     with loaded:
         spec = loaded.spec
-        try:
-            default_signal = profile.stop_signal(spec) if profile is not None else None
-            signal = _split_signal(opts.stop_signal or default_signal, spec)
-        except BaseException:
-            loaded.close()
-            raise
+        default_signal = profile.stop_signal(spec) if profile is not None else None
+        signal = _split_signal(opts.stop_signal or default_signal, spec)  # closed by `with`
         factory = slave_factory(spec, opts, fmu_slave)
         ticks = opts.limits.check_spec(spec)  # resource bounds, before any FMU is loaded
         folder.add("results.csv.part", "results.csv", "summary.json")
