@@ -78,6 +78,15 @@ class RouteConfig:
     viewpoints : bool
         A held load moves to viewpoints from which the fan is predicted to see
         the cells that hold it (:mod:`crane_cosim.crane_components.route_views`).
+    fan_phases_deg : tuple of float
+        Offsets added in turn (one per fan re-aim, every 0.2 s) to the steered
+        fan's bearing toward unknown cells [deg]. ``(0,)``: a sensor's axis always
+        points at the target. Offsets that are not multiples of the sensor
+        spacing sweep the cones' boundaries across the target: a cone that
+        just misses a tall edge looks into the band beside it.
+    view_offsets_deg : tuple of float
+        Fan headings a viewpoint candidate is tried with, relative to the bearing
+        toward the holding cells [deg].
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
@@ -109,6 +118,8 @@ class RouteConfig:
     start_zone: float = 0.25
     start_zone_height: float = 0.15
     viewpoints: bool = True
+    fan_phases_deg: tuple[float, ...] = (0.0, 10.0, -10.0, 5.0, -5.0, 15.0, -15.0)
+    view_offsets_deg: tuple[float, ...] = (0.0, -10.0, 10.0, -5.0, 5.0, -15.0, 15.0)
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0
@@ -136,6 +147,14 @@ class RouteConfig:
         ):
             nonnegative(name, getattr(self, name))
         positive("climb_ratio", self.climb_ratio)
+        for name in ("fan_phases_deg", "view_offsets_deg"):
+            v = getattr(self, name)
+            if (
+                not isinstance(v, tuple)
+                or not v
+                or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in v)
+            ):
+                raise ParameterError(name, v, "must be a non-empty tuple of finite angles [deg]")
         a = nonnegative("swing_angle_max", self.swing_angle_max)
         if a >= 0.5 * math.pi:
             raise ParameterError("swing_angle_max", a, "must be < pi/2 rad")

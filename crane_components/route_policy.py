@@ -133,7 +133,8 @@ class RoutePlanner(GuardMixin):
         K = math.ceil(self.reach / self.fine) + 1
         oi, oj = np.meshgrid(np.arange(-K, K + 1), np.arange(-K, K + 1), indexing="ij")
         self._oi, self._oj = oi.ravel(), oj.ravel()
-        self.views = ViewPlanner(self)
+        self.views = ViewPlanner(self, heading_offsets_deg=cfg.view_offsets_deg)
+        self._phases = np.radians(np.asarray(cfg.fan_phases_deg, dtype=float))
         self._start0 = None if start is None else np.asarray(start, dtype=float).ravel()[:2].copy()
         self.reset()
 
@@ -148,6 +149,8 @@ class RoutePlanner(GuardMixin):
         self._zone: np.ndarray | None = None
         self._pad: np.ndarray | None = None
         self._look: np.ndarray | None = None
+        self._look_unknown = False
+        self._aims = 0
         self._t0: float | None = None
         self._best = math.inf
         self._best_t: float | None = None
@@ -370,7 +373,8 @@ class RoutePlanner(GuardMixin):
         dx, dy = float(look[0]) - float(x_t), float(look[1]) - float(y_t)
         if math.hypot(dx, dy) < 0.01:
             return float(current)
-        return math.atan2(dy, dx)
+        phase = self._phases[self._aims % self._phases.size] if self._look_unknown else 0.0
+        return math.atan2(dy, dx) + float(phase)
 
     # ------------------------------------------------------------------ on-line loop
     def update(
@@ -511,6 +515,8 @@ class RoutePlanner(GuardMixin):
         # active sensing: the first unknown route point, else along the route
         if replan or look_due:
             look = self._look_target(P, guard())
+            self._look_unknown = look is not None
+            self._aims += 1
             self._look = look if look is not None else self._along(P, cfg.fan_lookahead)
         self._tick += 1
         # progress (the route length) and the time rules

@@ -38,7 +38,8 @@ def test_fan_turns_toward_the_unknown_cells_on_the_route() -> None:
     d = math.hypot(look[0] - START[0], look[1] - START[1])
     assert d >= pl.config.view_near - 1e-9  # ... and far enough to be seen
     heading = pl.fan_heading(START[0], START[1], 0.0)
-    assert heading == pytest.approx(math.atan2(look[1] - START[1], look[0] - START[0]))
+    off = math.degrees(heading - math.atan2(look[1] - START[1], look[0] - START[0]))
+    assert min(abs(off - p) for p in pl.config.fan_phases_deg) < 1e-9  # aimed, plus a phase
     # once that stretch has been looked at, the look point moves on along the route
     arr = UltrasonicArray([])
     for _ in range(10):
