@@ -87,6 +87,12 @@ class RouteConfig:
     view_offsets_deg : tuple of float
         Fan headings a viewpoint candidate is tried with, relative to the bearing
         toward the holding cells [deg].
+    held_step_min : float
+        On the way to a viewpoint, the load turns to a step along the route only
+        if it reaches at least this far horizontally (or is the goal or a hoist);
+        shorter steps and back-offs do not interrupt it, no hand-over is planned,
+        and only such steps let viewpoints already chosen be chosen again [m]
+        (0: off, every way that opens is taken at once).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
@@ -120,6 +126,7 @@ class RouteConfig:
     viewpoints: bool = True
     fan_phases_deg: tuple[float, ...] = (0.0, 10.0, -10.0, 5.0, -5.0, 15.0, -15.0)
     view_offsets_deg: tuple[float, ...] = (0.0, -10.0, 10.0, -5.0, 5.0, -15.0, 15.0)
+    held_step_min: float = 0.05
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0
@@ -144,6 +151,7 @@ class RouteConfig:
             "hypothesis_cost",
             "descent_slope",
             "unknown_cost",
+            "held_step_min",
         ):
             nonnegative(name, getattr(self, name))
         positive("climb_ratio", self.climb_ratio)

@@ -60,7 +60,7 @@ from .planner import PlanReason, PlanStatus, PlanStep
 from .route import Route, RouteSearch
 from .route_config import RouteConfig
 from .route_guard import GuardMixin
-from .route_views import ViewPlanner
+from .route_views import HeldMixin, ViewPlanner
 
 __all__ = ["RouteConfig", "RoutePlanner"]
 
@@ -69,7 +69,7 @@ def _on(v: float) -> bool:
     return 0.0 < v < math.inf
 
 
-class RoutePlanner(GuardMixin):
+class RoutePlanner(GuardMixin, HeldMixin):
     """The route mode's planner (module docstring).
 
     Parameters
@@ -474,6 +474,8 @@ class RoutePlanner(GuardMixin):
             and self._tick % self.LOOK_EVERY == 0
         )
         extra = 0.0
+        commit = cfg.held_step_min > 0.0
+        to_view = commit and self._view is not None  # on the way to a viewpoint
         look_due = (self._tick + 1) % self.LOOK_EVERY == 0
         lazy: list[np.ndarray] = []
 
@@ -488,10 +490,16 @@ class RoutePlanner(GuardMixin):
                 replan = True
             elif new_map and not np.all(self.clearance_ok(self._way(P, cur.np), guard())):
                 replan = True  # a newly recognised obstacle crosses the way on
-            elif rest_len < cfg.lookahead and float(np.linalg.norm(cur.np - self.goal)) > 1e-9:
+            elif (
+                rest_len < cfg.lookahead
+                and float(np.linalg.norm(cur.np - self.goal)) > 1e-9
+                and not to_view
+            ):
                 replan, extra = True, cfg.handover_margin
         if replan:
             Q, why = self._choose(P, guard(), extra)
+            if Q is not None and to_view and not self._worth(P, Q, why):
+                Q = None  # a short step or a back-off does not stop the way to a viewpoint
             if Q is None and extra > 0.0:
                 step = cur  # keep going to the current NP (stop-and-go)
             elif Q is None:
@@ -502,7 +510,8 @@ class RoutePlanner(GuardMixin):
                 self._steps += 1
                 self._held_since = None
                 self._view = self._view_heading = None
-                self._visited.clear()
+                if not commit or self._worth(P, Q, why):
+                    self._visited.clear()  # progress: viewpoints may be chosen again
                 step = PlanStep(
                     Q,
                     PlanStatus.MOVING,
@@ -545,43 +554,6 @@ class RoutePlanner(GuardMixin):
                 )
         assert self._step is not None
         return self._step
-
-    def _held(
-        self,
-        P: np.ndarray,
-        v: float,
-        cur: PlanStep | None,
-        bound: np.ndarray,
-        rec: OccupancyRecognizer,
-        why: str,
-    ) -> PlanStep:
-        """The plan of a held load: on to its viewpoint, look from it, or choose the next
-        (:class:`~crane_cosim.crane_components.route_views.ViewPlanner`); else hold where it is."""
-        cfg = self.config
-        if self._view is not None:
-            if cur is not None and (
-                float(np.linalg.norm(P - self._view)) > cfg.arrive_tol or v >= cfg.settle_speed
-            ):
-                return cur  # on the way to the viewpoint
-            self._view = None
-            self._view_at = self._tick + self.VIEW_DWELL  # look from it first
-        if cfg.viewpoints and self._tick >= self._view_at:
-            found = self.views.choose(P, bound, rec, self._visited)
-            if found is None:
-                self._view_at = self._tick + self.VIEW_RETRY
-            else:
-                Q, heading, gain = found
-                self._view, self._view_heading = Q, heading
-                return PlanStep(
-                    Q,
-                    PlanStatus.MOVING,
-                    float(np.linalg.norm(Q - P)),
-                    None,
-                    f"held: moving to a viewpoint ({Q[0]:.3f}, {Q[1]:.3f}) m, fan at "
-                    f"{math.degrees(heading):.0f} deg, predicted to clear {gain} holding cells",
-                    int(PlanReason.STEP),
-                )
-        return PlanStep(P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING))
 
     def _vec(self, name: str, x: np.ndarray) -> np.ndarray:
         a = np.asarray(x, dtype=float)

@@ -36,12 +36,14 @@ import numpy as np
 
 from .geometry import Box
 from .occupancy import OccupancyRecognizer
+from .planner import PlanReason, PlanStatus, PlanStep
 from .uss import UltrasonicArray
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .route_config import RouteConfig
     from .route_policy import RoutePlanner
 
-__all__ = ["ViewPlanner", "occupied_boxes"]
+__all__ = ["HeldMixin", "ViewPlanner", "occupied_boxes"]
 
 
 def occupied_boxes(rec: OccupancyRecognizer) -> list[Box]:
@@ -221,3 +223,65 @@ class ViewPlanner:
         twin.update(r, float(Q[0]), float(Q[1]), heading)
         after = self.planner.guard_map(twin)[ci, cj]
         return int(np.count_nonzero(~((after > 0.0) & (after > lim + 1e-9))))
+
+
+class HeldMixin:
+    """What :class:`~crane_cosim.crane_components.route_policy.RoutePlanner` does with a
+    held load: move to viewpoints (:class:`ViewPlanner`) and tell a step that makes
+    progress from one that does not (``held_step_min``)."""
+
+    config: RouteConfig
+    goal: np.ndarray
+    views: ViewPlanner
+    _view: np.ndarray | None
+    _view_heading: float | None
+    _view_at: int
+    _tick: int
+    _visited: list[tuple[float, float, float]]
+    VIEW_DWELL: int
+    VIEW_RETRY: int
+
+    def _worth(self, P: np.ndarray, Q: np.ndarray, why: str) -> bool:
+        """A next position that makes progress: the goal, a hoist, or a step along the
+        route of at least ``held_step_min`` horizontally."""
+        if float(np.linalg.norm(Q - self.goal)) < 1e-9 or why.startswith("hoist"):
+            return True
+        far = float(np.hypot(Q[0] - P[0], Q[1] - P[1])) >= self.config.held_step_min
+        return why == "step along the route" and far
+
+    def _held(
+        self,
+        P: np.ndarray,
+        v: float,
+        cur: PlanStep | None,
+        bound: np.ndarray,
+        rec: OccupancyRecognizer,
+        why: str,
+    ) -> PlanStep:
+        """The plan of a held load: on to its viewpoint, look from it, or choose the next
+        (:class:`~crane_cosim.crane_components.route_views.ViewPlanner`); else hold where it is."""
+        cfg = self.config
+        if self._view is not None:
+            if cur is not None and (
+                float(np.linalg.norm(P - self._view)) > cfg.arrive_tol or v >= cfg.settle_speed
+            ):
+                return cur  # on the way to the viewpoint
+            self._view = None
+            self._view_at = self._tick + self.VIEW_DWELL  # look from it first
+        if cfg.viewpoints and self._tick >= self._view_at:
+            found = self.views.choose(P, bound, rec, self._visited)
+            if found is None:
+                self._view_at = self._tick + self.VIEW_RETRY
+            else:
+                Q, heading, gain = found
+                self._view, self._view_heading = Q, heading
+                return PlanStep(
+                    Q,
+                    PlanStatus.MOVING,
+                    float(np.linalg.norm(Q - P)),
+                    None,
+                    f"held: moving to a viewpoint ({Q[0]:.3f}, {Q[1]:.3f}) m, fan at "
+                    f"{math.degrees(heading):.0f} deg, predicted to clear {gain} holding cells",
+                    int(PlanReason.STEP),
+                )
+        return PlanStep(P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING))

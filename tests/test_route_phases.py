@@ -18,6 +18,7 @@ import pytest
 from crane_cosim.crane_components.errors import ParameterError
 from crane_cosim.crane_components.geometry import Box
 from crane_cosim.crane_components.occupancy import OccupancyRecognizer
+from crane_cosim.crane_components.planner import PlanStatus, PlanStep
 from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
 from crane_cosim.crane_components.uss import UltrasonicArray
 
@@ -89,3 +90,53 @@ def test_phase_zero_only_is_the_plain_aim() -> None:
 def test_bad_phases_name_the_field(bad: object) -> None:
     with pytest.raises(ParameterError, match="fan_phases_deg"):
         RouteConfig(fan_phases_deg=bad)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- held_step_min
+
+
+def _on_the_way_to_a_viewpoint(
+    held_step_min: float, step: float, why: str = "step along the route", tick: int = 1
+) -> tuple[RoutePlanner, np.ndarray, np.ndarray]:
+    """A planner whose load is on the way to a viewpoint 0.08 m away (within the
+    hand-over distance), offered a way on of ``step`` m; the plan after one period
+    (``tick`` 1: a hand-over re-plan; a multiple of ``LOOK_EVERY``: the periodic one)."""
+    rec = OccupancyRecognizer()
+    pl = RoutePlanner(
+        np.array([1.05, 0.65, 0.32]),
+        config=RouteConfig(held_step_min=held_step_min),
+        fine=rec.fine,
+    )
+    P = np.array([0.30, 0.30, 0.31])
+    for k in range(3):  # a route, and a plan to hold on
+        pl.update(P, 0.0, rec, t=0.05 * k)
+    view = P + np.array([0.0, -0.08, 0.0])
+    pl._view, pl._view_heading = view, 0.5
+    pl._step = PlanStep(view, PlanStatus.MOVING, 0.08, None, "held: moving to a viewpoint", 0)
+    offer = P + np.array([step, 0.0, 0.0])
+    pl._choose = lambda *a, **k: (offer.copy(), why)  # type: ignore[method-assign]
+    pl._tick = tick
+    out = pl.update(P, 0.05, rec, t=0.2)
+    return pl, out.np, view
+
+
+@pytest.mark.parametrize("tick", [1, 4])
+@pytest.mark.parametrize(
+    "why", ["step along the route", "backing off to look at the unseen route ahead"]
+)
+def test_a_short_step_does_not_interrupt_the_way_to_a_viewpoint(why: str, tick: int) -> None:
+    pl, np_, view = _on_the_way_to_a_viewpoint(0.05, 0.02, why, tick)
+    assert np.allclose(np_, view)
+    assert pl._view is not None
+
+
+def test_without_held_step_min_the_short_step_is_taken() -> None:
+    pl, np_, view = _on_the_way_to_a_viewpoint(0.0, 0.02, tick=4)
+    assert not np.allclose(np_, view)
+    assert pl._view is None
+
+
+def test_a_step_that_makes_progress_is_taken_on_the_way_to_a_viewpoint() -> None:
+    pl, np_, _ = _on_the_way_to_a_viewpoint(0.05, 0.10, tick=4)
+    assert np_[0] == pytest.approx(0.40)
+    assert pl._view is None
