@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import errno
+import inspect
 import json
 import math
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from crane_cosim.master.errors import (
@@ -40,6 +41,7 @@ PAPER_TABLES = {
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
+    """Build the four FMUs."""
     from crane_cosim.fmus.build import build_all
 
     from .resources import build_dir, is_source_checkout
@@ -54,6 +56,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    """List every problem of an FMU or SSP; the exit code is their number."""
     from crane_cosim.master.run import validate_file
 
     if args.against:
@@ -82,6 +85,10 @@ def _validate_against(args: argparse.Namespace) -> int:
 
 
 def _cmd_conformance(args: argparse.Namespace) -> int:
+    """Check an FMU against a block contract, run it alone against the block's reference
+    (docs/interfaces.md) and print pass or fail with the worst deviation; exit 0 pass,
+    1 fail, 2 bad input.
+    """
     from .conformance import run_conformance
 
     report = run_conformance(args.block, Path(args.fmu))
@@ -91,6 +98,7 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    """Run an SSP scenario; writes results.csv, summary.json and figures."""
     from crane_cosim.master.limits import Limits
     from crane_cosim.master.run import RunOptions
 
@@ -190,6 +198,9 @@ def _fmt(v: object, digits: int = 2) -> str:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    """Write SCENARIO as one .ssp: SystemStructure.ssd plus its FMUs and parameter files
+    under resources/, sources relative; runs in crane-cosim, libcosim and Ecos from any folder.
+    """
     from .export import export_scenario
 
     out = export_scenario(args.scenario, args.out, stop_time=args.stop_time, step=args.step)
@@ -198,6 +209,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_layout(args: argparse.Namespace) -> int:
+    """Layout files (docs/layouts.md): feasibility check and family layouts."""
     from .layout_file import layout_command
 
     if args.layout_command == "family":
@@ -209,6 +221,7 @@ def _cmd_layout(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    """Print transport time, peak and residual swing of runs side by side."""
     rows = []
     for d in args.dirs:
         path = Path(d) / "summary.json"
@@ -249,7 +262,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    """``crane-cosim crosscheck``: print the table; 0 if everything passed, else 1."""
+    """Run the same SSP in our master, libcosim and Ecos; exit 1 on any failure."""
     from .crosscheck import crosscheck, format_table
 
     tools = [t for t in str(args.tools or "ours").split(",") if t.strip()]
@@ -269,6 +282,7 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Run the runs of a sweep file on a local Dask cluster or a scheduler."""
     import importlib.util
 
     from .resources import find_shipped_file
@@ -297,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    b = sub.add_parser("build", help="build the four FMUs", description="Build the four FMUs.")
+    b = _command(sub, "build", _cmd_build, "build the four FMUs")
     b.add_argument(
         "--out",
         metavar="DIR",
@@ -309,13 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
         default="2",
         help="FMI version: 2 (pythonfmu, default), 3 (pythonfmu3; default folder fmus/build/fmi3)",
     )
-    b.set_defaults(func=_cmd_build)
 
-    v = sub.add_parser(
-        "validate",
-        help="validate an FMU or an SSP system",
-        description="List every problem of an FMU or SSP; the exit code is their number.",
-    )
+    v = _command(sub, "validate", _cmd_validate, "validate an FMU or an SSP system")
     v.add_argument("file", metavar="FILE", help="an .fmu, .ssp, .ssd or a folder with an SSD")
     v.add_argument(
         "--against",
@@ -323,21 +332,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="also check the FMU against a block contract (CranePlant, UltrasonicSensor, "
         "PathPlanner, AntiSwayController, or a contract .json); refusals count as problems",
     )
-    v.set_defaults(func=_cmd_validate)
 
-    r = sub.add_parser(
-        "run",
-        help="run a scenario (default: the paper's 2-DOF experiment)",
-        description="Run an SSP scenario; writes results.csv, summary.json and figures.",
-    )
-    r.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
+    r = _command(sub, "run", _cmd_run, "run a scenario (default: the paper's 2-DOF experiment)")
+    _shared(r, "scenario")
     r.add_argument("--out", metavar="DIR", help="output folder (default: results/<scenario>)")
     r.add_argument("--algorithm", choices=ALGORITHMS, help="override")
-    r.add_argument(
-        "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
-    )
-    r.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
-    r.add_argument("--step", type=float, metavar="S", help="base step [s]")
+    _shared(r, "--swap", "--stop-time", "--step")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     r.add_argument(
@@ -407,25 +407,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="largest lateness of a step [s] for which a paced run keeps up (default 0.1)",
     )
-    r.set_defaults(func=_cmd_run)
 
-    e = sub.add_parser(
+    e = _command(
+        sub,
         "export",
-        help="write a scenario as a self-contained .ssp archive (FMUs inside)",
-        description="Write SCENARIO as one .ssp: SystemStructure.ssd plus its FMUs and "
-        "parameter files under resources/, sources relative; runs in crane-cosim, libcosim "
-        "and Ecos from any folder.",
+        _cmd_export,
+        "write a scenario as a self-contained .ssp archive (FMUs inside)",
     )
     e.add_argument("scenario", metavar="SCENARIO", help="an .ssp, .ssd, folder or shipped name")
     e.add_argument("out", metavar="OUT.ssp", help="the archive to write")
-    e.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
-    e.add_argument("--step", type=float, metavar="S", help="base step [s]")
-    e.set_defaults(func=_cmd_export)
+    _shared(e, "--stop-time", "--step")
 
-    la = sub.add_parser(
-        "layout",
-        help="check a layout file, or write one of a layout family",
-        description="Layout files (docs/layouts.md): feasibility check and family layouts.",
+    la = _command(
+        sub, "layout", _cmd_layout, "check a layout file, or write one of a layout family"
     )
     lsub = la.add_subparsers(dest="layout_command", required=True, metavar="ACTION")
     lc = lsub.add_parser(
@@ -447,38 +441,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     lf.add_argument("family", metavar="FAMILY", help="random, wall, block, low, pocket, ...")
     lf.add_argument("seed", type=int, metavar="SEED")
-    la.set_defaults(func=_cmd_layout)
 
-    c = sub.add_parser(
-        "compare",
-        help="paper-style tables of several runs side by side",
-        description="Print transport time, peak and residual swing of runs side by side.",
-    )
+    c = _command(sub, "compare", _cmd_compare, "paper-style tables of several runs side by side")
     c.add_argument("dirs", nargs="+", metavar="DIR", help="output folders of 'run'")
-    c.set_defaults(func=_cmd_compare)
 
-    x = sub.add_parser(
+    x = _command(
+        sub,
         "crosscheck",
-        help="run one SSP in several masters and compare the trajectories",
-        description="Run the same SSP in our master, libcosim and Ecos; exit 1 on any failure.",
+        _cmd_crosscheck,
+        "run one SSP in several masters and compare the trajectories",
     )
-    x.add_argument("scenario", nargs="?", metavar="SCENARIO", help="an .ssp, .ssd or folder")
+    _shared(x, "scenario")
     x.add_argument(
         "--tools", default="ours,libcosim,ecos", help="comma-separated (default: %(default)s)"
     )
-    x.add_argument(
-        "--swap", action="append", metavar="INSTANCE=FILE.fmu", help="replace an instance's FMU"
-    )
-    x.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
+    _shared(x, "--swap", "--stop-time")
     x.add_argument("--out", metavar="DIR", help="folder for each tool's results")
-    x.set_defaults(func=_cmd_crosscheck)
 
-    k = sub.add_parser(
+    k = _command(
+        sub,
         "conformance",
-        help="run a replacement FMU alone against a block's reference trajectory",
-        description="Check an FMU against a block contract, run it alone against the block's "
-        "reference (docs/interfaces.md) and print pass or fail with the worst deviation; "
-        "exit 0 pass, 1 fail, 2 bad input.",
+        _cmd_conformance,
+        "run a replacement FMU alone against a block's reference trajectory",
     )
     k.add_argument(
         "block",
@@ -486,20 +470,46 @@ def build_parser() -> argparse.ArgumentParser:
         help="CranePlant, UltrasonicSensor, PathPlanner or AntiSwayController",
     )
     k.add_argument("fmu", metavar="FMU", help="the candidate .fmu")
-    k.set_defaults(func=_cmd_conformance)
 
-    w = sub.add_parser(
-        "sweep",
-        help="run a parameter sweep or Monte Carlo study on Dask",
-        description="Run the runs of a sweep file on a local Dask cluster or a scheduler.",
-    )
+    w = _command(sub, "sweep", _cmd_sweep, "run a parameter sweep or Monte Carlo study on Dask")
     w.add_argument("sweep_file", metavar="SWEEP_FILE", help="a sweep file (TOML or JSON)")
     w.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
     w.add_argument("--workers", type=int, metavar="N", help="local worker processes")
     w.add_argument("--out", metavar="DIR", help="output folder (default: results/<sweep>)")
     w.add_argument("--keep-runs", action="store_true", help="keep each run's folder")
-    w.set_defaults(func=_cmd_sweep)
     return p
+
+
+#: Arguments that several subcommands share, each defined once (see :func:`_shared`).
+_SHARED_ARGUMENTS: dict[str, dict[str, object]] = {
+    "scenario": {"nargs": "?", "metavar": "SCENARIO", "help": "an .ssp, .ssd or folder"},
+    "--swap": {
+        "action": "append",
+        "metavar": "INSTANCE=FILE.fmu",
+        "help": "replace an instance's FMU",
+    },
+    "--stop-time": {"type": float, "metavar": "S", "help": "stop time [s]"},
+    "--step": {"type": float, "metavar": "S", "help": "base step [s]"},
+}
+
+
+def _command(
+    sub: argparse._SubParsersAction, name: str, func: Callable[[argparse.Namespace], int], help: str
+) -> argparse.ArgumentParser:
+    """Add the subcommand ``name``, which runs ``func(args)``; returns its parser.
+
+    ``help`` is its line in ``crane-cosim --help``; its own ``--help`` describes it
+    with the docstring of ``func``.
+    """
+    parser = sub.add_parser(name, help=help, description=inspect.getdoc(func))
+    parser.set_defaults(func=func)
+    return parser
+
+
+def _shared(parser: argparse.ArgumentParser, *names: str) -> None:
+    """Add the shared arguments ``names`` (keys of ``_SHARED_ARGUMENTS``) to ``parser``."""
+    for name in names:
+        parser.add_argument(name, **_SHARED_ARGUMENTS[name])  # type: ignore[arg-type]
 
 
 #: errno values of an environment fault (exit code 1), not of bad input.
