@@ -99,17 +99,16 @@ class IsolatedSlave(Slave):
 
     Parameters
     ----------
-    fmu : str or Path
-        Path of the ``.fmu`` archive.
-    name : str
-        Instance name.
+    fmu, name
+        The archive and the instance name, as for
+        :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave`.
     step_timeout : float, optional
         Wall-time limit of one ``do_step`` [s]; None: no limit.
     call_timeout : float, optional
         Wall-time limit of every other call [s] (default
         :data:`DEFAULT_CALL_TIMEOUT`); None: no limit.
     log_size : int
-        Number of FMU log messages kept (default 100).
+        Number of FMU log messages kept (default 100), as for ``FmpySlave``.
     python : str, optional
         Interpreter of the child (default: this one).
 

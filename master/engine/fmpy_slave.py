@@ -93,17 +93,18 @@ _FATAL = 4  # fmi2Fatal
 _WARNING = 1  # fmi2Warning: the worst status that is not an error
 
 
-def _status_name(code: int) -> str:
-    return STATUS_NAMES[code] if 0 <= code < len(STATUS_NAMES) else f"status {code}"
-
-
 #: Live slaves by the id passed to their FMU as ``componentEnvironment``.
 _SLAVES: weakref.WeakValueDictionary[int, FmpySlave] = weakref.WeakValueDictionary()
 _IDS = itertools.count(1)
 
 
 def _route_log(env, instance, status, category, message) -> None:
-    """The logger callback of every slave: hand the message to the slave ``env``."""
+    """The logger callback of every FMI 2.0 slave (``instance`` is not needed)."""
+    _deliver_log(env, status, category, message)
+
+
+def _deliver_log(env, status, category, message) -> None:
+    """Hand a log message of an FMU to the slave ``env`` (FMI 2.0 and 3.0 alike)."""
     try:
         slave = _SLAVES.get(env or 0)
         if slave is not None:
@@ -184,10 +185,19 @@ class FmpySlave(Slave):
     Raises
     ------
     ConfigError
-        The file is not an FMI 2.0 co-simulation FMU.
+        The file is not a co-simulation FMU of the class's FMI version (2.0; 3.0
+        for :class:`~crane_cosim.master.engine.fmpy_slave3.Fmpy3Slave`).
     FmuError
-        ``fmi2Instantiate`` failed.
+        Instantiation (``fmi2Instantiate``) failed.
     """
+
+    # What the FMI 3.0 subclass replaces: the FMI version, FMPy's class, the FMI type
+    # names that map to engine kinds, the status names and the kinds it exchanges.
+    _FMI_VERSION = "2.0"
+    _FMU_CLASS: type = FMU2Slave
+    _KIND_OF_TYPE: Mapping[str, str] = _KINDS
+    _STATUS_NAMES: Sequence[str] = STATUS_NAMES
+    _EXCHANGED: Mapping[str, Any] = _CTYPES
 
     def __init__(
         self,
@@ -197,54 +207,50 @@ class FmpySlave(Slave):
         logging_on: bool = True,
         log_size: int = 100,
     ) -> None:
-        self._open(fmu, name, log_size, "2.0", FMU2Slave, _KINDS)
+        md = self._open(fmu, name, log_size)
         try:
-            # the FMU keeps a pointer to this struct: it lives as long as self
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = _LOGGER
-            self._callbacks.allocateMemory = _ALLOCATE
-            self._callbacks.freeMemory = _FREE
-            self._callbacks.componentEnvironment = self._env
-            # FMPy's proxy formats the message with vsnprintf, the message being the
-            # format: right for C FMUs, wrong for pythonfmu, which passes final text
-            # (a "%" in it would read arguments that were never passed)
-            if not _is_pythonfmu(self._fmu):
-                try:
-                    from fmpy.logging import addLoggerProxy
-
-                    addLoggerProxy(ctypes.byref(self._callbacks))
-                except Exception as exc:  # pragma: no cover - platform without the proxy
-                    _log.debug("FMPy logger proxy unavailable: %s", exc)
-            try:
-                self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
-            except Exception as exc:
-                why = self._recent_log() or str(exc)
-                raise FmuError(name, 0.0, "instantiation failed", why, "fmi2Instantiate") from None
-            finally:  # pythonfmu creates its PyState in fmi2Instantiate, even when that fails
-                _release_pythonfmu_state(self._fmu)
-            self._instantiated = True
-            self._comp = ctypes.c_void_p(self._fmu.component)
-            self._step = self._c_function(
-                "fmi2DoStep", [ctypes.c_void_p, fmi2Real, fmi2Real, fmi2Boolean]
-            )
+            self._instantiate(md, logging_on)
         except BaseException:
             self.free()
             raise
 
-    def _open(
-        self,
-        fmu: str | Path,
-        name: str,
-        log_size: int,
-        version: str,
-        fmu_class: type,
-        kinds: Mapping[str, str],
-    ) -> Any:
+    def _instantiate(self, md: Any, logging_on: bool) -> None:
+        """``fmi2Instantiate`` with the shared callbacks; binds ``fmi2DoStep``."""
+        # the FMU keeps a pointer to this struct: it lives as long as self
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = _LOGGER
+        self._callbacks.allocateMemory = _ALLOCATE
+        self._callbacks.freeMemory = _FREE
+        self._callbacks.componentEnvironment = self._env
+        # FMPy's proxy formats the message with vsnprintf, the message being the
+        # format: right for C FMUs, wrong for pythonfmu, which passes final text
+        # (a "%" in it would read arguments that were never passed)
+        if not _is_pythonfmu(self._fmu):
+            try:
+                from fmpy.logging import addLoggerProxy
+
+                addLoggerProxy(ctypes.byref(self._callbacks))
+            except Exception as exc:  # pragma: no cover - platform without the proxy
+                _log.debug("FMPy logger proxy unavailable: %s", exc)
+        try:
+            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        except Exception as exc:
+            why = self._recent_log() or str(exc)
+            raise FmuError(self.name, 0.0, "instantiation failed", why, "fmi2Instantiate") from None
+        finally:  # pythonfmu creates its PyState in fmi2Instantiate, even when that fails
+            _release_pythonfmu_state(self._fmu)
+        self._instantiated = True
+        self._comp = ctypes.c_void_p(self._fmu.component)
+        self._step = self._c_function(
+            "fmi2DoStep", [ctypes.c_void_p, fmi2Real, fmi2Real, fmi2Boolean]
+        )
+
+    def _open(self, fmu: str | Path, name: str, log_size: int) -> Any:
         """Set the fields, read the interface, load the binary, register for logging.
 
-        Shared by the FMI 2.0 and 3.0 slaves (``version``, FMPy's ``fmu_class``,
-        ``kinds``: the FMI type names that map to engine kinds). Frees what was
-        made before a failure. Returns the model description.
+        Shared by the FMI 2.0 and 3.0 slaves (``_FMI_VERSION``, ``_FMU_CLASS``,
+        ``_KIND_OF_TYPE``). Frees what was made before a failure. Returns the
+        model description.
         """
         self.name = name
         self.fmu_path = Path(fmu)
@@ -257,10 +263,10 @@ class FmpySlave(Slave):
         self._fatal = False  # an FMI call returned fmi2Fatal / fmi3Fatal
         self._time = 0.0
         try:
-            md = read_fmu_description(self.fmu_path, name, version)
+            md = read_fmu_description(self.fmu_path, name, self._FMI_VERSION)
             self.model_description = md
-            self._read_interface(md, kinds)
-            self._fmu = self._load_binary(fmu_class, md)
+            self._read_interface(md)
+            self._fmu = self._load_binary(md)
             self._env = next(_IDS)
             _SLAVES[self._env] = self
         except BaseException:
@@ -268,8 +274,9 @@ class FmpySlave(Slave):
             raise
         return md
 
-    def _read_interface(self, md: Any, kinds: Mapping[str, str]) -> None:
-        """The variables (engine kinds from ``kinds``) and the outputs' feedthrough."""
+    def _read_interface(self, md: Any) -> None:
+        """The variables (engine kinds from ``_KIND_OF_TYPE``) and the outputs' feedthrough."""
+        kinds = self._KIND_OF_TYPE
         self._vars = {
             v.name: Variable(
                 v.name,
@@ -288,8 +295,8 @@ class FmpySlave(Slave):
                 None if deps is None else any(d.causality == "input" for d in deps)
             )
 
-    def _load_binary(self, fmu_class: type, md: Any) -> Any:
-        """Extract the archive into a temporary folder and load its library (FMPy class).
+    def _load_binary(self, md: Any) -> Any:
+        """Extract the archive into a temporary folder and load its library (``_FMU_CLASS``).
 
         Extracted by us, not ``fmpy.extract``: entries escaping the folder are
         refused. A missing or broken binary is one ConfigError line.
@@ -298,7 +305,7 @@ class FmpySlave(Slave):
         safe_extract(self.fmu_path, self._unzipdir)
         cwd = os.getcwd()  # FMPy changes into binaries/ and stays there when loading fails
         try:
-            return fmu_class(
+            return self._FMU_CLASS(
                 guid=md.guid,
                 unzipDirectory=self._unzipdir,
                 modelIdentifier=md.coSimulation.modelIdentifier,
@@ -317,7 +324,7 @@ class FmpySlave(Slave):
     def _on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         text = message.decode("utf-8", "replace") if message else ""
         cat = category.decode("utf-8", "replace") if category else ""
-        label = _status_name(status)
+        label = self._status_name(status)
         self._count += 1
         self._log.append((self._count, f"[{label}] {cat}: {text}" if cat else f"[{label}] {text}"))
         if status >= 1:
@@ -330,10 +337,9 @@ class FmpySlave(Slave):
             recent = [self._log[-1][1]]
         return " | ".join(recent)
 
-    def _error(self, exc: FMICallException, call: str) -> FmuError:
-        if exc.status == _FATAL:
-            self._fatal = True
-        return FmuError(self.name, self._time, _status_name(exc.status), self._recent_log(), call)
+    def _status_name(self, code: int) -> str:
+        names = self._STATUS_NAMES
+        return names[code] if 0 <= code < len(names) else f"status {code}"
 
     # -- Slave interface ---------------------------------------------------
     @property
@@ -357,31 +363,31 @@ class FmpySlave(Slave):
         return f
 
     def _failed(self, status: int, call: str) -> FmuError:
-        """The error of a per-step call that returned ``status`` (> fmi2Warning)."""
+        """The error of an FMI call that returned ``status`` (worse than a warning)."""
         if status == _FATAL:
             self._fatal = True
-        return FmuError(self.name, self._time, _status_name(status), self._recent_log(), call)
+        return FmuError(self.name, self._time, self._status_name(status), self._recent_log(), call)
 
     def reader(self, kind: str, references: Sequence[int], out: np.ndarray) -> Callable[[], None]:
-        """One batched ``fmi2Get<kind>`` into ``out`` (pointers resolved now)."""
-        return self._accessor("Get", kind, references, out)
+        """Batched ``Get`` calls of ``references`` into ``out`` (pointers resolved now)."""
+        return self._accessor(kind, references, out, get=True)
 
     def writer(
         self, kind: str, references: Sequence[int], values: np.ndarray
     ) -> Callable[[], None]:
-        """One batched ``fmi2Set<kind>`` from ``values`` (pointers resolved now)."""
-        return self._accessor("Set", kind, references, values)
+        """Batched ``Set`` calls of ``references`` from ``values`` (pointers resolved now)."""
+        return self._accessor(kind, references, values, get=False)
 
     def _accessor(
-        self, direction: str, kind: str, references: Sequence[int], buf: np.ndarray
+        self, kind: str, references: Sequence[int], buf: np.ndarray, get: bool
     ) -> Callable[[], None]:
-        """``fmi2<direction><kind>`` of ``references`` on ``buf``, bound to a ctypes pointer."""
+        """One ``fmi2Get<kind>`` / ``fmi2Set<kind>`` of ``references`` on ``buf`` (ctypes)."""
         n = len(references)
         self._check_buffer(kind, n, buf)
         vr = (fmi2ValueReference * n)(*references)
         ctype = ctypes.POINTER(_CTYPES[kind])
         ptr = buf.ctypes.data_as(ctype)
-        call = f"fmi2{direction}{kind.capitalize()}"
+        call = f"fmi2{'Get' if get else 'Set'}{kind.capitalize()}"
         f = self._c_function(
             call, [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t, ctype]
         )
@@ -398,7 +404,8 @@ class FmpySlave(Slave):
         return exchange
 
     def _check_buffer(self, kind: str, n: int, buf: np.ndarray) -> None:
-        if kind not in _CTYPES:
+        """ConfigError unless ``kind`` is exchanged and ``buf`` its contiguous buffer of ``n``."""
+        if kind not in self._EXCHANGED:
             raise ConfigError(f"component {self.name!r}: cannot exchange {kind} variables")
         if buf.dtype != BUFFER_DTYPES[kind] or buf.shape != (n,) or not buf.flags.c_contiguous:
             raise ConfigError(
@@ -411,17 +418,15 @@ class FmpySlave(Slave):
         n = len(references)
         vr = (fmi2ValueReference * n)(*references)
         val = (fmi2String * n)(*(str(v).encode("utf-8") for v in values))
-        try:
-            self._fmu.fmi2SetString(self._fmu.component, vr, n, val)
-        except FMICallException as exc:
-            raise self._error(exc, "fmi2SetString") from None
+        self._call("fmi2SetString", vr, n, val)
 
-    def _call(self, call: str, *args) -> int:
+    def _call(self, call: str, *args: Any) -> int:
+        """FMPy's ``call(component, *args)``; a failed status is an FmuError."""
         self._mark = self._count
         try:
             return getattr(self._fmu, call)(self._fmu.component, *args)
         except FMICallException as exc:
-            raise self._error(exc, call) from None
+            raise self._failed(exc.status, call) from None
 
     def setup(self, start: float, stop: float | None) -> None:
         """``fmi2SetupExperiment`` without tolerance."""

@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 from crane_cosim.master.errors import ConfigError, FmuError
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import (
     FMU3Slave,
     fmi3Boolean,
@@ -52,11 +51,7 @@ from fmpy.fmi3 import (
     fmi3ValueReference,
 )
 
-from .fmpy_slave import (
-    _SLAVES,
-    FmpySlave,
-    _release_pythonfmu_state,
-)
+from .fmpy_slave import FmpySlave, _deliver_log, _release_pythonfmu_state
 from .slave import BUFFER_DTYPES, Slave
 
 __all__ = ["STATUS_NAMES3", "Fmpy3Slave", "fmi_version", "open_fmu_slave"]
@@ -65,30 +60,27 @@ _log = logging.getLogger("crane_cosim.master.engine")
 
 #: FMI 3.0 status codes -> names, as used in :class:`~crane_cosim.master.errors.FmuError`.
 STATUS_NAMES3: tuple[str, ...] = ("fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal")
-_WARNING, _FATAL = 1, 4
+_WARNING = 1
 
 #: FMI 3.0 type -> (engine kind, ctypes type, numpy dtype of the call's array).
 _TYPES: dict[str, tuple[str, Any, Any]] = {
     "Float64": ("real", ctypes.c_double, np.float64),
     "Float32": ("real", ctypes.c_float, np.float32),
-    "Int8": ("integer", ctypes.c_int8, np.int8),
-    "UInt8": ("integer", ctypes.c_uint8, np.uint8),
-    "Int16": ("integer", ctypes.c_int16, np.int16),
-    "UInt16": ("integer", ctypes.c_uint16, np.uint16),
-    "Int32": ("integer", ctypes.c_int32, np.int32),
-    "UInt32": ("integer", ctypes.c_uint32, np.uint32),
-    "Int64": ("integer", ctypes.c_int64, np.int64),
-    "UInt64": ("integer", ctypes.c_uint64, np.uint64),
+    **{  # Int8, UInt8, ..., UInt64: ctypes.c_int8, np.int8, ..., ctypes.c_uint64, np.uint64
+        f"{u}Int{bits}": (
+            "integer",
+            getattr(ctypes, f"c_{u.lower()}int{bits}"),
+            getattr(np, f"{u.lower()}int{bits}"),
+        )
+        for bits in (8, 16, 32, 64)
+        for u in ("", "U")
+    },
     "Enumeration": ("integer", ctypes.c_int64, np.int64),
     "Boolean": ("boolean", ctypes.c_bool, np.bool_),
 }
 #: FMI 3.0 type -> engine kind.
 _KINDS3 = {t: spec[0] for t, spec in _TYPES.items()}
 _FUNCTION_TYPE = {"Enumeration": "Int64"}  # fmi3Get/SetInt64 serve enumerations
-
-
-def _status_name(code: int) -> str:
-    return STATUS_NAMES3[code] if 0 <= code < len(STATUS_NAMES3) else f"status {code}"
 
 
 def fmi_version(fmu: str | Path) -> str | None:
@@ -114,32 +106,18 @@ def open_fmu_slave(fmu: str | Path, name: str, **kwargs: Any) -> Slave:
 
     Parameters
     ----------
-    fmu : str or Path
-        Path of the ``.fmu`` archive.
-    name : str
-        Instance name.
-    **kwargs
-        Passed to the slave class (``logging_on``, ``log_size``).
+    fmu, name, **kwargs
+        Passed to the slave class: the archive, the instance name, ``logging_on``
+        and ``log_size``.
     """
     if fmi_version(fmu) == "3.0":
         return Fmpy3Slave(fmu, name, **kwargs)
     return FmpySlave(fmu, name, **kwargs)
 
 
-def _route_log(env, status, category, message) -> None:
-    """The log callback of every FMI 3.0 slave: hand the message to the slave ``env``.
-
-    FMI 2.0 and 3.0 slaves share one registry of ids (that of ``fmpy_slave``).
-    """
-    try:
-        slave = _SLAVES.get(env or 0)
-        if slave is not None:
-            slave._on_log(status, category, message)
-    except Exception:  # pragma: no cover - an exception must not cross into C
-        pass
-
-
-_LOGGER = fmi3LogMessageCallback(_route_log)  # module-level: lives as long as the module
+# module-level: lives as long as the module. FMI 2.0 and 3.0 slaves share one registry
+# of ids (that of fmpy_slave), and an FMI 3.0 callback has the arguments of _deliver_log.
+_LOGGER = fmi3LogMessageCallback(_deliver_log)
 _NO_UPDATE = fmi3IntermediateUpdateCallback()  # NULL: no intermediate update
 
 
@@ -147,66 +125,45 @@ class Fmpy3Slave(FmpySlave):
     """One instance of an FMI 3.0 co-simulation FMU.
 
     It inherits from :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` what does not
-    depend on the FMI version (log queue, variables, feed-through, ``free``);
-    construction, the exchange and the FMI calls are FMI 3.0's.
-
-    Parameters
-    ----------
-    fmu : str or Path
-        Path of the ``.fmu`` archive.
-    name : str
-        Instance name.
-    logging_on : bool, optional
-        ``loggingOn`` of ``fmi3InstantiateCoSimulation`` (default True).
-    log_size : int, optional
-        Number of recent log messages kept (default 100).
-
-    Raises
-    ------
-    ConfigError
-        The file is not an FMI 3.0 co-simulation FMU.
-    FmuError
-        ``fmi3InstantiateCoSimulation`` failed.
+    depend on the FMI version (construction, log queue, variables, feed-through,
+    ``free``); instantiation, the exchange and the FMI calls are FMI 3.0's. It
+    takes the parameters of ``FmpySlave`` (``logging_on`` becomes the ``loggingOn``
+    of ``fmi3InstantiateCoSimulation``) and raises what it raises, for FMI 3.0.
     """
 
-    def __init__(
-        self,
-        fmu: str | Path,
-        name: str,
-        *,
-        logging_on: bool = True,
-        log_size: int = 100,
-    ) -> None:
-        md = self._open(fmu, name, log_size, "3.0", FMU3Slave, _KINDS3)
-        try:
-            self._types = {int(v.valueReference): v.type for v in md.modelVariables}
-            self._instantiate(md, logging_on)
-            self._comp = ctypes.c_void_p(self._fmu.component)
-            self._step_fn = self._c_function(
-                "fmi3DoStep",
-                [
-                    ctypes.c_void_p,
-                    fmi3Float64,
-                    fmi3Float64,
-                    fmi3Boolean,
-                    ctypes.POINTER(fmi3Boolean),
-                    ctypes.POINTER(fmi3Boolean),
-                    ctypes.POINTER(fmi3Boolean),
-                    ctypes.POINTER(fmi3Float64),
-                ],
-            )
-            self._event = fmi3Boolean(False)
-            self._terminate = fmi3Boolean(False)
-            self._early = fmi3Boolean(False)
-            self._last = fmi3Float64(0.0)
-            self._step_refs = tuple(
-                ctypes.byref(x) for x in (self._event, self._terminate, self._early, self._last)
-            )
-        except BaseException:
-            self.free()
-            raise
+    _FMI_VERSION = "3.0"
+    _FMU_CLASS = FMU3Slave
+    _KIND_OF_TYPE = _KINDS3
+    _STATUS_NAMES = STATUS_NAMES3
+    _EXCHANGED = BUFFER_DTYPES
 
     def _instantiate(self, md: Any, logging_on: bool) -> None:
+        """``fmi3InstantiateCoSimulation`` with the shared log callback; binds ``fmi3DoStep``."""
+        self._types = {int(v.valueReference): v.type for v in md.modelVariables}
+        self._instantiate_instance(md, logging_on)
+        self._comp = ctypes.c_void_p(self._fmu.component)
+        self._step_fn = self._c_function(
+            "fmi3DoStep",
+            [
+                ctypes.c_void_p,
+                fmi3Float64,
+                fmi3Float64,
+                fmi3Boolean,
+                ctypes.POINTER(fmi3Boolean),
+                ctypes.POINTER(fmi3Boolean),
+                ctypes.POINTER(fmi3Boolean),
+                ctypes.POINTER(fmi3Float64),
+            ],
+        )
+        self._event = fmi3Boolean(False)
+        self._terminate = fmi3Boolean(False)
+        self._early = fmi3Boolean(False)
+        self._last = fmi3Float64(0.0)
+        self._step_refs = tuple(
+            ctypes.byref(x) for x in (self._event, self._terminate, self._early, self._last)
+        )
+
+    def _instantiate_instance(self, md: Any, logging_on: bool) -> None:
         fmu = self._fmu
         resources = str(Path(self._unzipdir) / "resources") + "/"
         self._mark = self._count
@@ -240,16 +197,9 @@ class Fmpy3Slave(FmpySlave):
         fmu.component = comp
         self._instantiated = True
 
-    def _failed(self, status: int, call: str) -> FmuError:  # FMI 3.0 status names
-        if status == _FATAL:
-            self._fatal = True
-        return FmuError(self.name, self._time, _status_name(status), self._recent_log(), call)
-
     # -- Slave interface ---------------------------------------------------
     def _groups(self, kind: str, references: Sequence[int]) -> list[tuple[str, np.ndarray]]:
         """``[(FMI 3.0 type, positions)]`` of ``references`` (ConfigError on a wrong kind)."""
-        if kind not in BUFFER_DTYPES:
-            raise ConfigError(f"component {self.name!r}: cannot exchange {kind} variables")
         by_type: dict[str, list[int]] = {}
         for i, r in enumerate(references):
             t = self._types.get(int(r))
@@ -263,12 +213,9 @@ class Fmpy3Slave(FmpySlave):
     def _accessor(
         self, kind: str, references: Sequence[int], buf: np.ndarray, get: bool
     ) -> Callable[[], None]:
+        """``fmi3Get<Type>`` / ``fmi3Set<Type>`` calls, one per FMI 3.0 type, on ``buf``."""
         n = len(references)
-        if buf.dtype != BUFFER_DTYPES[kind] or buf.shape != (n,) or not buf.flags.c_contiguous:
-            raise ConfigError(
-                f"component {self.name!r}: {kind} buffer must be contiguous "
-                f"{np.dtype(BUFFER_DTYPES[kind])} of length {n}"
-            )
+        self._check_buffer(kind, n, buf)
         comp, failed = self._comp, self._failed
         calls = []  # (function, name, vr array, count, pointer, own array or None, positions)
         for t, pos in self._groups(kind, references):
@@ -314,29 +261,12 @@ class Fmpy3Slave(FmpySlave):
         converted.keep = (calls, buf)
         return converted
 
-    def reader(self, kind: str, references: Sequence[int], out: np.ndarray) -> Callable[[], None]:
-        """Batched ``fmi3Get<Type>`` calls into ``out`` (pointers resolved now)."""
-        return self._accessor(kind, references, out, get=True)
-
-    def writer(
-        self, kind: str, references: Sequence[int], values: np.ndarray
-    ) -> Callable[[], None]:
-        """Batched ``fmi3Set<Type>`` calls from ``values`` (pointers resolved now)."""
-        return self._accessor(kind, references, values, get=False)
-
     def set_string(self, references: Sequence[int], values: Sequence[str]) -> None:
         """``fmi3SetString`` (parameters and start values)."""
         n = len(references)
         vr = (fmi3ValueReference * n)(*references)
         val = (fmi3String * n)(*(str(v).encode("utf-8") for v in values))
         self._call("fmi3SetString", vr, n, val, n)
-
-    def _call(self, call: str, *args: Any) -> int:
-        self._mark = self._count
-        try:
-            return getattr(self._fmu, call)(self._fmu.component, *args)
-        except FMICallException as exc:
-            raise self._failed(exc.status, call) from None
 
     def setup(self, start: float, stop: float | None) -> None:
         """Remember the experiment (FMI 3.0 passes it to ``fmi3EnterInitializationMode``)."""
