@@ -157,16 +157,30 @@ class FmuError(MasterError, RuntimeError):
         log: str = "",
         call: str = "",
     ) -> None:
+        self._record(component, time, status, log, call)
+        what = f"{call} " if call else ""
+        tail = f": {self.log}" if self.log else ""
+        super().__init__(f"{self._where()}: {what}returned {self.status}{tail}")
+
+    def _record(self, component: str, time: float, status: str, log: str, call: str) -> None:
+        """Set the fields that every kind of FmuError has."""
         self.component = component
         self.time = float(time)
         self.status = str(status)
         self.log = _one_line(log)
         self.call = call
-        what = f"{call} " if call else ""
-        tail = f": {self.log}" if self.log else ""
-        super().__init__(
-            f"component {component!r} at t={self.time:.9g} s: {what}returned {self.status}{tail}"
-        )
+
+    def _reword(self, what: str, variable: str = "") -> None:
+        """The message of the kinds below: ``component 'c' [variable 'v'] at t=... s: WHAT``.
+
+        Followed by ``; FMU log: LOG`` when there is a log.
+        """
+        tail = f"; FMU log: {self.log}" if self.log else ""
+        MasterError.__init__(self, f"{self._where(variable)}: {what}{tail}")
+
+    def _where(self, variable: str = "") -> str:
+        var = f" variable {variable!r}" if variable else ""
+        return f"component {self.component!r}{var} at t={self.time:.9g} s"
 
 
 class ConfigError(MasterError, ValueError):
@@ -186,34 +200,21 @@ class NonFiniteError(FmuError):
 
     Parameters
     ----------
-    component : str
-        Instance name.
+    component, time, log
+        As for :class:`FmuError`; ``time`` is when the value was read [s].
     variable : str
         The (first) non-finite output.
-    time : float
-        Simulation time at which the value was read [s].
     value : float
         The value read (nan, inf or -inf).
-    log : str, optional
-        The FMU's recent log messages.
     """
 
     def __init__(
         self, component: str, variable: str, time: float, value: float, log: str = ""
     ) -> None:
-        self.component = component
+        self._record(component, time, "non-finite output", log, "fmi2GetReal")
         self.variable = variable
-        self.time = float(time)
-        self.status = "non-finite output"
-        self.log = _one_line(log)
-        self.call = "fmi2GetReal"
         self.value = float(value)
-        tail = f"; FMU log: {self.log}" if self.log else ""
-        MasterError.__init__(
-            self,
-            f"component {component!r} variable {variable!r} at t={self.time:.9g} s: "
-            f"non-finite output {self.value!r}{tail}",
-        )
+        self._reword(f"non-finite output {self.value!r}", variable)
 
 
 class StepTimeoutError(FmuError):
@@ -221,30 +222,17 @@ class StepTimeoutError(FmuError):
 
     Parameters
     ----------
-    component : str
-        Instance name.
-    time : float
-        Simulation time at the start of the call [s].
+    component, time, call, log
+        As for :class:`FmuError`; ``time`` is the start of the call [s].
     limit : float
         The wall-time limit [s].
-    call : str
-        The FMI function, e.g. ``"fmi2DoStep"``.
-    log : str, optional
-        The FMU's recent log messages.
     """
 
     def __init__(self, component: str, time: float, limit: float, call: str, log: str = "") -> None:
-        self.component = component
-        self.time = float(time)
-        self.status = "timeout"
-        self.log = _one_line(log)
-        self.call = call
+        self._record(component, time, "timeout", log, call)
         self.limit = float(limit)
-        tail = f"; FMU log: {self.log}" if self.log else ""
-        MasterError.__init__(
-            self,
-            f"component {component!r} at t={self.time:.9g} s: {call} took longer than "
-            f"{self.limit:g} s (wall time); its process was killed{tail}",
+        self._reword(
+            f"{call} took longer than {self.limit:g} s (wall time); its process was killed"
         )
 
 
@@ -253,12 +241,8 @@ class SlaveCrashError(FmuError):
 
     Parameters
     ----------
-    component : str
-        Instance name.
-    time : float
-        Simulation time at the start of the call [s].
-    call : str
-        The FMI function that was running.
+    component, time, call
+        As for :class:`FmuError`; ``time`` is the start of the call [s].
     how : str
         How the process ended, e.g. ``"killed by signal SIGSEGV"``.
     log : str, optional
@@ -266,18 +250,9 @@ class SlaveCrashError(FmuError):
     """
 
     def __init__(self, component: str, time: float, call: str, how: str, log: str = "") -> None:
-        self.component = component
-        self.time = float(time)
-        self.status = "crashed"
-        self.log = _one_line(log)
-        self.call = call
+        self._record(component, time, "crashed", log, call)
         self.how = _one_line(how)
-        tail = f"; FMU log: {self.log}" if self.log else ""
-        MasterError.__init__(
-            self,
-            f"component {component!r} at t={self.time:.9g} s: the FMU's process crashed "
-            f"in {call} ({self.how}){tail}",
-        )
+        self._reword(f"the FMU's process crashed in {call} ({self.how})")
 
 
 class OutputError(MasterError):
