@@ -110,6 +110,10 @@ class Node:
 
 #: ``(source node, source variable, destination node, destination variable)``.
 Link = tuple[Node, Variable, Node, Variable]
+#: Each connection as resolved and as declared.
+_Wiring = Sequence[tuple[Link, Connection]]
+#: The stepping order (component names) and the connections that carry a delay.
+_Order = tuple[list[str], tuple[Connection, ...]]
 
 
 class Algorithm(ABC):
@@ -164,7 +168,9 @@ class Algorithm(ABC):
         strict_order : bool
             Refuse an algebraic loop (Gauss-Seidel).
         """
-        order, delayed = self._order(nodes, links, connections, strict_order)
+        order, delayed = self._order(
+            nodes, tuple(zip(links, connections, strict=True)), strict_order
+        )
         by_name = {n.name: n for n in nodes}
         self.order = tuple(order)
         self.delayed_connections = tuple(delayed)
@@ -178,15 +184,9 @@ class Algorithm(ABC):
         else:  # pragma: no cover - exotic step ratios: each tick planned when it comes
             self._schedule, self._plans, self._period = [], [], 0
 
-    def _order(
-        self,
-        nodes: Sequence[Node],
-        links: Sequence[Link],
-        connections: Sequence[Connection],
-        strict_order: bool,
-    ) -> tuple[list[str], tuple[Connection, ...]]:
+    def _order(self, nodes: Sequence[Node], wiring: _Wiring, strict_order: bool) -> _Order:
         """Declaration order; every connection delayed (overridden by Gauss-Seidel)."""
-        return [n.name for n in nodes], tuple(connections)
+        return [n.name for n in nodes], tuple(c for _, c in wiring)
 
     def due(self, n: int) -> tuple[Node, ...]:
         """The nodes that step at tick ``n``, in stepping order."""
@@ -211,6 +211,27 @@ class Algorithm(ABC):
         """
 
     # -- shared bookkeeping ------------------------------------------------
+    def advance(
+        self, node: Node, do_step: Callable[[float, float], int], t: float, h: float
+    ) -> None:
+        """``do_step(t, h)`` of ``node``, timed and counted (warnings, tolerated discards).
+
+        Raises
+        ------
+        FmuError
+            The step failed and is not a tolerated discard (``node.failed`` is set).
+        """
+        t0 = perf_counter()
+        try:
+            status = do_step(t, h)
+        except FmuError as exc:
+            self.step_failed(node, exc, t0)
+            return
+        node.wall += perf_counter() - t0
+        node.steps += 1
+        if status:
+            self.step_warning(node, t)
+
     def step_failed(self, node: Node, exc: FmuError, t0: float) -> None:
         """A ``do_step`` raised: count a tolerated discard, else mark the node and re-raise."""
         node.wall += perf_counter() - t0
@@ -267,18 +288,9 @@ class Jacobi(Algorithm):
             gather()
         for write in writers:
             write()
-        pc = perf_counter
+        advance = self.advance
         for node, do_step, h in steps:
-            t0 = pc()
-            try:
-                status = do_step(t, h)
-            except FmuError as exc:
-                self.step_failed(node, exc, t0)
-                continue
-            node.wall += pc() - t0
-            node.steps += 1
-            if status:
-                self.step_warning(node, t)
+            advance(node, do_step, t, h)
         for read in readers:
             read()
 
@@ -304,20 +316,15 @@ class EarlyPublication(Jacobi):
 class GaussSeidel(Algorithm):
     """The due components step one after the other; each publishes right after its step."""
 
-    def _order(
-        self,
-        nodes: Sequence[Node],
-        links: Sequence[Link],
-        connections: Sequence[Connection],
-        strict_order: bool,
-    ) -> tuple[list[str], tuple[Connection, ...]]:
+    def _order(self, nodes: Sequence[Node], wiring: _Wiring, strict_order: bool) -> _Order:
+        """Dependency order; the loop-closing connections are delayed."""
         flinks = []
-        for src, sv, dst, _ in links:
+        for (src, sv, dst, _), _c in wiring:
             ft = src.slave.direct_feedthrough(sv.name) if sv.causality == "output" else False
             flinks.append((src.name, dst.name, ft is not False))
         order = gauss_seidel_order([n.name for n in nodes], flinks, strict=strict_order)
         pos = {nm: i for i, nm in enumerate(order)}
-        delayed = tuple(c for c in connections if pos[c.start_component] >= pos[c.end_component])
+        delayed = tuple(c for _, c in wiring if pos[c.start_component] >= pos[c.end_component])
         for c in delayed:
             _log.info("Gauss-Seidel: connection %s closes a loop: one step of delay", c)
         return order, delayed
@@ -333,23 +340,13 @@ class GaussSeidel(Algorithm):
         """Per due node in order: gather, write, step, read."""
         period = self._period
         plan = self._plans[n % period] if period else self._plan(n)
-        pc = perf_counter
+        advance = self.advance
         for gathers, writers, (node, do_step, h), readers in plan:
             for gather in gathers:
                 gather()
             for write in writers:
                 write()
-            t0 = pc()
-            try:
-                status = do_step(t, h)
-            except FmuError as exc:
-                self.step_failed(node, exc, t0)
-                status = 0
-            else:
-                node.wall += pc() - t0
-                node.steps += 1
-            if status:
-                self.step_warning(node, t)
+            advance(node, do_step, t, h)
             for read in readers:
                 read()
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
+from operator import attrgetter
 from pathlib import Path
 from time import perf_counter
 from typing import Any
@@ -307,35 +308,17 @@ class Execution:
         """Whole number of base ticks in ``duration`` [s] (ConfigError if not whole)."""
         return self._clock.ticks(duration, what)
 
-    @property
-    def tick(self) -> int:
-        """Base ticks completed."""
-        return self._tick
-
-    @property
-    def stop_tick(self) -> int:
-        """Tick of ``stop_time``."""
-        return self._n_end
+    # read-only views of fields that only the execution changes
+    tick = property(attrgetter("_tick"), doc="Base ticks completed (int).")
+    stop_tick = property(attrgetter("_n_end"), doc="Tick of ``stop_time`` (int).")
+    initialized = property(attrgetter("_initialized"), doc="Whether :meth:`initialize` is done.")
+    closed = property(attrgetter("_closed"), doc="Whether the slaves have been released.")
+    error = property(attrgetter("_error"), doc="The MasterError that stopped the run, or None.")
 
     @property
     def time(self) -> float:
         """Current simulation time [s] (the time of :attr:`tick`)."""
         return self._clock.time(self._tick)
-
-    @property
-    def initialized(self) -> bool:
-        """Whether :meth:`initialize` has completed."""
-        return self._initialized
-
-    @property
-    def closed(self) -> bool:
-        """Whether the slaves have been released."""
-        return self._closed
-
-    @property
-    def error(self) -> MasterError | None:
-        """The error that stopped the run, if any."""
-        return self._error
 
     def get(self, instance: str, variable: str) -> float | int | bool:
         """Value of a variable.
