@@ -13,7 +13,7 @@ ours wins. See ``docs/ssp.md``. Times are in seconds [s].
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from lxml import etree
@@ -64,6 +64,19 @@ def annotations_of(el: Any) -> list[Any]:
     return out
 
 
+def _step_elements(el: Any, ours: str, osp: str) -> Iterator[tuple[bool, Any]]:
+    """``(is ours, child)`` per annotation of ``el`` of our type or OSP's, in document order.
+
+    ``child`` is the annotation's first ``ours`` (our type) or ``osp`` element
+    (OSP's), or None.
+    """
+    for ann in annotations_of(el):
+        typ = ann.get("type")
+        if typ in (ANNOTATION_TYPE, OSP_ANNOTATION_TYPE):
+            mine = typ == ANNOTATION_TYPE
+            yield mine, child(ann, ours if mine else osp)
+
+
 def read_experiment_step(
     exp: Any, read_float: ReadFloat, bad: Bad
 ) -> tuple[float | None, str | None]:
@@ -84,28 +97,17 @@ def read_experiment_step(
     osp_base: float | None = None
     cc_base: float | None = None
     algo: str | None = None
-    for ann in annotations_of(exp):
-        typ = ann.get("type")
-        if typ == OSP_ANNOTATION_TYPE:
-            alg = child(ann, "Algorithm")
-            fixed = child(alg, "FixedStepAlgorithm") if alg is not None else None
+    for ours, el in _step_elements(exp, "Experiment", "Algorithm"):
+        if not ours:
+            fixed = child(el, "FixedStepAlgorithm") if el is not None else None
             if fixed is not None:
                 osp_base = read_float(fixed, "baseStepSize", "osp:FixedStepAlgorithm")
-        elif typ == ANNOTATION_TYPE:
-            ex = child(ann, "Experiment")
-            if ex is None:
-                bad(f"annotation {ANNOTATION_TYPE!r}: no cc:Experiment element")
-                continue
-            cc_base = read_float(ex, "baseStepSize", "cc:Experiment")
-            a = ex.get("algorithm")
-            if a is not None:
-                algo = a
-    if cc_base is not None and osp_base is not None and not _close(cc_base, osp_base):
-        bad(
-            f"base step: {ANNOTATION_TYPE} says {cc_base!r} s but {OSP_ANNOTATION_TYPE} "
-            f"says {osp_base!r} s"
-        )
-    return (cc_base if cc_base is not None else osp_base), algo
+        elif el is None:
+            bad(f"annotation {ANNOTATION_TYPE!r}: no cc:Experiment element")
+        else:
+            cc_base = read_float(el, "baseStepSize", "cc:Experiment")
+            algo = el.get("algorithm", algo)
+    return _agreed(cc_base, osp_base, "base step", OSP_ANNOTATION_TYPE, bad), algo
 
 
 def read_component_step(el: Any, where: str, read_float: ReadFloat, bad: Bad) -> float | None:
@@ -115,21 +117,20 @@ def read_component_step(el: Any, where: str, read_float: ReadFloat, bad: Bad) ->
     """
     cc: float | None = None
     osp: float | None = None
-    for ann in annotations_of(el):
-        typ = ann.get("type")
-        if typ == ANNOTATION_TYPE:
-            c = child(ann, "Component")
-            if c is not None:
-                cc = read_float(c, "stepSize", f"{where}: cc:Component")
-        elif typ == OSP_ANNOTATION_TYPE:
-            h = child(ann, "StepSizeHint")
-            if h is not None:
-                osp = read_float(h, "value", f"{where}: osp:StepSizeHint")
+    for ours, found in _step_elements(el, "Component", "StepSizeHint"):
+        if found is not None and ours:
+            cc = read_float(found, "stepSize", f"{where}: cc:Component")
+        elif found is not None:
+            osp = read_float(found, "value", f"{where}: osp:StepSizeHint")
+    return _agreed(cc, osp, f"{where}: step size", f"{OSP_ANNOTATION_TYPE} StepSizeHint", bad)
+
+
+def _agreed(
+    cc: float | None, osp: float | None, what: str, osp_name: str, bad: Bad
+) -> float | None:
+    """Our annotation's value [s], else OSP's; ``bad`` when both are given and differ."""
     if cc is not None and osp is not None and not _close(cc, osp):
-        bad(
-            f"{where}: step size: {ANNOTATION_TYPE} says {cc!r} s but "
-            f"{OSP_ANNOTATION_TYPE} StepSizeHint says {osp!r} s"
-        )
+        bad(f"{what}: {ANNOTATION_TYPE} says {cc!r} s but {osp_name} says {osp!r} s")
     return cc if cc is not None else osp
 
 
