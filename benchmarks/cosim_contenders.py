@@ -35,23 +35,17 @@ def _preload() -> None:
 
 def _drive_ours_timed(job: dict[str, Any]) -> dict[str, Any]:
     """``crane_cosim.master.othertools._drive_ours``, plus loop and per-component wall times."""
-    from crane_cosim.master.engine import Execution
-    from crane_cosim.master.engine.fmpy_slave import FmpySlave
     from crane_cosim.master.observers import CsvObserver
     from crane_cosim.master.othertools import _load
 
+    from benchmarks.common import run_in_process
+
     t0 = time.perf_counter()
     with _load(job["ssp"]) as loaded:
-        spec = loaded.spec
         obs = CsvObserver(
             job["csv"], job["signals"], decimation=job["interval_ticks"], flush_every=1000
         )
-        with Execution.from_spec(
-            spec, observers=[obs], slave_factory=lambda c: FmpySlave(c.fmu, c.name)
-        ) as ex:
-            ex.initialize()
-            t1 = time.perf_counter()
-            result = ex.run()
+        result, t1 = run_in_process(loaded.spec, [obs], time.perf_counter)
     return {
         "rows": obs.rows,
         "setup_s": t1 - t0,

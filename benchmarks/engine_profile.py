@@ -5,7 +5,7 @@ the script prints the set-up and loop CPU times and each component's
 ``do_step`` wall time. Profile it with, for example::
 
     py-spy record -r 500 -f raw -o prof.txt -- \\
-        .venv/bin/python benchmarks/engine_profile.py --stop-time 20
+        .venv/bin/python -m benchmarks.engine_profile --stop-time 20
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from crane_cosim.master.engine import Execution
-from crane_cosim.master.engine.fmpy_slave import FmpySlave
 from crane_cosim.master.observers import CsvObserver
 from crane_cosim.master.ssp import open_system
+
+from benchmarks.common import run_in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,12 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         spec = replace(loaded.spec, stop_time=args.stop_time)
         obs = CsvObserver(args.csv, None, decimation=50, flush_every=1000)
         c0 = time.process_time()
-        with Execution.from_spec(
-            spec, observers=[obs], slave_factory=lambda c: FmpySlave(c.fmu, c.name)
-        ) as ex:
-            ex.initialize()
-            c1 = time.process_time()
-            result = ex.run()
+        result, c1 = run_in_process(spec, [obs], time.process_time)
         c2 = time.process_time()
     walls = ", ".join(f"{n} {s.wall_time:.3f}" for n, s in result.components.items())
     print(f"set-up CPU {c1 - c0:.3f} s, loop CPU {c2 - c1:.3f} s; do_step wall [s]: {walls}")

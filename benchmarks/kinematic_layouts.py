@@ -52,6 +52,7 @@ from crane_cosim.app.families import (  # noqa: E402
     family_names,
     feasible_seeds,
     parse_seeds,
+    success_cell,
 )
 from crane_cosim.app.layouts import random_layout  # noqa: E402
 from crane_cosim.app.scenario import BEYOND_EXTRA, PAPER_GOAL, PAPER_START  # noqa: E402
@@ -214,11 +215,10 @@ def _family_main(a: argparse.Namespace) -> int:
     print("| family | noise [mm] | feasible | success | collisions | timed out | stops | cpu [s] |")
     print("|---|---|---|---|---|---|---|---|")
     for r in summary:
-        n = r["feasible"]
-        rate = f"{r['success']}/{n} ({100 * r['success_rate']:.0f} %)" if n else "-"
         print(
-            f"| {r['family']} | {1e3 * r['noise']:.0f} | {n}/{r['layouts']} | {rate} "
-            f"| {r['collisions']} | {r['timed_out']} | {r['stops']} | {r['cpu_s']} |"
+            f"| {r['family']} | {1e3 * r['noise']:.0f} | {r['feasible']}/{r['layouts']} "
+            f"| {success_cell(r)} | {r['collisions']} | {r['timed_out']} | {r['stops']} "
+            f"| {r['cpu_s']} |"
         )
     print(f"wall {wall:.0f} s for {len(rows)} drives, {a.workers} workers")
     return 0

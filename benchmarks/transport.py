@@ -49,6 +49,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from crane_cosim.master.progress import progress_bar  # noqa: E402
 
+from crane_cosim.app import families  # noqa: E402
 from crane_cosim.app.crane_sweep import SETTLE_AFTER_S  # noqa: E402
 from crane_cosim.app.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
 from crane_cosim.app.sweep import RunPoint, RunTask, execute_run  # noqa: E402
@@ -421,11 +422,10 @@ def _family_main(a: argparse.Namespace, labels: list[str]) -> int:
     print("| combination | family | noise [mm] | feasible | success | collisions | failures |")
     print("|" + "---|" * 7)
     for r in rows:
-        n = r["feasible"]
-        rate = f"{r['success']}/{n} ({100 * r['success_rate']:.0f} %)" if n else "-"
         print(
-            f"| {r['mode']} | {r['family']} | {1e3 * r['noise']:.0f} | {n}/{r['layouts']} "
-            f"| {rate} | {r['collisions']} | {r['failure_reasons']} |"
+            f"| {r['mode']} | {r['family']} | {1e3 * r['noise']:.0f} "
+            f"| {r['feasible']}/{r['layouts']} | {families.success_cell(r)} | {r['collisions']} "
+            f"| {r['failure_reasons']} |"
         )
     return 0
 

@@ -46,7 +46,8 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from crane_cosim.crane_components.geometry import Box, Workspace
 from crane_cosim.crane_components.layout import Layout, feasibility
@@ -54,7 +55,14 @@ from crane_cosim.crane_components.layout import Layout, feasibility
 from .layouts import footprint_distance, random_layout
 from .scenario import PAPER_GOAL, PAPER_START
 
-__all__ = ["FAMILIES", "family_layout", "family_names", "feasible_seeds", "parse_seeds"]
+__all__ = [
+    "FAMILIES",
+    "family_layout",
+    "family_names",
+    "feasible_seeds",
+    "parse_seeds",
+    "success_cell",
+]
 
 WS = Workspace()
 #: Height range of tall walls and blocks [m]: above the load's highest bottom
@@ -303,6 +311,16 @@ def parse_seeds(spec: str) -> list[int]:
             raise ValueError(f"--seeds {spec!r}: need 0 <= first <= last")
         seeds.extend(range(a, b + 1))
     return seeds
+
+
+def success_cell(row: Mapping[str, Any]) -> str:
+    """The success cell of a family table row: ``success/feasible (rate %)``.
+
+    ``row`` holds ``success``, ``feasible`` and ``success_rate``; the cell is
+    ``-`` when no layout was feasible.
+    """
+    n = row["feasible"]
+    return f"{row['success']}/{n} ({100 * row['success_rate']:.0f} %)" if n else "-"
 
 
 def feasible_seeds(family: str, seeds: list[int]) -> tuple[list[int], list[dict[str, object]]]:
