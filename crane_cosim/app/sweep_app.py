@@ -27,7 +27,7 @@ __all__ = ["DEFAULT_APP", "SweepApp", "get_app"]
 
 #: Import name of the module whose ``APP`` sweeps use unless told otherwise
 #: (relative to this package, so it follows the package's import name).
-DEFAULT_APP = f"{__package__}.crane_sweep" if __package__ else "crane_cosim.app.crane_sweep"
+DEFAULT_APP = f"{__package__}.crane_sweep"
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from .sweep_spec import RunPoint
 __all__ = ["RunTask", "execute_run", "result_row", "run_one"]
 
 #: ``python -m`` name of the module whose ``--run-one`` runs a prepared run folder.
-_RUN_ONE = f"{__package__}.sweep" if __package__ else "crane_cosim.app.sweep"
+_RUN_ONE = f"{__package__}.sweep"
 
 
 @dataclass(frozen=True)
