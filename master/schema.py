@@ -20,20 +20,40 @@ Templates are :meth:`str.format` strings with ``{value}`` (``repr``),
 ``{shown}`` (the value with its kind: ``string 'a'``), ``{count}`` (items),
 ``{key}`` / ``{keys}`` / ``{known}`` (unknown keys and the known ones) and any
 ``context`` the caller passes (e.g. ``unit``).
+
+:func:`read_input` reads such a file, with one line when it cannot be read.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path as FilePath
 from typing import Any
 
 from jsonschema import Draft202012Validator
 from jsonschema.exceptions import ValidationError as SchemaError
 
-__all__ = ["field_name", "schema_problems", "show"]
+from .errors import ConfigError
+
+__all__ = ["field_name", "read_input", "schema_problems", "show"]
 
 #: Keywords whose violation means "not the expected kind or size" (x-expect applies).
 _SHAPE = {"type", "minItems", "maxItems", "items", "prefixItems"}
+
+
+def read_input(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of an input file.
+
+    Raises
+    ------
+    ConfigError
+        ``<file>: cannot be read (<reason>)``: missing, a folder, no permission.
+    """
+    try:
+        return FilePath(path).read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{FilePath(path)}: cannot be read ({exc.strerror or exc})") from exc
 
 
 def show(v: object) -> str:

@@ -46,7 +46,7 @@ from crane_cosim.crane_components.layout import Layout
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.search import load_gap
 from crane_cosim.master.errors import ConfigError
-from crane_cosim.master.schema import schema_problems
+from crane_cosim.master.schema import read_input, schema_problems
 from crane_cosim.master.system import SystemSpec
 
 from .scenario import N_SLOTS, PAPER_GOAL, PAPER_START
@@ -298,10 +298,7 @@ def load_layout(path: str | os.PathLike[str]) -> Layout:
         ``problems``).
     """
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot be read ({exc.strerror or exc})") from exc
+    raw = read_input(p)
     try:
         data = tomllib.loads(raw.decode())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -25,6 +25,7 @@ from typing import Any
 
 from crane_cosim.master.errors import ConfigError
 from crane_cosim.master.numbers import json_loads, number
+from crane_cosim.master.schema import read_input
 
 from .sweep_app import DEFAULT_APP, get_app
 from .sweep_schema import check_sweep_shape
@@ -308,10 +309,7 @@ def load_sweep(path: str | os.PathLike[str], app: str | None = None) -> SweepSpe
         The file is missing, unreadable or invalid (the message names it).
     """
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot be read ({exc.strerror or exc})") from exc
+    raw = read_input(p)
     try:
         if p.suffix.lower() == ".json":
             data = json_loads(raw)  # JSON numbers only: no NaN / Infinity
