@@ -78,19 +78,18 @@ def _isolated(spec: SystemSpec, opts: RunOptions) -> set[str]:
     return set(opts.isolate)
 
 
-def slave_factory(
-    spec: SystemSpec, opts: RunOptions, fmu_slave: Callable[[Component], Slave] | None = None
-) -> Any:
-    """The ``factory(component) -> Slave`` that :func:`run_scenario` uses.
+def slave_factory(spec: SystemSpec, opts: RunOptions) -> Callable[[Component], Slave]:
+    """The ``factory(component) -> Slave`` that :func:`run_ssp` uses.
 
     Each FMU is an :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` (FMI 2.0) or an
     :class:`~crane_cosim.master.engine.fmpy_slave3.Fmpy3Slave` (FMI 3.0) in process
-    (``fmu_slave(component)`` instead when given, e.g. a warm worker's kept
+    (``opts.fmu_slave(component)`` instead when given, e.g. a warm worker's kept
     instance, :mod:`master.warm`) or an :class:`~master.isolation.IsolatedSlave`
     (``opts.isolate`` / ``opts.step_timeout``), wrapped in a
     :class:`~crane_cosim.master.guards.NonFiniteGuard`.
     """
     isolated = _isolated(spec, opts)
+    fmu_slave = opts.fmu_slave
 
     def make(c: Component) -> Slave:
         if c.name in isolated:
@@ -198,7 +197,6 @@ def run_ssp(
     options: RunOptions | None = None,
     *,
     profile: RunProfile | None = None,
-    fmu_slave: Callable[[Component], Slave] | None = None,
 ) -> RunReport:
     """Run an SSP system and write ``results.csv``, ``summary.json`` and figures.
 
@@ -211,10 +209,6 @@ def run_ssp(
     profile : RunProfile, optional
         The application's additions (its FMUs, summary, figures); None: a
         generic run.
-    fmu_slave : callable, optional
-        ``fmu_slave(component) -> Slave`` for the FMUs run in process, instead
-        of a new :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` each (see
-        :func:`slave_factory`).
 
     Returns
     -------
@@ -241,7 +235,7 @@ def run_ssp(
     files = RUN_FILES + (profile.files if profile is not None else ())
     # one run at a time per folder, never two runs' files mixed; SIGTERM/SIGHUP as Ctrl-C
     with OutputFolder(out, "run", files) as folder, signals_interrupt():
-        return _run_in_folder(path, name, opts, out, folder, profile, fmu_slave)
+        return _run_in_folder(path, name, opts, out, folder, profile)
 
 
 def _settled(profile: RunProfile | None, ex: Execution, due: float) -> bool:
@@ -326,7 +320,6 @@ def _run_in_folder(
     out: Path,
     folder: OutputFolder,
     profile: RunProfile | None,
-    fmu_slave: Callable[[Component], Slave] | None = None,
 ) -> RunReport:
     """The body of :func:`run_ssp`, once ``out`` is locked and cleaned."""
     wall0 = time.perf_counter()
@@ -341,7 +334,7 @@ def _run_in_folder(
         spec = loaded.spec
         default_signal = profile.stop_signal(spec) if profile is not None else None
         signal = _split_signal(opts.stop_signal or default_signal, spec)  # closed by `with`
-        factory = slave_factory(spec, opts, fmu_slave)
+        factory = slave_factory(spec, opts)
         ticks = opts.limits.check_spec(spec)  # resource bounds, before any FMU is loaded
         folder.add("results.csv.part", "results.csv", "summary.json")
         csv = CsvObserver(out / "results.csv", None, interval=opts.interval, partial=True)

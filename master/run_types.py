@@ -5,6 +5,7 @@ Re-exported by :mod:`crane_cosim.master.run`, where they are used.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -12,9 +13,9 @@ from typing import TYPE_CHECKING, Any, Protocol
 from .limits import Limits
 
 if TYPE_CHECKING:
-    from .engine import RunResult
+    from .engine import RunResult, Slave
     from .errors import MasterError
-    from .system import SystemSpec
+    from .system import Component, SystemSpec
 
 __all__ = ["RunOptions", "RunProfile", "RunReport"]
 
@@ -71,6 +72,11 @@ class RunOptions:
         None: as fast as possible. The figures go to ``summary["real_time"]``.
     real_time_tolerance : float
         Largest lateness of a step [s] for which a paced run still keeps up.
+    fmu_slave : callable, optional
+        ``fmu_slave(component) -> Slave`` for the FMUs run in process, instead
+        of a new :class:`~crane_cosim.master.engine.fmpy_slave.FmpySlave` each,
+        e.g. a warm worker's kept instances (see
+        :func:`~crane_cosim.master.run.slave_factory`).
     """
 
     out_dir: Path | None = None
@@ -91,6 +97,7 @@ class RunOptions:
     limits: Limits = field(default_factory=Limits)
     real_time: float | None = None
     real_time_tolerance: float = 0.1
+    fmu_slave: Callable[[Component], Slave] | None = None
 
 
 @dataclass

@@ -8,14 +8,12 @@ installed wheel too).
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from crane_cosim.fmus.contracts import CONTRACT_DIR
-from crane_cosim.master.engine import Slave
 from crane_cosim.master.run import RunOptions, RunReport, run_ssp
-from crane_cosim.master.system import Component, SystemSpec
+from crane_cosim.master.system import SystemSpec
 
 from .resources import build_dir, find_scenario
 from .summary import is_crane_system, layout_from_parameters, transport_summary
@@ -144,11 +142,7 @@ class CraneProfile:
 
 
 def run_scenario(
-    path: Path | str | None = None,
-    options: RunOptions | None = None,
-    *,
-    layout: Path | None = None,
-    fmu_slave: Callable[[Component], Slave] | None = None,
+    path: Path | str | None = None, options: RunOptions | None = None, *, layout: Path | None = None
 ) -> RunReport:
     """Run a crane scenario (or any SSP system) with the crane profile.
 
@@ -161,8 +155,6 @@ def run_scenario(
         As for :func:`crane_cosim.master.run.run_ssp`.
     layout : Path, optional
         A layout file (see :class:`CraneProfile`).
-    fmu_slave : callable, optional
-        As for :func:`crane_cosim.master.run.run_ssp`.
 
     Returns
     -------
@@ -172,7 +164,4 @@ def run_scenario(
         ``"error"``; a crane system's summary has the transport figures and
         ``system_kind = "crane"``.
     """
-    return run_ssp(
-        find_scenario(path), options, profile=CraneProfile(layout), fmu_slave=fmu_slave
-    )
-
+    return run_ssp(find_scenario(path), options, profile=CraneProfile(layout))

@@ -242,8 +242,8 @@ def _die_with_parent() -> None:
 def run_one(run_dir: Path, fmu_slave: Any = None) -> int:
     """``python -m crane_cosim.app.sweep --run-one RUN_DIR``: run a prepared run folder.
 
-    ``fmu_slave``: see :func:`~crane_cosim.app.run.run_scenario` (a warm worker's FMU
-    instances, :mod:`crane_cosim.app.warm`).
+    ``fmu_slave``: :attr:`~crane_cosim.master.run.RunOptions.fmu_slave` of the run (a
+    warm worker's FMU instances, :mod:`crane_cosim.app.warm`).
     """
     _die_with_parent()
     from crane_cosim.master.errors import MasterError
@@ -258,9 +258,10 @@ def run_one(run_dir: Path, fmu_slave: Any = None) -> int:
         plots=bool(cfg.get("plots", False)),
         settle_after_s=cfg.get("settle_after_s"),
         interval=cfg.get("interval"),
+        fmu_slave=fmu_slave,
     )
     try:
-        report = run_scenario(run_dir, opts, fmu_slave=fmu_slave)
+        report = run_scenario(run_dir, opts)
     except MasterError as exc:
         print(f"crane-cosim sweep --run-one: error: {exc}", file=sys.stderr)
         return 2
