@@ -74,7 +74,7 @@ class CraneScenario:
     Parameters
     ----------
     name : str
-        System name.
+        Name of the :class:`~crane_cosim.master.system.SystemSpec` built from it.
     obstacles : sequence of Box
         True obstacles (at most :data:`N_SLOTS` = 32).
     start, goal : tuple of float

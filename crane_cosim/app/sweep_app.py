@@ -34,6 +34,9 @@ DEFAULT_APP = f"{__package__}.crane_sweep"
 class SweepApp:
     """The system-specific parts of a sweep (all callables are module-level functions).
 
+    An application module exposes one as ``APP``; a sweep file's ``app`` names the
+    module and :func:`get_app` finds it (default :data:`DEFAULT_APP`, the crane's).
+
     Parameters
     ----------
     name : str
