@@ -239,7 +239,9 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
     planner every ``k`` ticks (their outputs published at the end of their step).
 
     ``job``: ``ssp`` (path or ``SystemSpec``), ``csv``, ``signals``, ``interval_ticks``;
-    ``core`` 1: the plant and the controller run their compiled C cores.
+    ``core`` 1: the plant and the controller run their compiled C cores, the ticks
+    between two slow steps in one C call (``ccore.run_pair``; with ``shares`` their
+    cost is all in ``plant``).
     """
     import numpy as np
     from crane_cosim.master.engine.schedule import Clock
@@ -292,38 +294,49 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
     hypot, array = math.hypot, np.array
     row(clock.time(0))
     rows = 1
-    for n in range(n_end):
-        if n % k == 0:
-            t0 = pc() if shares else 0.0
-            r_new = sensor.measure(po.x_t, po.y_t)
-            t1 = pc() if shares else 0.0
-            grid = rec.update(r, po.x_t, po.y_t)
-            step = planner.update(
-                array([po.x_load, po.y_load, po.z_load]),
-                hypot(po.vx_t, po.vy_t),
-                grid,
-                array([po.x_t, po.y_t, po.z_load]),
-            )
-            t2 = pc() if shares else 0.0
-            x, y, z = (float(c) for c in step.np)
-            pending = (array(r_new, float), (x, y, z), step)
-            if shares:
-                cost["sensor"] += t1 - t0
-                cost["planner"] += t2 - t1
+    if core:  # the k ticks of the pair between two slow steps in one C call
+        from crane_cosim.crane_components.ccore import run_pair
+    for n0 in range(0, n_end, k):  # one slow period: sensor and planner, then k ticks
         t0 = pc() if shares else 0.0
-        plant.step(h, *u)
+        r_new = sensor.measure(po.x_t, po.y_t)
         t1 = pc() if shares else 0.0
-        u = ctrl.step(target, po)  # the plant outputs published before this tick
+        grid = rec.update(r, po.x_t, po.y_t)
+        step = planner.update(
+            array([po.x_load, po.y_load, po.z_load]),
+            hypot(po.vx_t, po.vy_t),
+            grid,
+            array([po.x_t, po.y_t, po.z_load]),
+        )
         t2 = pc() if shares else 0.0
-        po = plant.outputs()
+        x, y, z = (float(c) for c in step.np)
+        pending = (array(r_new, float), (x, y, z), step)
         if shares:
-            cost["plant"] += t1 - t0 + pc() - t2
-            cost["controller"] += t2 - t1
-        if (n + 1) % k == 0:  # the slow step ends: its outputs are published now
-            r, target, last_step = pending
-        if (n + 1) % every == 0:
+            cost["sensor"] += t1 - t0
+            cost["planner"] += t2 - t1
+        m = min(k, n_end - n0)
+        if core:
             t0 = pc() if shares else 0.0
-            row(clock.time(n + 1))
+            u = run_pair(plant, ctrl, h, target, u, m)
+            po = plant.outputs()
+            if shares:
+                cost["plant"] += pc() - t0  # plant and controller together
+        else:
+            for _ in range(m):
+                t0 = pc() if shares else 0.0
+                plant.step(h, *u)
+                t1 = pc() if shares else 0.0
+                u = ctrl.step(target, po)  # the plant outputs published before this tick
+                t2 = pc() if shares else 0.0
+                po = plant.outputs()
+                if shares:
+                    cost["plant"] += t1 - t0 + pc() - t2
+                    cost["controller"] += t2 - t1
+        n = n0 + m
+        if n % k == 0:  # the slow step ends: its outputs are published now
+            r, target, last_step = pending
+        if n % every == 0:
+            t0 = pc() if shares else 0.0
+            row(clock.time(n))
             rows += 1
             if shares:
                 cost["recording"] += pc() - t0

@@ -59,6 +59,7 @@ __all__ = [
     "make_controller",
     "make_plant",
     "native_available",
+    "run_pair",
 ]
 
 #: ``core`` values: the Python reference core, the compiled C core.
@@ -93,6 +94,7 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "ccc_reset": (None, [_VP]),
     "ccc_step": (_I, [_VP, _VP]),
     "ccc_profile_done": (_I, [_VP]),
+    "ccpair_run": (_L, [_VP, _VP, _D, _VP, _VP, _L, _VP]),
 }
 
 
@@ -395,7 +397,7 @@ class NativeAntiSwayController(_CObject):
         If the library cannot be built or loaded.
     """
 
-    _TRANSIENT = ("_lib", "_buf", "_in", "_cstep")
+    _TRANSIENT = ("_lib", "_buf", "_in", "_cstep", "_pair_in")
 
     def __init__(
         self,
@@ -441,6 +443,7 @@ class NativeAntiSwayController(_CObject):
         self._in = ctypes.create_string_buffer(_INPUT.size)
         self._in_addr = ctypes.addressof(self._in)
         self._cstep = self._lib.ccc_step
+        self._pair_in = (ctypes.c_double * 12)()  # run_pair's input buffer
 
     def reset(self) -> None:
         """As :meth:`AntiSwayController.reset`."""
@@ -496,6 +499,73 @@ class NativeAntiSwayController(_CObject):
             raise InputError("state", state, f"must be {len(self._buf.raw) // 8 + 1} floats")
         ctypes.memmove(self._addr, raw, len(raw) - 8)
         self._ticks = int(struct.unpack("d", raw[-8:])[0])
+
+
+# =========================================================================== the 1 ms pair
+def run_pair(
+    plant: NativeCranePlant,
+    ctrl: NativeAntiSwayController,
+    h: float,
+    target: tuple[float, float, float],
+    u: tuple[float, float, float],
+    n: int,
+) -> tuple[float, float, float]:
+    """``n`` ticks of the native plant and controller in one C call.
+
+    Each tick is ``plant.step(h, *u)``, then ``u = ctrl.step(target, meas)`` with
+    ``meas`` the plant outputs from before that tick's step (a Jacobi master's
+    order): the same calls in C as ``n`` rounds of the two methods, so the same
+    numbers, without ``2 n`` crossings from Python.
+
+    Parameters
+    ----------
+    plant : NativeCranePlant
+        The plant core (its state advances by ``n`` steps of ``h``).
+    ctrl : NativeAntiSwayController
+        The controller core (``n`` ticks).
+    h : float
+        Step size [s] of both, finite and > 0.
+    target : tuple of float
+        The target ``(x, y, z)`` [m] held over the ``n`` ticks.
+    u : tuple of float
+        The voltages ``(u_x, u_y, u_z)`` [V] the plant steps with at the first tick.
+    n : int
+        Number of ticks, >= 0.
+
+    Returns
+    -------
+    tuple of float
+        The controller's voltages ``(u_x, u_y, u_z)`` [V] after the last tick.
+
+    Raises
+    ------
+    ParameterError, InputError
+        As ``plant.step`` / ``ctrl.step`` at the tick that fails; the ticks before
+        it have been made.
+    """
+    if n > 0 and h != plant._h_coef:  # the first tick in Python: checks h, sets coefficients
+        before = plant.outputs()
+        plant.step(h, *u)
+        u = ctrl.step(target, before)
+        n -= 1
+    if n <= 0:
+        return u
+    buf = ctrl._pair_in
+    buf[0], buf[1], buf[2] = target
+    uv, why = _doubles(u), ctypes.c_int()
+    done = plant._lib.ccpair_run(plant._addr, ctrl._addr, h, buf, uv, n, ctypes.byref(why))
+    code = why.value
+    if h != plant._h_last:
+        plant._t_base += plant._n * plant._h_last
+        plant._n = 0
+        plant._h_last = h
+    plant._n += done + (code >= 16)
+    ctrl._ticks += done
+    if code >= 16:
+        raise InputError(_INPUT_NAMES[code - 17], buf[code - 17], "must be finite")
+    if code:
+        plant.step(h, uv[0], uv[1], uv[2])  # raises the plant's error for that tick
+    return uv[0], uv[1], uv[2]
 
 
 # =========================================================================== selection

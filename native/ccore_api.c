@@ -202,3 +202,43 @@ int ccc_step(CcController *c, const double *in) {
 int ccc_profile_done(const CcController *c) {
     return c->ctl.x.traj.done && c->ctl.y.traj.done && c->ctl.z.done;
 }
+
+/* ------------------------------------------------------------------ the 1 ms pair */
+/* n ticks of plant and controller as a Jacobi master steps them: at each tick the
+ * plant steps with the voltages u held, then the controller steps on the target and
+ * the plant outputs published before that tick, and u becomes its new voltages. The
+ * same calls as n rounds of ccp_step and ccc_step, so the same doubles.
+ * in: 12 doubles, the target x y z on entry; the rest is the controller's input of
+ * the last tick (ccc_step's order). Returns the number of whole ticks done (n), or
+ * at the first failure the tick it failed in, with *why the plant's code (1 to 4,
+ * nothing stepped in that tick) or 16 + the controller's (the plant had stepped). */
+long ccpair_run(CcPlant *p, CcController *c, double h, double *in, double *u, long n,
+                int *why) {
+    long i;
+    int rc;
+    *why = 0;
+    for (i = 0; i < n; i++) {
+        const CmOutputs *o = &p->out;
+        in[3] = o->x_t; /* the outputs before this tick's plant step */
+        in[4] = o->y_t;
+        in[5] = o->vx_t;
+        in[6] = o->vy_t;
+        in[7] = o->alpha;
+        in[8] = o->beta;
+        in[9] = o->dalpha;
+        in[10] = o->dbeta;
+        in[11] = o->z_load;
+        rc = ccp_step(p, h, u[0], u[1], u[2]);
+        if (rc) {
+            *why = rc;
+            return i;
+        }
+        rc = ccc_step(c, in);
+        if (rc) {
+            *why = 16 + rc;
+            return i;
+        }
+        memcpy(u, c->out, 3 * sizeof(double));
+    }
+    return n;
+}

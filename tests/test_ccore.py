@@ -209,3 +209,38 @@ def test_paper_run_native_cores_match_python(tmp_path: Path, stop: float) -> Non
     assert py.shape == c.shape and py.shape[0] == round(stop / 0.05) + 1
     assert np.max(np.abs(py[:, 1:]).max(axis=0)) > 0.1  # the crane did move
     assert np.max(np.abs(py - c)) <= TOL
+
+
+def test_run_pair_matches_python_tick_by_tick() -> None:
+    """``ccore.run_pair`` (n ticks in one C call) against the Python cores stepped one tick
+    at a time in the same (Jacobi) order, over target changes and a fresh step size."""
+    p_py, c_py = CranePlant(P, linear=False), AntiSwayController(P)
+    p_c, c_c = ccore.NativeCranePlant(P, linear=False), ccore.NativeAntiSwayController(P)
+    u_py = u_c = (0.0, 0.0, 0.0)
+    targets = [(0.6, 0.4, 0.1), (0.3, 0.45, 0.25)]
+    worst = 0.0
+    for block in range(80):  # 80 blocks of 50 ticks; the first one sets the coefficients
+        target = targets[block // 40]
+        for _ in range(50):
+            meas = p_py.outputs()
+            p_py.step(1e-3, *u_py)
+            u_py = c_py.step(target, meas)
+        u_c = ccore.run_pair(p_c, c_c, 1e-3, target, u_c, 50)
+        dev = np.abs(np.subtract((*u_py, *p_py.output_values()), (*u_c, *p_c.output_values())))
+        worst = max(worst, float(np.max(dev)))
+    assert worst <= TOL and max(abs(v) for v in u_py) > 0.1  # it moved
+    assert p_c.time == p_py.time and c_c.time == c_py.time
+    assert ccore.run_pair(p_c, c_c, 1e-3, target, u_c, 0) == u_c
+    assert p_c.time == p_py.time
+
+
+def test_run_pair_bad_input_named() -> None:
+    p, c = ccore.NativeCranePlant(P, linear=False), ccore.NativeAntiSwayController(P)
+    ccore.run_pair(p, c, 1e-3, (0.5, 0.4, 0.1), (0.0, 0.0, 0.0), 10)
+    with pytest.raises(InputError) as exc:
+        ccore.run_pair(p, c, 1e-3, (0.5, math.nan, 0.1), (0.0, 0.0, 0.0), 10)
+    assert exc.value.name == "target[1]"
+    assert p.time == pytest.approx(11e-3) and c.time == pytest.approx(10e-3)  # plant stepped
+    with pytest.raises(InputError) as exc:
+        ccore.run_pair(p, c, 1e-3, (0.5, 0.4, 0.1), (0.0, math.inf, 0.0), 10)
+    assert exc.value.name == "u_y" and p.time == pytest.approx(11e-3)
