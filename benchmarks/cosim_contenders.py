@@ -234,6 +234,16 @@ def native_cores(sl: dict[str, Any]) -> None:
     sl["controller"].core = NativeAntiSwayController(py_ctrl.params, py_ctrl.config, py_ctrl.h)
 
 
+def _pair_ticks(plant: Any, ctrl: Any, h: float, target: Any, u: Any, po: Any, m: int) -> Any:
+    """``m`` ticks of the Python plant and controller (Jacobi), the methods bound once."""
+    step, ctrl_step, outputs = plant.step, ctrl.step, plant.outputs
+    for _ in range(m):
+        step(h, *u)
+        u = ctrl_step(target, po)  # the plant outputs published before this tick
+        po = outputs()
+    return u, po
+
+
 def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> dict[str, Any]:
     """The cores in one Python loop: Jacobi, plant and controller every tick, sensor and
     planner every ``k`` ticks (their outputs published at the end of their step).
@@ -320,6 +330,8 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
             po = plant.outputs()
             if shares:
                 cost["plant"] += pc() - t0  # plant and controller together
+        elif not shares:
+            u, po = _pair_ticks(plant, ctrl, h, target, u, po, m)
         else:
             for _ in range(m):
                 t0 = pc() if shares else 0.0

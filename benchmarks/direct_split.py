@@ -13,6 +13,7 @@ Usage::
 
     .venv/bin/python -m benchmarks.direct_split --runs 3 --json
     .venv/bin/python -m benchmarks.direct_split --tree before=/tmp/main --tree after=. --runs 3
+    .venv/bin/python -m benchmarks.direct_split --native --runs 3  # compiled plant, controller
 """
 
 from __future__ import annotations
@@ -32,8 +33,11 @@ _ROOT = Path(__file__).resolve().parents[1]
 _BLOCKS = ("plant", "controller", "sensor", "planner", "recording")
 
 
-def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
-    """In the fresh interpreter: both drives of the direct floor, timed in CPU."""
+def _child(tree: str, ssp: str, sig: str, csv: str, core: str = "0") -> dict[str, Any]:
+    """In the fresh interpreter: both drives of the direct floor, timed in CPU.
+
+    ``core`` "1": the plant and controller on their compiled cores (``drive_direct``'s
+    ``core``)."""
     import hashlib
 
     try:  # the contenders' own module (benchmarks/cosim_contenders.py), or the older layout
@@ -46,13 +50,14 @@ def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
         drive = cs._drive_direct
     cs._preload()
     job = {"ssp": ssp, "csv": csv, **json.loads(Path(sig).read_text())}
+    kw = {"core": 1} if core == "1" else {}
     c0 = time.process_time()
-    drive(job)
+    drive(job, **kw)
     cpu = time.process_time() - c0
     with open(csv, "rb") as f:
         data = f.read()
     time.perf_counter = time.process_time  # the block timers count CPU now
-    res = drive(job, shares=True)
+    res = drive(job, shares=True, **kw)
 
     return {
         "cpu_s": cpu,
@@ -61,13 +66,14 @@ def _child(tree: str, ssp: str, sig: str, csv: str) -> dict[str, Any]:
     }
 
 
-def _run(tree: Path, ssp: Path, sig: Path, work: Path) -> dict[str, Any]:
+def _run(tree: Path, ssp: Path, sig: Path, work: Path, core: int = 0) -> dict[str, Any]:
     out = work / "child.json"
     code = (
         "import json,sys; "
         "import importlib.util as u; s=u.spec_from_file_location('ds', sys.argv[2]); "
         "m=u.module_from_spec(s); s.loader.exec_module(m); "
-        "open(sys.argv[6],'w').write(json.dumps(m._child(*sys.argv[1:2], *sys.argv[3:6])))"
+        "r=m._child(sys.argv[1], *sys.argv[3:6], *sys.argv[7:]); "
+        "open(sys.argv[6],'w').write(json.dumps(r))"
     )
     env = {
         **os.environ,
@@ -86,6 +92,7 @@ def _run(tree: Path, ssp: Path, sig: Path, work: Path) -> dict[str, Any]:
             str(sig),
             str(work / "d.csv"),
             str(out),
+            *(["1"] if core else []),
         ],
         cwd=tree,  # the tree first on the module path (cwd, then PYTHONPATH)
         env=env,
@@ -101,13 +108,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--fmu-dir", type=Path, default=None, help="crane FMUs for the SSP (default: build)"
     )
+    ap.add_argument("--native", action="store_true", help="the compiled plant and controller cores")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     trees = dict(t.split("=", 1) for t in args.tree) or {"this": str(_ROOT)}
     trees = {k: Path(v).resolve() for k, v in trees.items()}
     from benchmarks import cosim_speed as cs
 
-    report: dict[str, Any] = {"runs": args.runs, "load_average_1min": [os.getloadavg()[0]]}
+    report: dict[str, Any] = {
+        "runs": args.runs,
+        "core": "native" if args.native else "python",
+        "load_average_1min": [os.getloadavg()[0]],
+    }
     with tempfile.TemporaryDirectory(prefix="direct-split-") as tmp:
         work = Path(tmp)
         ssp, sig = cs._build_crane(work, args.fmu_dir, 60.0)
@@ -116,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         runs: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
         for i in range(args.runs):
             for name, tree in trees.items():
-                runs[name].append(_run(tree, ssp, sig_path, work))
+                runs[name].append(_run(tree, ssp, sig_path, work, int(args.native)))
                 print(
                     f"  run {i + 1}/{args.runs} {name}: {runs[name][-1]['cpu_s']:.3f} s CPU",
                     file=sys.stderr,
