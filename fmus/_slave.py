@@ -161,6 +161,7 @@ class CraneSlave(Fmi2Slave):
         self.memo: dict[str, Any] = {}  # adapter-side state (saved with the FMU state)
         self.phase = "instantiated"  # -> "initialization" -> "step" | "failed"
         self.failure = ""
+        self._stale = False  # a parameter was set since the outputs were last computed
         self._checkpoint: Any = None  # roll-back point (see do_step) ...
         self._journal: list[tuple[float, float, dict[str, Any]]] = []  # ... and steps since
         self._input_names = [v.name for v in self.VARIABLES if v.causality == "input"]
@@ -247,6 +248,8 @@ class CraneSlave(Fmi2Slave):
             )
             return
         self.values[var.name] = _CAST[var.type](value)
+        if var.causality == "parameter":
+            self._stale = True  # outputs follow at the next read (see _read)
 
     def _build(self) -> bool:
         params = {v.name: self.values[v.name] for v in self.VARIABLES if v.causality == "parameter"}
@@ -257,10 +260,26 @@ class CraneSlave(Fmi2Slave):
             self.core = self.make_core(params)
             self.outputs = self.read_outputs()
             self._checkpoint, self._journal = None, []
+            self._stale = False
         except Exception as exc:  # never let an exception reach pythonfmu (-> fmi2Fatal)
             self.failure = f"initialisation failed: {exc}"
             return False
         return True
+
+    def _refresh(self) -> None:
+        """Recompute the outputs from the parameters set so far (initialisation only).
+
+        A master reads outputs between fmi2EnterInitializationMode and
+        fmi2ExitInitializationMode (FMI 2.0, section 4.2.4): they must be those of
+        the parameters it has set, not the declared start values. A parameter set
+        that cannot be built leaves the previous outputs; the failure is reported
+        when initialisation ends.
+        """
+        self._stale = False
+        if self.phase in ("instantiated", "initialization"):
+            failure = self.failure
+            if not self._build():
+                self.failure = failure
 
     def enter_initialization_mode(self) -> None:
         if self.phase != "instantiated":
@@ -401,6 +420,8 @@ class CraneSlave(Fmi2Slave):
         self.log(f"{what}: bad value reference or type in {list(vrs)}: {exc}", Fmi2Status.error)
 
     def _read(self, typ: str, vrs: list[int]) -> list[Any]:
+        if self._stale:  # before initialisation ends, outputs follow the parameters set
+            self._refresh()
         cast, o = _CAST[typ], self.outputs
         key = (typ, *vrs)
         get = self._getters.get(key)

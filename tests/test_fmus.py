@@ -28,6 +28,8 @@ from fmpy.validation import validate_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNNER = "tests.fmu_helpers.runner"  # run as python -m from ROOT
+PLANT_NAMES = ("x_t", "y_t", "vx_t", "vy_t", "alpha", "beta", "dalpha", "dbeta", "L")
+PLANT_NAMES += ("x_load", "y_load", "z_load")  # = fmu_helpers.runner.PLANT_OUT
 NAMES = ("CranePlant", "UltrasonicSensor", "PathPlanner", "AntiSwayController")
 
 #: The sensor model's parameters, pinned alike in the sensor and the planner.
@@ -273,9 +275,13 @@ def test_steered_sensor_matches_core_and_turret_and_restores_mid_turn(built: Pat
 
 
 def test_instances_and_fmus_are_independent(built: Path) -> None:
-    fmu, core = _scenario("independent", built)["plants"]
+    r = _scenario("independent", built)
+    fmu, core = r["plants"]
     assert fmu == core
     assert fmu[-1][:12] != fmu[-1][12:]
+    fmu, core = r["init"]  # read between fmi2EnterInitializationMode and ExitInitializationMode
+    assert fmu == core
+    assert fmu[12 + PLANT_NAMES.index("x_load")] == 0.3 != fmu[PLANT_NAMES.index("x_load")]
 
 
 def test_bad_calls_give_fmi_statuses_and_messages(built: Path) -> None:

@@ -289,10 +289,14 @@ def scenario_independent(d: Path) -> dict:
     for o in others:
         o.init()
     p1 = Fmu(d / "CranePlant.fmu", "p1")
-    p2 = Fmu(d / "CranePlant.fmu", "p2", L0=0.4, linear=False)
+    p2 = Fmu(d / "CranePlant.fmu", "p2", L0=0.4, x0=0.3, y0=0.2, linear=False)
+    c1 = PlantCore()
+    c2 = PlantCore(DEFAULT_PARAMETERS.replace(L0=0.4, x0=0.3, y0=0.2), linear=False)
+    # outputs read in initialisation mode: those of the parameters set, not the defaults
+    init = [p1.get(*PLANT_OUT) + p2.get(*PLANT_OUT)]
+    init.append([getattr(c.outputs(), n) for c in (c1, c2) for n in PLANT_OUT])
     p1.init()
     p2.init()
-    c1, c2 = PlantCore(), PlantCore(DEFAULT_PARAMETERS.replace(L0=0.4), linear=False)
     a, b = [], []
     for k in range(300):
         p1.set(u_x=1.0, u_y=0.0, u_z=0.0)
@@ -308,7 +312,7 @@ def scenario_independent(d: Path) -> dict:
         b[-1] += [getattr(c2.outputs(), n) for n in PLANT_OUT]
     for f in (*others, p1, p2):
         f.free()
-    return {"plants": [a, b]}
+    return {"plants": [a, b], "init": init}
 
 
 def scenario_bad(d: Path) -> dict:
