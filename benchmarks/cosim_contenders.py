@@ -250,7 +250,7 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
 
     ``job``: ``ssp`` (path or ``SystemSpec``), ``csv``, ``signals``, ``interval_ticks``;
     ``core`` 1: the plant and the controller run their compiled C cores, the ticks
-    between two slow steps in one C call (``ccore.run_pair``; with ``shares`` their
+    between two slow steps in one C call (``ccore_pair.run_pair``; with ``shares`` their
     cost is all in ``plant``).
     """
     import numpy as np
@@ -305,7 +305,7 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
     row(clock.time(0))
     rows = 1
     if core:  # the k ticks of the pair between two slow steps in one C call
-        from crane_cosim.crane_components.ccore import run_pair
+        from crane_cosim.crane_components.ccore_pair import run_pair
     for n0 in range(0, n_end, k):  # one slow period: sensor and planner, then k ticks
         t0 = pc() if shares else 0.0
         r_new = sensor.measure(po.x_t, po.y_t)

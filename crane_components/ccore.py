@@ -59,7 +59,6 @@ __all__ = [
     "make_controller",
     "make_plant",
     "native_available",
-    "run_pair",
 ]
 
 #: ``core`` values: the Python reference core, the compiled C core.
@@ -346,11 +345,14 @@ class NativeCranePlant(_CObject, CranePlant):
             if rc == 4:
                 raise ParameterError(name, value, "step size without coefficients")
             raise InputError(name, value, "must be finite")
+        self._advance_clock(h, 1)
+
+    def _advance_clock(self, h: float, n: int) -> None:  # the time bookkeeping of n steps
         if h != self._h_last:
             self._t_base += self._n * self._h_last
             self._n = 0
             self._h_last = h
-        self._n += 1
+        self._n += n
 
 
 # =========================================================================== controller
@@ -499,73 +501,6 @@ class NativeAntiSwayController(_CObject):
             raise InputError("state", state, f"must be {len(self._buf.raw) // 8 + 1} floats")
         ctypes.memmove(self._addr, raw, len(raw) - 8)
         self._ticks = int(struct.unpack("d", raw[-8:])[0])
-
-
-# =========================================================================== the 1 ms pair
-def run_pair(
-    plant: NativeCranePlant,
-    ctrl: NativeAntiSwayController,
-    h: float,
-    target: tuple[float, float, float],
-    u: tuple[float, float, float],
-    n: int,
-) -> tuple[float, float, float]:
-    """``n`` ticks of the native plant and controller in one C call.
-
-    Each tick is ``plant.step(h, *u)``, then ``u = ctrl.step(target, meas)`` with
-    ``meas`` the plant outputs from before that tick's step (a Jacobi master's
-    order): the same calls in C as ``n`` rounds of the two methods, so the same
-    numbers, without ``2 n`` crossings from Python.
-
-    Parameters
-    ----------
-    plant : NativeCranePlant
-        The plant core (its state advances by ``n`` steps of ``h``).
-    ctrl : NativeAntiSwayController
-        The controller core (``n`` ticks).
-    h : float
-        Step size [s] of both, finite and > 0.
-    target : tuple of float
-        The target ``(x, y, z)`` [m] held over the ``n`` ticks.
-    u : tuple of float
-        The voltages ``(u_x, u_y, u_z)`` [V] the plant steps with at the first tick.
-    n : int
-        Number of ticks, >= 0.
-
-    Returns
-    -------
-    tuple of float
-        The controller's voltages ``(u_x, u_y, u_z)`` [V] after the last tick.
-
-    Raises
-    ------
-    ParameterError, InputError
-        As ``plant.step`` / ``ctrl.step`` at the tick that fails; the ticks before
-        it have been made.
-    """
-    if n > 0 and h != plant._h_coef:  # the first tick in Python: checks h, sets coefficients
-        before = plant.outputs()
-        plant.step(h, *u)
-        u = ctrl.step(target, before)
-        n -= 1
-    if n <= 0:
-        return u
-    buf = ctrl._pair_in
-    buf[0], buf[1], buf[2] = target
-    uv, why = _doubles(u), ctypes.c_int()
-    done = plant._lib.ccpair_run(plant._addr, ctrl._addr, h, buf, uv, n, ctypes.byref(why))
-    code = why.value
-    if h != plant._h_last:
-        plant._t_base += plant._n * plant._h_last
-        plant._n = 0
-        plant._h_last = h
-    plant._n += done + (code >= 16)
-    ctrl._ticks += done
-    if code >= 16:
-        raise InputError(_INPUT_NAMES[code - 17], buf[code - 17], "must be finite")
-    if code:
-        plant.step(h, uv[0], uv[1], uv[2])  # raises the plant's error for that tick
-    return uv[0], uv[1], uv[2]
 
 
 # =========================================================================== selection

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from crane_cosim.crane_components import ccore
+from crane_cosim.crane_components import ccore, ccore_pair
 from crane_cosim.crane_components.controller import CASE1, AntiSwayController, ControllerConfig
 from crane_cosim.crane_components.errors import InputError, ParameterError
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS as P
@@ -212,7 +212,7 @@ def test_paper_run_native_cores_match_python(tmp_path: Path, stop: float) -> Non
 
 
 def test_run_pair_matches_python_tick_by_tick() -> None:
-    """``ccore.run_pair`` (n ticks in one C call) against the Python cores stepped one tick
+    """``ccore_pair.run_pair`` (n ticks in one C call) against the Python cores stepped one tick
     at a time in the same (Jacobi) order, over target changes and a fresh step size."""
     p_py, c_py = CranePlant(P, linear=False), AntiSwayController(P)
     p_c, c_c = ccore.NativeCranePlant(P, linear=False), ccore.NativeAntiSwayController(P)
@@ -225,22 +225,22 @@ def test_run_pair_matches_python_tick_by_tick() -> None:
             meas = p_py.outputs()
             p_py.step(1e-3, *u_py)
             u_py = c_py.step(target, meas)
-        u_c = ccore.run_pair(p_c, c_c, 1e-3, target, u_c, 50)
+        u_c = ccore_pair.run_pair(p_c, c_c, 1e-3, target, u_c, 50)
         dev = np.abs(np.subtract((*u_py, *p_py.output_values()), (*u_c, *p_c.output_values())))
         worst = max(worst, float(np.max(dev)))
     assert worst <= TOL and max(abs(v) for v in u_py) > 0.1  # it moved
     assert p_c.time == p_py.time and c_c.time == c_py.time
-    assert ccore.run_pair(p_c, c_c, 1e-3, target, u_c, 0) == u_c
+    assert ccore_pair.run_pair(p_c, c_c, 1e-3, target, u_c, 0) == u_c
     assert p_c.time == p_py.time
 
 
 def test_run_pair_bad_input_named() -> None:
     p, c = ccore.NativeCranePlant(P, linear=False), ccore.NativeAntiSwayController(P)
-    ccore.run_pair(p, c, 1e-3, (0.5, 0.4, 0.1), (0.0, 0.0, 0.0), 10)
+    ccore_pair.run_pair(p, c, 1e-3, (0.5, 0.4, 0.1), (0.0, 0.0, 0.0), 10)
     with pytest.raises(InputError) as exc:
-        ccore.run_pair(p, c, 1e-3, (0.5, math.nan, 0.1), (0.0, 0.0, 0.0), 10)
+        ccore_pair.run_pair(p, c, 1e-3, (0.5, math.nan, 0.1), (0.0, 0.0, 0.0), 10)
     assert exc.value.name == "target[1]"
     assert p.time == pytest.approx(11e-3) and c.time == pytest.approx(10e-3)  # plant stepped
     with pytest.raises(InputError) as exc:
-        ccore.run_pair(p, c, 1e-3, (0.5, 0.4, 0.1), (0.0, math.inf, 0.0), 10)
+        ccore_pair.run_pair(p, c, 1e-3, (0.5, 0.4, 0.1), (0.0, math.inf, 0.0), 10)
     assert exc.value.name == "u_y" and p.time == pytest.approx(11e-3)
