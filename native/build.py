@@ -60,7 +60,8 @@ __all__ = [
 ]
 
 NATIVE_DIR = Path(__file__).resolve().parent
-ROOT = NATIVE_DIR.parent
+#: The interpreter environment ``native/install_qfmu.sh`` makes in the repository root.
+QFMU_VENV = NATIVE_DIR.parent / ".venv-qfmu"
 _FORMAT = "crane-cosim-native-fmu-2"  # bump when the layout produced here changes
 _CFLAGS = (
     "-std=c99",
@@ -211,7 +212,7 @@ def qfmu_python() -> str | None:
     str or None
         Path of the interpreter.
     """
-    candidates = [os.environ.get("CRANE_QFMU_PYTHON", ""), str(ROOT / ".venv-qfmu/bin/python")]
+    candidates = [os.environ.get("CRANE_QFMU_PYTHON", ""), str(QFMU_VENV / "bin" / "python")]
     for c in candidates:
         if c and Path(c).is_file():
             return c

@@ -19,6 +19,13 @@
 #include "controller_core.h"
 #include "crane_model.h"
 
+/* Fill a struct's fields from a flat array in the order of a field list (k counts). */
+#define FROM_ARRAY_P(name) q.name = p[k++];
+#define FROM_ARRAY_R(name) p.name = r[k++];
+#define AXIS_FROM_ARRAY(name) ax->name = v[k++];
+#define ZOH_FROM_ARRAY(name, row, col) ax->name = v[k++];
+#define MEAS_FROM_ARRAY(name) m.name = in[k++];
+
 /* ------------------------------------------------------------------ plant */
 typedef struct {
     CmModel mdl;
@@ -39,24 +46,8 @@ void ccp_offsets(size_t *state, size_t *outputs) {
  * max_substep (checked by the caller). */
 void ccp_init(CcPlant *c, const double *p, int linear) {
     CmParams q;
-    q.K_x = p[0];
-    q.K_y = p[1];
-    q.T_x = p[2];
-    q.T_y = p[3];
-    q.K_z = p[4];
-    q.T_z = p[5];
-    q.D_x = p[6];
-    q.D_y = p[7];
-    q.L0 = p[8];
-    q.L_min = p[9];
-    q.g = p[10];
-    q.m = p[11];
-    q.load_radius = p[12];
-    q.load_height = p[13];
-    q.x0 = p[14];
-    q.y0 = p[15];
-    q.z0 = p[16];
-    q.max_substep = p[17];
+    int k = 0;
+    CM_REAL_PARAMS(FROM_ARRAY_P)
     q.linear = linear ? 1 : 0;
     cm_init(&c->mdl, &q);
     cm_reset(&c->mdl, &c->st);
@@ -109,27 +100,12 @@ size_t ccc_out_offset(void) { return offsetof(CcController, out); }
  * a_max_z u_max h. Returns 0, or -1 with "NAME = value: reason" in why. */
 int ccc_init(CcController *c, const double *r, int mode, int notch, char *why, size_t n) {
     AcParams p;
-    int i;
-    p.K_x = r[0];
-    p.K_y = r[1];
-    p.T_x = r[2];
-    p.T_y = r[3];
-    p.K_z = r[4];
-    p.T_z = r[5];
-    p.D_x = r[6];
-    p.D_y = r[7];
-    p.L0 = r[8];
-    p.g = r[9];
-    p.m = r[10];
-    for (i = 0; i < 4; i++) p.Q[i] = r[11 + i];
-    p.R = r[15];
-    p.v_max_x = r[16];
-    p.v_max_y = r[17];
-    p.v_max_z = r[18];
-    p.a_max = r[19];
-    p.a_max_z = r[20];
-    p.u_max = r[21];
-    p.h = r[22];
+    int i, k = 0;
+    AC_PLANT_PARAMS(FROM_ARRAY_R)
+    for (i = 0; i < 4; i++) p.Q[i] = r[k++];
+    p.R = r[k++];
+    AC_LIMITS(FROM_ARRAY_R)
+    p.h = r[k++];
     p.mode = mode;
     p.notch = notch;
     memset(c->out, 0, sizeof c->out);
@@ -140,24 +116,10 @@ int ccc_init(CcController *c, const double *r, int mode, int notch, char *why, s
  * notch b0 b1 b2 a1 a2, ZOH a01 b0 a11 b1 a21 a22 a23 b2 a31 a32 a33 b3. */
 void ccc_set_axis(CcController *c, int which, const double *v) {
     AcAxis *ax = which ? &c->ctl.y : &c->ctl.x;
+    int k = 4; /* after F */
     memcpy(ax->F, v, sizeof ax->F);
-    ax->nb0 = v[4];
-    ax->nb1 = v[5];
-    ax->nb2 = v[6];
-    ax->na1 = v[7];
-    ax->na2 = v[8];
-    ax->a01 = v[9];
-    ax->b0 = v[10];
-    ax->a11 = v[11];
-    ax->b1 = v[12];
-    ax->a21 = v[13];
-    ax->a22 = v[14];
-    ax->a23 = v[15];
-    ax->b2 = v[16];
-    ax->a31 = v[17];
-    ax->a32 = v[18];
-    ax->a33 = v[19];
-    ax->b3 = v[20];
+    AC_NOTCH(AXIS_FROM_ARRAY)
+    AC_ZOH(ZOH_FROM_ARRAY)
 }
 
 void ccc_set_hoist(CcController *c, double z_gain, double kz_inv, double umax) {
@@ -181,18 +143,10 @@ void ccc_reset(CcController *c) {
  * (nothing changed). */
 int ccc_step(CcController *c, const double *in) {
     AcMeas m;
-    int i;
+    int i, k = 3; /* k: the measurement follows the target */
     for (i = 0; i < 12; i++)
         if (!isfinite(in[i])) return i + 1;
-    m.x_t = in[3];
-    m.y_t = in[4];
-    m.vx_t = in[5];
-    m.vy_t = in[6];
-    m.alpha = in[7];
-    m.beta = in[8];
-    m.dalpha = in[9];
-    m.dbeta = in[10];
-    m.z_load = in[11];
+    AC_MEAS(MEAS_FROM_ARRAY)
     ac_step(&c->ctl, in, &m);
     publish(c);
     return 0;

@@ -486,18 +486,9 @@ static int axis_init(AcAxis *ax, const AcParams *p, int which, double *F_out, in
             return -1;
         }
     }
-    ax->a01 = E[1];
-    ax->b0 = E[4];
-    ax->a11 = E[6];
-    ax->b1 = E[9];
-    ax->a21 = E[11];
-    ax->a22 = E[12];
-    ax->a23 = E[13];
-    ax->b2 = E[14];
-    ax->a31 = E[16];
-    ax->a32 = E[17];
-    ax->a33 = E[18];
-    ax->b3 = E[19];
+#define ZOH_FROM_E(name, row, col) ax->name = E[5 * (row) + (col)];
+    AC_ZOH(ZOH_FROM_E)
+#undef ZOH_FROM_E
     return 0;
 }
 

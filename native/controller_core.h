@@ -14,12 +14,28 @@
 
 #include <stddef.h>
 
+/* Field lists: X(name) once per field, in declaration order. The names are also
+ * the FMU's variable names (FMU_R_<name> of the generated fmu_variables.h), and the
+ * order is that of the flat arrays of ccore_api.c (crane_components/ccore.py). */
+#define AC_PLANT_PARAMS(X) \
+    X(K_x) X(K_y) X(T_x) X(T_y) X(K_z) X(T_z) X(D_x) X(D_y) X(L0) X(g) X(m)
+#define AC_LIMITS(X) X(v_max_x) X(v_max_y) X(v_max_z) X(a_max) X(a_max_z) X(u_max)
+#define AC_MEAS(X) X(x_t) X(y_t) X(vx_t) X(vy_t) X(alpha) X(beta) X(dalpha) X(dbeta) X(z_load)
+/* An axis's notch coefficients (a0 = 1), and its exact-ZOH reference model:
+ * X(name, row, column) of the entry in expm([[A h, B h], [0, 0]]) (5 x 5). */
+#define AC_NOTCH(X) X(nb0) X(nb1) X(nb2) X(na1) X(na2)
+#define AC_ZOH(X)                                                                         \
+    X(a01, 0, 1) X(b0, 0, 4) X(a11, 1, 1) X(b1, 1, 4) X(a21, 2, 1) X(a22, 2, 2) X(a23, 2, 3) \
+    X(b2, 2, 4) X(a31, 3, 1) X(a32, 3, 2) X(a33, 3, 3) X(b3, 3, 4)
+#define AC_DOUBLE_FIELD(name) double name;
+#define AC_ZOH_FIELD(name, row, col) double name;
+
 /* Parameters (SI), as the Python FMU's parameters. */
 typedef struct {
-    double K_x, K_y, T_x, T_y, K_z, T_z, D_x, D_y, L0, g, m;
+    AC_PLANT_PARAMS(AC_DOUBLE_FIELD)
     double Q[4], R;
     int mode; /* 0 feed-forward, 1 2-DOF */
-    double v_max_x, v_max_y, v_max_z, a_max, a_max_z, u_max;
+    AC_LIMITS(AC_DOUBLE_FIELD)
     int notch;
     double h; /* control period [s] */
 } AcParams;
@@ -39,11 +55,11 @@ typedef struct {
 typedef struct {
     double K;
     AcTrap traj;
-    double nb0, nb1, nb2, na1, na2; /* notch coefficients, a0 = 1 */
+    AC_NOTCH(AC_DOUBLE_FIELD)       /* notch coefficients, a0 = 1 */
     double z1, z2;                  /* notch state (direct form II transposed) */
     int use_notch, feedback;
     double F[4];                           /* LQR gain */
-    double a01, b0, a11, b1, a21, a22, a23, b2, a31, a32, a33, b3; /* exact ZOH */
+    AC_ZOH(AC_ZOH_FIELD)                   /* exact ZOH */
     double pr, vr, thr, omr;               /* reference state */
     double omega_n, zeta;
 } AcAxis;
@@ -63,7 +79,7 @@ typedef struct {
 
 /* Measurement of one tick (controller inputs). */
 typedef struct {
-    double x_t, y_t, vx_t, vy_t, alpha, beta, dalpha, dbeta, z_load;
+    AC_MEAS(AC_DOUBLE_FIELD)
 } AcMeas;
 
 /* Continuous-time (A, B) of one axis (row-major 4 x 4, 4), as

@@ -13,31 +13,18 @@
 
 #include "fmi2_layer.h"
 
+#define FROM_VALUE(name) p->name = r[FMU_R_##name];
+#define MEAS_FROM_VALUE(name) m.name = r[FMU_R_##name];
+
 static void params_from_values(const FmuData *d, AcParams *p) {
+    static const int q[4] = {FMU_R_Q_1, FMU_R_Q_2, FMU_R_Q_3, FMU_R_Q_4};
     const double *r = d->r;
-    p->K_x = r[FMU_R_K_x];
-    p->K_y = r[FMU_R_K_y];
-    p->T_x = r[FMU_R_T_x];
-    p->T_y = r[FMU_R_T_y];
-    p->K_z = r[FMU_R_K_z];
-    p->T_z = r[FMU_R_T_z];
-    p->D_x = r[FMU_R_D_x];
-    p->D_y = r[FMU_R_D_y];
-    p->L0 = r[FMU_R_L0];
-    p->g = r[FMU_R_g];
-    p->m = r[FMU_R_m];
-    p->Q[0] = r[FMU_R_Q_1];
-    p->Q[1] = r[FMU_R_Q_2];
-    p->Q[2] = r[FMU_R_Q_3];
-    p->Q[3] = r[FMU_R_Q_4];
+    int i;
+    AC_PLANT_PARAMS(FROM_VALUE)
+    for (i = 0; i < 4; i++) p->Q[i] = r[q[i]];
     p->R = r[FMU_R_R];
     p->mode = d->i[FMU_I_mode];
-    p->v_max_x = r[FMU_R_v_max_x];
-    p->v_max_y = r[FMU_R_v_max_y];
-    p->v_max_z = r[FMU_R_v_max_z];
-    p->a_max = r[FMU_R_a_max];
-    p->a_max_z = r[FMU_R_a_max_z];
-    p->u_max = r[FMU_R_u_max];
+    AC_LIMITS(FROM_VALUE)
     p->notch = d->b[FMU_B_notch] ? 1 : 0;
     p->h = r[FMU_R_control_period];
 }
@@ -111,15 +98,7 @@ int fmu_model_step(FmuData *d, double h, char *why, size_t why_size) {
     target[0] = r[FMU_R_x_n];
     target[1] = r[FMU_R_y_n];
     target[2] = r[FMU_R_z_n];
-    m.x_t = r[FMU_R_x_t];
-    m.y_t = r[FMU_R_y_t];
-    m.vx_t = r[FMU_R_vx_t];
-    m.vy_t = r[FMU_R_vy_t];
-    m.alpha = r[FMU_R_alpha];
-    m.beta = r[FMU_R_beta];
-    m.dalpha = r[FMU_R_dalpha];
-    m.dbeta = r[FMU_R_dbeta];
-    m.z_load = r[FMU_R_z_load];
+    AC_MEAS(MEAS_FROM_VALUE)
     next = d->model.ctl;
     for (k = 0; k < n; k++) ac_step(&next, target, &m); /* inputs held over the step */
     d->model.ctl = next;

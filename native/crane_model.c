@@ -362,6 +362,31 @@ static void rhs(double g, double dx, double dy, double al, double dal, double be
            dy * dbe * iL * iL;
 }
 
+/* The swing state (alpha, dalpha, beta, dbeta), or its time derivative. */
+typedef struct {
+    double a, da, b, db;
+} Swing;
+
+/* x + w * k, component by component (an RK4 stage's argument). */
+static Swing swing_advance(Swing x, double w, Swing k) {
+    Swing r;
+    r.a = x.a + w * k.a;
+    r.da = x.da + w * k.da;
+    r.b = x.b + w * k.b;
+    r.db = x.db + w * k.db;
+    return r;
+}
+
+/* The time derivative of the swing state x (rhs's accelerations). */
+static Swing swing_rate(double g, double dx, double dy, Swing x, double ax, double ay, double L,
+                        double Ld) {
+    Swing k;
+    k.a = x.da;
+    k.b = x.db;
+    rhs(g, dx, dy, x.a, x.da, x.b, x.db, ax, ay, L, Ld, &k.da, &k.db);
+    return k;
+}
+
 static void step_nonlinear(CmModel *mdl, CmState *st, double u_x, double u_y, double u_z) {
     const CmParams *p = &mdl->p;
     const CmCoef *cf = &mdl->coef;
@@ -381,30 +406,21 @@ static void step_nonlinear(CmModel *mdl, CmState *st, double u_x, double u_y, do
         double ax0 = -ex / Tx, axh = -ex * Exh / Tx, ax1 = -ex * Ex / Tx;
         double ay0 = -ey / Ty, ayh = -ey * Eyh / Ty, ay1 = -ey * Ey / Ty;
         double Lh = L, vzh = vz, L1 = L, vz1 = vz;
-        double k1a, k1b, k2a, k2b, k3a, k3b, k4a, k4b;
-        double a2, da2, b2, db2, a3, da3, b3, db3, a4, da4, b4, db4;
+        Swing x0, k1, k2, k3, k4;
         hoist_advance(&Lh, &vzh, cz, hs, Tz, L_min, L_max);
         hoist_advance(&L1, &vz1, cz, s, Tz, L_min, L_max);
-        rhs(g, dx, dy, al, dal, be, dbe, ax0, ay0, L, -vz, &k1a, &k1b);
-        a2 = al + hs * dal;
-        da2 = dal + hs * k1a;
-        b2 = be + hs * dbe;
-        db2 = dbe + hs * k1b;
-        rhs(g, dx, dy, a2, da2, b2, db2, axh, ayh, Lh, -vzh, &k2a, &k2b);
-        a3 = al + hs * da2;
-        da3 = dal + hs * k2a;
-        b3 = be + hs * db2;
-        db3 = dbe + hs * k2b;
-        rhs(g, dx, dy, a3, da3, b3, db3, axh, ayh, Lh, -vzh, &k3a, &k3b);
-        a4 = al + s * da3;
-        da4 = dal + s * k3a;
-        b4 = be + s * db3;
-        db4 = dbe + s * k3b;
-        rhs(g, dx, dy, a4, da4, b4, db4, ax1, ay1, L1, -vz1, &k4a, &k4b);
-        al += s6 * (dal + 2.0 * (da2 + da3) + da4);
-        be += s6 * (dbe + 2.0 * (db2 + db3) + db4);
-        dal += s6 * (k1a + 2.0 * (k2a + k3a) + k4a);
-        dbe += s6 * (k1b + 2.0 * (k2b + k3b) + k4b);
+        x0.a = al;
+        x0.da = dal;
+        x0.b = be;
+        x0.db = dbe;
+        k1 = swing_rate(g, dx, dy, x0, ax0, ay0, L, -vz);
+        k2 = swing_rate(g, dx, dy, swing_advance(x0, hs, k1), axh, ayh, Lh, -vzh);
+        k3 = swing_rate(g, dx, dy, swing_advance(x0, hs, k2), axh, ayh, Lh, -vzh);
+        k4 = swing_rate(g, dx, dy, swing_advance(x0, s, k3), ax1, ay1, L1, -vz1);
+        al += s6 * (k1.a + 2.0 * (k2.a + k3.a) + k4.a);
+        be += s6 * (k1.b + 2.0 * (k2.b + k3.b) + k4.b);
+        dal += s6 * (k1.da + 2.0 * (k2.da + k3.da) + k4.da);
+        dbe += s6 * (k1.db + 2.0 * (k2.db + k3.db) + k4.db);
         x += cx * s + ex * Fx;
         vx = cx + ex * Ex;
         y += cy * s + ey * Fy;

@@ -13,11 +13,20 @@
 
 #include <stddef.h>
 
-/* Parameters (CraneParameters fields, plus linear and max_substep). */
+/* Field lists: X(name) once per field, in declaration order. The names are also
+ * the FMU's variable names (FMU_R_<name> of the generated fmu_variables.h), and the
+ * order is that of the flat arrays of ccore_api.c (crane_components/ccore.py). */
+#define CM_REAL_PARAMS(X)                                                               \
+    X(K_x) X(K_y) X(T_x) X(T_y) X(K_z) X(T_z) X(D_x) X(D_y) X(L0) X(L_min) X(g) X(m)  \
+    X(load_radius) X(load_height) X(x0) X(y0) X(z0) X(max_substep)
+#define CM_OUTPUTS(X)                                                                   \
+    X(x_t) X(y_t) X(vx_t) X(vy_t) X(alpha) X(beta) X(dalpha) X(dbeta) X(L) X(x_load)  \
+    X(y_load) X(z_load)
+#define CM_DOUBLE_FIELD(name) double name;
+
+/* Parameters (CraneParameters fields, plus max_substep and linear). */
 typedef struct {
-    double K_x, K_y, T_x, T_y, K_z, T_z, D_x, D_y;
-    double L0, L_min, g, m, load_radius, load_height, x0, y0, z0;
-    double max_substep;
+    CM_REAL_PARAMS(CM_DOUBLE_FIELD)
     int linear;
 } CmParams;
 
@@ -29,7 +38,7 @@ typedef struct {
 } CmState;
 
 typedef struct {
-    double x_t, y_t, vx_t, vy_t, alpha, beta, dalpha, dbeta, L, x_load, y_load, z_load;
+    CM_OUTPUTS(CM_DOUBLE_FIELD)
 } CmOutputs;
 
 /* Coefficients that depend on the step size h only (recomputed when h changes). */

@@ -295,11 +295,16 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+/* A call that only moves the instance from phase `allowed` to phase `next`. */
+static fmi2Status transition(fmi2Component comp, const char *fn, int allowed, int next) {
     FmuInstance *c = (FmuInstance *)comp;
-    if (bad_call(c, "fmi2EnterInitializationMode", PH_INSTANTIATED)) return fmi2Error;
-    c->d.phase = PH_INIT;
+    if (bad_call(c, fn, allowed)) return fmi2Error;
+    c->d.phase = next;
     return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    return transition(comp, "fmi2EnterInitializationMode", PH_INSTANTIATED, PH_INIT);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
@@ -318,10 +323,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
-    FmuInstance *c = (FmuInstance *)comp;
-    if (bad_call(c, "fmi2Terminate", PH_STEP)) return fmi2Error;
-    c->d.phase = PH_TERMINATED;
-    return fmi2OK;
+    return transition(comp, "fmi2Terminate", PH_STEP, PH_TERMINATED);
 }
 
 fmi2Status fmi2Reset(fmi2Component comp) {
@@ -564,37 +566,30 @@ static fmi2Status not_provided(fmi2Component comp, const char *fn, const char *r
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
-    (void)s, (void)value;
-    return not_provided(comp, "fmi2GetStatus", "fmi2DoStep never returns fmi2Pending");
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
-    FmuInstance *c = (FmuInstance *)comp;
-    if (!c || !value) return fmi2Error;
-    if (s == fmi2LastSuccessfulTime) {
-        *value = c->d.time;
-        return fmi2OK;
+/* The five status getters. NO_STATUS: one the FMU does not provide at all.
+ * ONE_STATUS: one that answers a single kind with value_expr (c is the instance) and
+ * refuses the others; a NULL instance or value pointer is fmi2Error. */
+#define NO_STATUS(fn, type, reason)                                                    \
+    fmi2Status fn(fmi2Component comp, const fmi2StatusKind s, type *value) {          \
+        (void)s, (void)value;                                                         \
+        return not_provided(comp, #fn, reason);                                       \
     }
-    return not_provided(comp, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime is provided");
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s, (void)value;
-    return not_provided(comp, "fmi2GetIntegerStatus", "no integer status");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
-    FmuInstance *c = (FmuInstance *)comp;
-    if (!c || !value) return fmi2Error;
-    if (s == fmi2Terminated) {
-        *value = fmi2False; /* the model never asks to stop */
-        return fmi2OK;
+#define ONE_STATUS(fn, type, kind, value_expr, reason)                                 \
+    fmi2Status fn(fmi2Component comp, const fmi2StatusKind s, type *value) {          \
+        FmuInstance *c = (FmuInstance *)comp;                                         \
+        if (!c || !value) return fmi2Error;                                           \
+        if (s == kind) {                                                              \
+            *value = value_expr;                                                      \
+            return fmi2OK;                                                            \
+        }                                                                             \
+        return not_provided(comp, #fn, reason);                                       \
     }
-    return not_provided(comp, "fmi2GetBooleanStatus", "only fmi2Terminated is provided");
-}
 
-fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
-    (void)s, (void)value;
-    return not_provided(comp, "fmi2GetStringStatus", "no string status");
-}
+NO_STATUS(fmi2GetStatus, fmi2Status, "fmi2DoStep never returns fmi2Pending")
+ONE_STATUS(fmi2GetRealStatus, fmi2Real, fmi2LastSuccessfulTime, c->d.time,
+           "only fmi2LastSuccessfulTime is provided")
+NO_STATUS(fmi2GetIntegerStatus, fmi2Integer, "no integer status")
+/* fmi2Terminated is always fmi2False: the model never asks to stop. */
+ONE_STATUS(fmi2GetBooleanStatus, fmi2Boolean, fmi2Terminated, fmi2False,
+           "only fmi2Terminated is provided")
+NO_STATUS(fmi2GetStringStatus, fmi2String, "no string status")

@@ -10,25 +10,11 @@
 
 #include "fmi2_layer.h"
 
+#define FROM_VALUE(name) p->name = d->r[FMU_R_##name];
+#define TO_VALUE(name) r[FMU_R_##name] = o.name;
+
 static void params_from_values(const FmuData *d, CmParams *p) {
-    p->K_x = d->r[FMU_R_K_x];
-    p->K_y = d->r[FMU_R_K_y];
-    p->T_x = d->r[FMU_R_T_x];
-    p->T_y = d->r[FMU_R_T_y];
-    p->K_z = d->r[FMU_R_K_z];
-    p->T_z = d->r[FMU_R_T_z];
-    p->D_x = d->r[FMU_R_D_x];
-    p->D_y = d->r[FMU_R_D_y];
-    p->L0 = d->r[FMU_R_L0];
-    p->L_min = d->r[FMU_R_L_min];
-    p->g = d->r[FMU_R_g];
-    p->m = d->r[FMU_R_m];
-    p->load_radius = d->r[FMU_R_load_radius];
-    p->load_height = d->r[FMU_R_load_height];
-    p->x0 = d->r[FMU_R_x0];
-    p->y0 = d->r[FMU_R_y0];
-    p->z0 = d->r[FMU_R_z0];
-    p->max_substep = d->r[FMU_R_max_substep];
+    CM_REAL_PARAMS(FROM_VALUE)
     p->linear = d->b[FMU_B_linear] ? 1 : 0;
 }
 
@@ -36,18 +22,7 @@ static void write_outputs(FmuData *d) {
     CmOutputs o;
     double *r = d->r;
     cm_outputs(&d->model.mdl, &d->model.st, &o);
-    r[FMU_R_x_t] = o.x_t;
-    r[FMU_R_y_t] = o.y_t;
-    r[FMU_R_vx_t] = o.vx_t;
-    r[FMU_R_vy_t] = o.vy_t;
-    r[FMU_R_alpha] = o.alpha;
-    r[FMU_R_beta] = o.beta;
-    r[FMU_R_dalpha] = o.dalpha;
-    r[FMU_R_dbeta] = o.dbeta;
-    r[FMU_R_L] = o.L;
-    r[FMU_R_x_load] = o.x_load;
-    r[FMU_R_y_load] = o.y_load;
-    r[FMU_R_z_load] = o.z_load;
+    CM_OUTPUTS(TO_VALUE)
 }
 
 int fmu_model_build(FmuData *d, char *why, size_t why_size) {
