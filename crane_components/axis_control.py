@@ -144,14 +144,14 @@ class _Axis:
     def step(self, target: float, p: float, v: float, th: float, om: float, umax: float) -> float:
         """One tick of the paper's fixed design (or a fixed shaper)."""
         traj = self.traj
-        if target != traj._target:
+        if target != traj.target:
             traj.set_target(target)
         if self.shaper is None:
             u_ref = traj.step() / self.K
         else:
             traj.step()
             ps_old = self.shaper.output
-            u_ref = (self.shaper.step(traj._pos) - ps_old) / (self.h * self.K)
+            u_ref = (self.shaper.step(traj.position) - ps_old) / (self.h * self.K)
         u_ff = self.notch.step(u_ref) if self.use_notch else u_ref
         # the coefficients are read at every tick (tests perturb them one by one)
         gains = (self.f1, self.f2, self.f3, self.f4) if self.feedback else None
@@ -163,7 +163,7 @@ class _Axis:
     ) -> float:
         """One tick with notch/shaper, gains and reference model at rope length ``L``."""
         traj = self.traj
-        if target != traj._target:
+        if target != traj.target:
             traj.set_target(target)
         if not abs(L - self._L_last) <= L_SCHEDULE_TOL:  # redesign once L moved (NaN: always)
             self._L_last = L
@@ -185,11 +185,11 @@ class _Axis:
             traj.step()
             sh = self.shaper
             ps_old = sh.output
-            u_ff = (sh.step(traj._pos) - ps_old) / (self.h * self.K)
+            u_ff = (sh.step(traj.position) - ps_old) / (self.h * self.K)
         elif self.snotch is not None:  # on the position: see ScheduledNotch
             traj.step()
             zeta = self._zeta if self.notch_zeta is None else self.notch_zeta
-            ps = self.snotch.step(traj._pos, self._w, zeta)
+            ps = self.snotch.step(traj.position, self._w, zeta)
             u_ff = (ps - self.ps) / (self.h * self.K)
             self.ps = ps
         else:

@@ -253,12 +253,8 @@ class NativeCranePlant(_CObject, CranePlant):
 
     Parameters
     ----------
-    params : CraneParameters
-        The crane's physical parameters (SI units).
-    linear : bool
-        The linear model (paper eq. 12) if True, else the nonlinear one.
-    max_substep : float
-        Largest internal integration step [s].
+    params, linear, max_substep
+        As :class:`~crane_components.plant.CranePlant`.
 
     Raises
     ------
@@ -266,20 +262,13 @@ class NativeCranePlant(_CObject, CranePlant):
         If the library cannot be built or loaded.
     """
 
-    def __init__(
-        self,
-        params: CraneParameters = DEFAULT_PARAMETERS,
-        linear: bool = True,
-        max_substep: float = 1e-3,
-    ) -> None:
+    def _open(self) -> None:  # from CranePlant.__init__, after its checks
         self._lib = library()
         self._buf, self._addr = _buffer(self._lib.ccp_size())
-        super().__init__(params, linear, max_substep)  # calls reset(): needs the buffer
-        p = self._params
-        values = [getattr(p, n) for n in _PLANT_PARAMS] + [self._max_substep]
-        self._lib.ccp_init(self._addr, _doubles(values), int(self._linear))
+        p = self.params
+        values = [getattr(p, n) for n in _PLANT_PARAMS] + [self.max_substep]
+        self._lib.ccp_init(self._addr, _doubles(values), int(self.linear))
         self._bind()
-        self._push_state()
 
     def _bind(self) -> None:
         st, out = ctypes.c_size_t(), ctypes.c_size_t()
@@ -288,8 +277,6 @@ class NativeCranePlant(_CObject, CranePlant):
         self._cstep = self._lib.ccp_step
 
     def _push_state(self) -> None:
-        if not hasattr(self, "_off_state"):
-            return  # during the base constructor: pushed once the model is set up
         _STATE.pack_into(
             self._buf, self._off_state, self._x, self._vx, self._al, self._dal,
             self._y, self._vy, self._be, self._dbe, self._L, self._vz,
@@ -325,7 +312,7 @@ class NativeCranePlant(_CObject, CranePlant):
 
     def _set_coefficients(self, h: float) -> None:
         super()._set_coefficients(h)  # the Python core's numbers, cached per h
-        if self._linear:
+        if self.linear:
             cx, cy = self._coef
             self._lib.ccp_set_linear(self._addr, h, _doubles(cx), _doubles(cy))
         else:
@@ -372,8 +359,12 @@ def _unsupported(config: ControllerConfig) -> list[str]:
     return bad
 
 
-class NativeAntiSwayController(_CObject):
+class NativeAntiSwayController(_CObject, AntiSwayController):
     """:class:`~crane_components.controller.AntiSwayController` ticking in compiled C.
+
+    The Python controller designs (its checks, LQR gains, notch and reference-model
+    coefficients); the C core ticks. :meth:`profile` and :meth:`swing_reference`
+    (the Python core's internals) are not provided.
 
     Parameters
     ----------
@@ -397,26 +388,17 @@ class NativeAntiSwayController(_CObject):
 
     _TRANSIENT = ("_lib", "_buf", "_in", "_cstep")
 
-    def __init__(
-        self,
-        params: CraneParameters = DEFAULT_PARAMETERS,
-        config: ControllerConfig | None = None,
-        h: float = 1e-3,
-    ) -> None:
-        ref = AntiSwayController(params, config, h)  # validates and designs
-        bad = _unsupported(ref.config)
+    def _open(self) -> None:  # from AntiSwayController.__init__, after the design
+        cfg = self.config
+        bad = _unsupported(cfg)
         if bad:
             raise ParameterError(
                 "config", ", ".join(bad), "not implemented by the native controller (paper only)"
             )
-        self.params, self.config, self.h = ref.params, ref.config, ref.h
-        self.F_x, self.F_y = ref.F_x, ref.F_y
-        self.omega_n, self.z_gain = ref.omega_n, ref.z_gain
-        cfg = ref.config
         w = cfg.weights
-        values = [getattr(ref.params, n) for n in _CTRL_PARAMS]
+        values = [getattr(self.params, n) for n in _CTRL_PARAMS]
         values += [*w.Q, w.R, cfg.v_max_x, cfg.v_max_y, cfg.v_max_z, cfg.a_max_x, cfg.a_max_z]
-        values += [cfg.u_max, ref.h]
+        values += [cfg.u_max, self.h]
         self._lib = library()
         self._buf, self._addr = _buffer(self._lib.ccc_size())
         why = ctypes.create_string_buffer(512)
@@ -426,15 +408,14 @@ class NativeAntiSwayController(_CObject):
             text = why.value.decode(errors="replace")
             name, _, reason = text.partition(" = ")
             raise ParameterError(name or "config", reason or text, "(native controller)")
-        for which, ax in enumerate((ref._x, ref._y)):
+        for which, ax in enumerate((self._x, self._y)):
             n = ax.notch
             design = (ax.f1, ax.f2, ax.f3, ax.f4, n._b0, n._b1, n._b2, n._a1, n._a2)
             design += (ax.a01, ax.b0, ax.a11, ax.b1, ax.a21, ax.a22, ax.a23, ax.b2)
             design += (ax.a31, ax.a32, ax.a33, ax.b3)
             self._lib.ccc_set_axis(self._addr, which, _doubles(design))
-        self._lib.ccc_set_hoist(self._addr, ref.z_gain, ref._kz_inv, ref._umax)
+        self._lib.ccc_set_hoist(self._addr, self.z_gain, self._kz_inv, self._umax)
         self._bind()
-        self.reset()
 
     def _bind(self) -> None:
         self._off_out = self._lib.ccc_out_offset()
@@ -467,11 +448,6 @@ class NativeAntiSwayController(_CObject):
         return _U3.unpack_from(self._buf, self._off_out)  # type: ignore[return-value]
 
     @property
-    def time(self) -> float:
-        """Controller time [s]: ticks since the (re)initialisation times ``h``."""
-        return self._ticks * self.h
-
-    @property
     def reference(self) -> tuple[float, float, float, float, float]:
         """``(x_r, y_r, z_r, vx_r, vy_r)`` [m, m/s], as the Python controller's."""
         return _OUT8.unpack_from(self._buf, self._off_out)[3:]
@@ -481,9 +457,15 @@ class NativeAntiSwayController(_CObject):
         """True once all three trapezoidal references rest at their targets."""
         return bool(self._lib.ccc_profile_done(self._addr))
 
-    def gains(self, L: float) -> tuple[np.ndarray, np.ndarray]:
-        """The fixed LQR gains ``(F_x, F_y)`` (no scheduling in the native core)."""
-        return self.F_x.copy(), self.F_y.copy()
+    @property
+    def profile(self) -> tuple[float, float, float, float, float, float]:
+        """Not provided by the native core: raises AttributeError."""
+        raise AttributeError("profile: the native controller keeps its profiles in C")
+
+    @property
+    def swing_reference(self) -> tuple[float, float, float, float]:
+        """Not provided by the native core: raises AttributeError."""
+        raise AttributeError("swing_reference: the native controller keeps it in C")
 
     def get_state(self) -> np.ndarray:
         """The whole C state as bytes in a float64 array (restore with :meth:`set_state`)."""

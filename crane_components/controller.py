@@ -278,7 +278,15 @@ class AntiSwayController:
         self._umax = float(config.u_max)
         self._keep_in = None if config.keep_in is None else tuple(map(float, config.keep_in))
         self._lag_ff = bool(config.hoist_lag_ff)
+        self._open()
         self.reset()
+
+    def _open(self) -> None:
+        """Set up where the state lives before the first :meth:`reset` (here: the design).
+
+        :class:`~crane_components.ccore.NativeAntiSwayController` copies the design
+        into its C buffer here.
+        """
 
     def reset(self) -> None:
         """Forget everything; the next :meth:`step` re-initialises from the measurement."""
@@ -366,9 +374,9 @@ class AntiSwayController:
     def _step_hoist(self, tz: float, z: float) -> float:
         """Hoist voltage of one period; with ``hoist_lag_ff`` the lag is inverted."""
         zt = self._z
-        if tz != zt._target:
+        if tz != zt.target:
             zt.set_target(tz)
-        zr = zt._pos
+        zr = zt.position
         v0 = zt.velocity if self._lag_ff else 0.0
         u_z = zt.step() * self._kz_inv + self.z_gain * (zr - z)
         if self._lag_ff:

@@ -112,6 +112,23 @@ _OUTPUT_FIELDS = tuple(PlantOutputs.__dataclass_fields__)
 _new_outputs = object.__new__
 
 
+def _zoh_axis(
+    coef: tuple[float, ...], p: float, v: float, th: float, om: float, u: float
+) -> tuple[float, float, float, float]:
+    """One exact-ZOH step of an axis (eq. (12)) with the voltage ``u`` held.
+
+    ``coef`` are the axis's twelve coefficients ``a b c d e f g k G0 G1 G2 G3``;
+    returns the new ``(position, speed, swing angle, swing rate)``.
+    """
+    a, b, c, d, e, f, g, k, G0, G1, G2, G3 = coef
+    return (
+        p + (a * v + G0 * u),
+        b * v + G1 * u,
+        c * v + d * th + e * om + G2 * u,
+        f * v + g * th + k * om + G3 * u,
+    )
+
+
 class CranePlant:
     """Overhead crane: trolley X/Y and hoist Z velocity servos with a swinging load.
 
@@ -128,6 +145,17 @@ class CranePlant:
         is split into ``ceil(h / max_substep)`` equal sub-steps. Unused by the
         linear model (exact for any ``h``).
 
+    Attributes
+    ----------
+    params : CraneParameters
+        The parameter set.
+    linear : bool
+        ``True`` for the linear (paper) model, ``False`` for the nonlinear one.
+    max_substep : float
+        Longest RK4 sub-step of the nonlinear model [s].
+    L_max : float
+        Longest rope length [m]: the load's bottom face on the floor (z = 0).
+
     Raises
     ------
     ParameterError
@@ -139,6 +167,8 @@ class CranePlant:
     Inputs are the servo voltages ``u_x``, ``u_y``, ``u_z`` [V], held constant
     over a step. At :meth:`reset` the load rests on the floor-level start
     ``(x0, y0, z0)``, the trolley straight above it, ``L = L0``, all velocities 0.
+    The attributes are fixed at construction: read them, build a new plant to
+    change them.
     """
 
     state_names: tuple[str, ...] = STATE_NAMES
@@ -151,44 +181,32 @@ class CranePlant:
     ) -> None:
         if not isinstance(params, CraneParameters):
             raise ParameterError("params", params, "must be a CraneParameters")
-        self._max_substep = positive("max_substep", max_substep)
+        self.max_substep = positive("max_substep", max_substep)
         if params.z0 < 0.0:
             raise ParameterError("z0", params.z0, "must be >= 0 (the load starts on the floor)")
-        self._params = params
-        self._linear = bool(linear)
+        self.params = params
+        self.linear = bool(linear)
         p = params
         self._H = p.suspension_height
         self._L_min = p.L_min
-        self._L_max = self._H - 0.5 * p.load_height  # load bottom face at z = 0
+        self.L_max = self._H - 0.5 * p.load_height  # load bottom face at z = 0
         self._half_height = 0.5 * p.load_height
         self._Ax, self._Bx = axis_state_space(p, "x")
         self._Ay, self._By = axis_state_space(p, "y")
         self._cache: dict[float, tuple] = {}
         self._h_coef = math.nan
         self._coef: tuple = ()
+        self._open()
         self.reset()
 
+    def _open(self) -> None:
+        """Set up where the state lives before the first :meth:`reset` (here: attributes).
+
+        :class:`~crane_components.ccore.NativeCranePlant` allocates and initialises
+        its C buffer here.
+        """
+
     # ------------------------------------------------------------------ properties
-    @property
-    def params(self) -> CraneParameters:
-        """The parameter set (read-only)."""
-        return self._params
-
-    @property
-    def linear(self) -> bool:
-        """``True`` for the linear (paper) model, ``False`` for the nonlinear one."""
-        return self._linear
-
-    @property
-    def max_substep(self) -> float:
-        """Longest RK4 sub-step of the nonlinear model [s]."""
-        return self._max_substep
-
-    @property
-    def L_max(self) -> float:
-        """Longest rope length [m]: the load's bottom face on the floor (z = 0)."""
-        return self._L_max
-
     @property
     def time(self) -> float:
         """Simulated time [s]: ``t_base + n_steps * h_last``."""
@@ -207,7 +225,7 @@ class CranePlant:
         dalpha, dbeta : float, optional
             Initial swing rates [rad/s] (default 0).
         """
-        p = self._params
+        p = self.params
         self._t_base = 0.0
         self._n = 0
         self._h_last = 0.0
@@ -274,9 +292,9 @@ class CranePlant:
         n = a[1]
         if n < 0 or n != math.floor(n) or a[2] < 0.0:
             raise InputError("state", a, "n_steps must be a non-negative integer, h_last >= 0")
-        if not (self._L_min <= a[11] <= self._L_max):
+        if not (self._L_min <= a[11] <= self.L_max):
             raise InputError(
-                "state", a[11], f"rope length must be in [{self._L_min}, {self._L_max}]"
+                "state", a[11], f"rope length must be in [{self._L_min}, {self.L_max}]"
             )
         v = [float(x) for x in a]
         self._t_base = v[0]
@@ -346,7 +364,7 @@ class CranePlant:
             raise InputError("u_z", u_z, "must be finite")
         if h != self._h_coef:
             self._set_coefficients(h)
-        if self._linear:
+        if self.linear:
             self._step_linear(h, u_x, u_y, u_z)
         else:
             self._step_nonlinear(u_x, u_y, u_z)
@@ -361,11 +379,11 @@ class CranePlant:
         if coef is None:
             if len(self._cache) > 64:
                 self._cache.clear()
-            if self._linear:
+            if self.linear:
                 coef = (_zoh(self._Ax, self._Bx, h), _zoh(self._Ay, self._By, h))
             else:
-                p = self._params
-                n = max(1, math.ceil(h / self._max_substep * (1.0 - _SUBSTEP_RTOL)))
+                p = self.params
+                n = max(1, math.ceil(h / self.max_substep * (1.0 - _SUBSTEP_RTOL)))
                 s = h / n
                 per_axis = []
                 for T in (p.T_x, p.T_y):
@@ -383,33 +401,27 @@ class CranePlant:
 
     def _step_linear(self, h: float, u_x: float, u_y: float, u_z: float) -> None:
         cx, cy = self._coef
-        a, b, c, d, e, f, g, k, G0, G1, G2, G3 = cx
-        v, th, om = self._vx, self._al, self._dal
-        self._x += a * v + G0 * u_x
-        self._vx = b * v + G1 * u_x
-        self._al = c * v + d * th + e * om + G2 * u_x
-        self._dal = f * v + g * th + k * om + G3 * u_x
-        a, b, c, d, e, f, g, k, G0, G1, G2, G3 = cy
-        v, th, om = self._vy, self._be, self._dbe
-        self._y += a * v + G0 * u_y
-        self._vy = b * v + G1 * u_y
-        self._be = c * v + d * th + e * om + G2 * u_y
-        self._dbe = f * v + g * th + k * om + G3 * u_y
-        p = self._params
+        self._x, self._vx, self._al, self._dal = _zoh_axis(
+            cx, self._x, self._vx, self._al, self._dal, u_x
+        )
+        self._y, self._vy, self._be, self._dbe = _zoh_axis(
+            cy, self._y, self._vy, self._be, self._dbe, u_y
+        )
+        p = self.params
         self._L, self._vz = _hoist_advance(
-            self._L, self._vz, p.K_z * u_z, h, p.T_z, self._L_min, self._L_max
+            self._L, self._vz, p.K_z * u_z, h, p.T_z, self._L_min, self.L_max
         )
 
     def _step_nonlinear(self, u_x: float, u_y: float, u_z: float) -> None:
         # RK4 on (alpha, alpha', beta, beta') with the servos in closed form at the
         # stage times 0, s/2, s (one loop over floats, no arrays).
-        p = self._params
+        p = self.params
         n, s, (Exh, Ex, Fx), (Eyh, Ey, Fy) = self._coef
         Tx, Ty, Tz = p.T_x, p.T_y, p.T_z
         g = p.g
         dx = p.D_x / p.m
         dy = p.D_y / p.m
-        L_min, L_max = self._L_min, self._L_max
+        L_min, L_max = self._L_min, self.L_max
         cx, cy, cz = p.K_x * u_x, p.K_y * u_y, p.K_z * u_z
         x, vx, y, vy = self._x, self._vx, self._y, self._vy
         al, dal, be, dbe = self._al, self._dal, self._be, self._dbe

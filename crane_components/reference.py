@@ -37,6 +37,22 @@ class TrapezoidalReference:
         Period of :meth:`step` [s], > 0.
     position : float, optional
         Initial position (at rest, target = position) [m].
+
+    Attributes
+    ----------
+    position : float
+        Reference position at the current time [m].
+    target : float
+        Current target [m].
+    done : bool
+        True once the reference rests at the target.
+    command : float
+        The speed command of the last :meth:`step` [m/s].
+
+    Notes
+    -----
+    The attributes are read-only by contract: they change through :meth:`reset`,
+    :meth:`set_target`, :meth:`step` and :meth:`set_state`.
     """
 
     def __init__(self, v_max: float, a_max: float, h: float, position: float = 0.0) -> None:
@@ -66,30 +82,30 @@ class TrapezoidalReference:
         d3 = 0.5 * wp * t3
         d2 = D - d1 - d3
         t2 = d2 / wp if (wp > 0.0 and d2 > 0.0) else 0.0
-        self._p0, self._v0, self._target = p0, v0, target
+        self._p0, self._v0, self.target = p0, v0, target
         self._s, self._w0, self._wp, self._a1, self._d1 = s, w0, wp, a1, d1
         self._T1 = t1
         self._T2 = t1 + t2
         self._T3 = t1 + t2 + t3
         self._n = 0
-        self._done = self._T3 <= 0.0 and p0 == target
-        self._pos = p0 if not self._done else target
+        self.done = self._T3 <= 0.0 and p0 == target
+        self.position = p0 if not self.done else target
 
     def _eval(self, tau: float) -> float:
         """Planned position ``P`` at time ``tau`` [s] after the plan's start."""
         s = self._s
         if tau >= self._T3:
-            return self._target
+            return self.target
         if tau < self._T1:
             return self._p0 + s * (self._w0 * tau + 0.5 * self._a1 * tau * tau)
         if tau < self._T2:
             p = self._p0 + s * (self._d1 + self._wp * (tau - self._T1))
             # Rounding guard: while cruising, the target is still >= d3 ahead.
-            if s * (p - self._target) > 0.0:
-                p = self._target
+            if s * (p - self.target) > 0.0:
+                p = self.target
             return p
         r = self._T3 - tau
-        return self._target - s * 0.5 * self.a_max * r * r
+        return self.target - s * 0.5 * self.a_max * r * r
 
     def _eval_speed(self, tau: float) -> float:
         s = self._s
@@ -110,56 +126,41 @@ class TrapezoidalReference:
 
     def set_target(self, target: float) -> None:
         """Aim at ``target`` [m]; replans from the current state if it changed."""
-        if target != self._target:
+        if target != self.target:
             if not math.isfinite(target):
                 raise InputError("target", target, "must be finite")
-            self._plan(self._pos, self.velocity, float(target))
+            self._plan(self.position, self.velocity, float(target))
 
     def step(self) -> float:
         """Advance one period ``h``; return the mean speed command over it [m/s]."""
-        if self._done:
+        if self.done:
             self.command = 0.0
             return 0.0
         self._n += 1
         tau = self._n * self.h
         p = self._eval(tau)
-        v = (p - self._pos) / self.h
-        self._pos = p
+        v = (p - self.position) / self.h
+        self.position = p
         if tau >= self._T3:
-            self._done = True
+            self.done = True
         self.command = v
         return v
 
     @property
-    def position(self) -> float:
-        """Reference position at the current time [m]."""
-        return self._pos
-
-    @property
     def velocity(self) -> float:
         """Reference speed ``P'`` at the current time [m/s] (continuous profile)."""
-        if self._done:
+        if self.done:
             return 0.0
         return self._eval_speed(self._n * self.h)
 
     @property
-    def target(self) -> float:
-        """Current target [m]."""
-        return self._target
-
-    @property
-    def done(self) -> bool:
-        """True once the reference rests at the target."""
-        return self._done
-
-    @property
     def remaining_time(self) -> float:
         """Time until the reference reaches the target [s] (0 when done)."""
-        return 0.0 if self._done else max(self._T3 - self._n * self.h, 0.0)
+        return 0.0 if self.done else max(self._T3 - self._n * self.h, 0.0)
 
     def get_state(self) -> tuple[float, float, float, float]:
         """Return ``(p0, v0, target, n)``: the plan's start and the ticks since."""
-        return (self._p0, self._v0, self._target, float(self._n))
+        return (self._p0, self._v0, self.target, float(self._n))
 
     def set_state(self, state: object) -> None:
         """Restore a state returned by :meth:`get_state` (the plan is recomputed)."""
@@ -167,10 +168,10 @@ class TrapezoidalReference:
         self._plan(p0, v0, target)
         self._n = int(n)
         tau = self._n * self.h
-        self._pos = p0 if self._n == 0 else self._eval(tau)
-        self._done = tau >= self._T3 or (self._T3 <= 0.0 and p0 == target)
-        if self._done:
-            self._pos = target
+        self.position = p0 if self._n == 0 else self._eval(tau)
+        self.done = tau >= self._T3 or (self._T3 <= 0.0 and p0 == target)
+        if self.done:
+            self.position = target
         self.command = 0.0
 
 
