@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -67,10 +68,10 @@ def kinematic_drive(
     boxes: Sequence[Box],
     start: Sequence[float],
     goal: Sequence[float],
-    planner: PlannerConfig | None = None,
+    planner: PlannerConfig | RouteConfig | None = None,
     sensor: SensorConfig | None = None,
     *,
-    steer: bool = False,
+    steer: bool | None = None,
     fan_rate: float = math.pi,
     speed: float = 0.1,
     hoist_speed: float = 0.05,
@@ -80,19 +81,27 @@ def kinematic_drive(
 ) -> DriveResult:
     """Drive the load from ``start`` to ``goal`` with on-line sensing and planning.
 
+    The planner configuration selects the mode: a :class:`PlannerConfig` (or
+    None) drives the paper's :class:`SrinivasPlanner` on an
+    :class:`ObstacleRecognizer`; a :class:`RouteConfig` the route mode, a
+    :class:`~crane_cosim.crane_components.route_policy.RoutePlanner` fed by an
+    :class:`~crane_cosim.crane_components.occupancy.OccupancyRecognizer`.
+
     Parameters
     ----------
     boxes : sequence of Box
         True obstacles [m].
     start, goal : sequence of float
         Load bottom-face centre at the start and the goal [m].
-    planner : PlannerConfig, optional
-        Planner configuration (default: the paper's).
+    planner : PlannerConfig or RouteConfig, optional
+        Planner configuration (default: the paper's ``PlannerConfig()``).
     sensor : SensorConfig, optional
         Sensor configuration (default: the paper's fixed fan, no noise).
-    steer : bool
-        Steer the fan with :meth:`SrinivasPlanner.fan_heading` through a
-        :class:`~crane_cosim.crane_components.uss.FanTurret`.
+    steer : bool, optional
+        Steer the fan through a :class:`~crane_cosim.crane_components.uss.FanTurret`
+        with the planner's ``fan_heading`` (:meth:`SrinivasPlanner.fan_heading`;
+        the route mode's looks toward the route's unknown cells). Default: False
+        with a :class:`PlannerConfig`, True with a :class:`RouteConfig`.
     fan_rate : float
         Turret rate [rad/s].
     speed, hoist_speed : float
@@ -109,11 +118,22 @@ def kinematic_drive(
     DriveResult
     """
     scfg = sensor or SensorConfig()
-    rec = ObstacleRecognizer(config=scfg, params=params)
-    pl = SrinivasPlanner(
-        np.asarray(goal, dtype=float), config=planner or PlannerConfig(), params=params
-    )
-    fuse = rec.update
+    target = np.asarray(goal, dtype=float)
+    fuse: Callable[..., object]
+    if isinstance(planner, RouteConfig):
+        occ = OccupancyRecognizer(config=scfg, params=params)
+        pl: object = RoutePlanner(target, config=planner, params=params, fine=occ.fine)
+
+        def fuse(r: np.ndarray, x: float, y: float, h: float) -> OccupancyRecognizer:
+            occ.update(r, x, y, h)
+            return occ
+
+        steer = True if steer is None else steer
+    else:
+        rec = ObstacleRecognizer(config=scfg, params=params)
+        pl = SrinivasPlanner(target, config=planner or PlannerConfig(), params=params)
+        fuse = rec.update
+        steer = bool(steer)
     return _drive(
         boxes, start, scfg, pl, fuse, steer, fan_rate, speed, hoist_speed, dt, t_max, params
     )
@@ -181,48 +201,22 @@ def kinematic_route_drive(
     goal: Sequence[float],
     config: RouteConfig | None = None,
     sensor: SensorConfig | None = None,
-    *,
-    steer: bool = True,
-    fan_rate: float = math.pi,
-    speed: float = 0.1,
-    hoist_speed: float = 0.05,
-    dt: float = 0.05,
-    t_max: float = 400.0,
-    params: CraneParameters = DEFAULT_PARAMETERS,
+    **motion: Any,
 ) -> DriveResult:
-    """:func:`kinematic_drive` with the route mode (occupancy recognition, route search).
-
-    Same motion model and parameters; the planner is a
-    :class:`~crane_cosim.crane_components.route_policy.RoutePlanner` fed by an
-    :class:`~crane_cosim.crane_components.occupancy.OccupancyRecognizer`.
+    """:func:`kinematic_drive` in the route mode (default ``RouteConfig()``).
 
     Parameters
     ----------
+    boxes, start, goal, sensor
+        As in :func:`kinematic_drive`.
     config : RouteConfig, optional
         Route-mode configuration (default: ``RouteConfig()``).
-    steer : bool
-        Steer the fan toward the route's unknown cells through a
-        :class:`~crane_cosim.crane_components.uss.FanTurret` (default True).
-    boxes, start, goal, sensor, fan_rate, speed, hoist_speed, dt, t_max, params
-        As in :func:`kinematic_drive`.
+    **motion
+        ``steer`` (default True), ``fan_rate``, ``speed``, ``hoist_speed``, ``dt``,
+        ``t_max``, ``params``: as in :func:`kinematic_drive`.
 
     Returns
     -------
     DriveResult
     """
-    scfg = sensor or SensorConfig()
-    rec = OccupancyRecognizer(config=scfg, params=params)
-    pl = RoutePlanner(
-        np.asarray(goal, dtype=float),
-        config=config or RouteConfig(),
-        params=params,
-        fine=rec.fine,
-    )
-
-    def fuse(r: np.ndarray, x: float, y: float, h: float) -> OccupancyRecognizer:
-        rec.update(r, x, y, h)
-        return rec
-
-    return _drive(
-        boxes, start, scfg, pl, fuse, steer, fan_rate, speed, hoist_speed, dt, t_max, params
-    )
+    return kinematic_drive(boxes, start, goal, config or RouteConfig(), sensor, **motion)

@@ -1,7 +1,9 @@
-"""Results and tuning of the Srinivas planner: status and reason codes, PlanStep, PlannerConfig.
+"""Results and tuning of the planners: status and reason codes, PlanStep, PlannerConfig.
 
-The planner itself is :class:`crane_components.planner.SrinivasPlanner`;
-these names are also importable from :mod:`crane_components.planner`.
+The planners themselves are :class:`crane_components.planner.SrinivasPlanner`
+and :class:`crane_components.route_policy.RoutePlanner`; both derive from
+:class:`OnlinePlanner` (the on-line loop's input checks and latches). These
+names are also importable from :mod:`crane_components.planner`.
 """
 
 from __future__ import annotations
@@ -9,14 +11,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
 from ._checks import nonnegative, positive
-from .errors import ParameterError
+from .errors import InputError, ParameterError
 from .params import DEFAULT_PARAMETERS, CraneParameters
 
-__all__ = ["REASON_TEXT", "PlanReason", "PlanStatus", "PlanStep", "PlannerConfig"]
+__all__ = [
+    "REASON_TEXT",
+    "OnlinePlanner",
+    "PlanReason",
+    "PlanStatus",
+    "PlanStep",
+    "PlannerConfig",
+]
 
 
 class PlanStatus(IntEnum):
@@ -31,43 +41,39 @@ class PlanStatus(IntEnum):
 class PlanReason(IntEnum):
     """Why the planner did what it did (the planner FMU's Integer ``reason_code``).
 
-    The text of each code is :data:`REASON_TEXT`; the free-text
-    :attr:`PlanStep.reason` adds the numbers.
+    Each member is its code with a short text (:attr:`text`, also
+    :data:`REASON_TEXT`); the free-text :attr:`PlanStep.reason` adds the numbers.
     """
 
-    STEP = 0
-    REACHED = 1
-    NO_PROGRESS = 2
-    MAX_STEPS = 3
-    NO_PATH = 4
-    INSIDE_MARGIN = 5
-    LOAD_CONTACT = 6
-    HOLDING = 7
-    SUBGOAL = 8
-    LOCAL_MINIMUM = 9
-    CONTINUOUS = 10
-    UNSEEN = 11
-    NO_PROGRESS_TIME = 12
-    TIME_LIMIT = 13
+    text: str
+
+    def __new__(cls, code: int, text: str) -> PlanReason:
+        member = int.__new__(cls, code)
+        member._value_ = code
+        member.text = text
+        return member
+
+    STEP = 0, "moving: Srinivas / polytope step toward the goal"
+    REACHED = 1, "goal reached"
+    NO_PROGRESS = 2, "stuck: no progress toward the goal within stuck_window steps"
+    MAX_STEPS = 3, "stuck: max_steps planning steps exceeded"
+    NO_PATH = 4, "stuck: no path to the goal on the known map (coarse search)"
+    INSIDE_MARGIN = 5, "stopped: the load is inside the safety margin of a recognised obstacle"
+    LOAD_CONTACT = 6, "stopped: the swinging load touches a recognised obstacle"
+    HOLDING = 7, "holding: no safe step from here (waiting for the map to change)"
+    SUBGOAL = 8, "moving: step toward a subgoal of the coarse search (escape)"
+    LOCAL_MINIMUM = 9, "moving: local-minimum escape step perpendicular to the goal direction"
+    CONTINUOUS = 10, "moving: next position planned ahead while moving (continuous mode)"
+    UNSEEN = (
+        11,
+        "stuck: the way on leads through space the sensors have not seen (guarded unknown)",
+    )
+    NO_PROGRESS_TIME = 12, "stuck: no progress toward the goal within stuck_time seconds"
+    TIME_LIMIT = 13, "stuck: time_limit exceeded before the goal was reached"
 
 
 #: Code -> short text (docs/results.md, "Beyond the paper", has the table).
-REASON_TEXT: dict[int, str] = {
-    0: "moving: Srinivas / polytope step toward the goal",
-    1: "goal reached",
-    2: "stuck: no progress toward the goal within stuck_window steps",
-    3: "stuck: max_steps planning steps exceeded",
-    4: "stuck: no path to the goal on the known map (coarse search)",
-    5: "stopped: the load is inside the safety margin of a recognised obstacle",
-    6: "stopped: the swinging load touches a recognised obstacle",
-    7: "holding: no safe step from here (waiting for the map to change)",
-    8: "moving: step toward a subgoal of the coarse search (escape)",
-    9: "moving: local-minimum escape step perpendicular to the goal direction",
-    10: "moving: next position planned ahead while moving (continuous mode)",
-    11: "stuck: the way on leads through space the sensors have not seen (guarded unknown)",
-    12: "stuck: no progress toward the goal within stuck_time seconds",
-    13: "stuck: time_limit exceeded before the goal was reached",
-}
+REASON_TEXT: dict[int, str] = {int(r): r.text for r in PlanReason}
 
 
 @dataclass(frozen=True)
@@ -309,3 +315,135 @@ class PlannerConfig:
         """
         swing = 2.0 * params.L0 * math.sin(0.5 * self.swing_angle_max)
         return swing + self.tracking_margin + self.sensor_margin
+
+
+class OnlinePlanner:
+    """What the on-line planners share: :meth:`update`'s checks, the plan count and latch.
+
+    A subclass sets ``workspace``, ``goal``, ``_start``, ``_step``, ``_steps`` and
+    ``_terminal`` and implements ``_check_map(recognised)`` (raises
+    :class:`~crane_components.errors.InputError` for a map of the wrong kind) and
+    ``_period(T, speed, recognised, P, t)`` (one planner period from the checked
+    inputs: ``P`` is the position planned from, ``rest`` or ``T``).
+    """
+
+    workspace: Any
+    goal: np.ndarray
+    _look: np.ndarray | None
+    _start: np.ndarray | None
+    _step: PlanStep | None
+    _steps: int
+    _terminal: bool
+
+    @property
+    def steps(self) -> int:
+        """Next positions planned so far."""
+        return self._steps
+
+    def update(
+        self,
+        T: np.ndarray,
+        speed: float,
+        recognised: Any,
+        rest: np.ndarray | None = None,
+        t: float | None = None,
+    ) -> PlanStep:
+        """One planner period (paper Fig. 5, stop-and-go): the current plan.
+
+        Parameters
+        ----------
+        T : ndarray, shape (3,)
+            Measured load position [m]; the next NP is planned from it.
+        speed : float
+            Measured speed of the crane [m/s] (>= 0): the trolley speed in the
+            crane system.
+        recognised : HeightGrid or OccupancyRecognizer
+            What the planner plans on: the current recognised obstacles
+            (:class:`SrinivasPlanner`: a HeightGrid) or the recognizer updated with
+            this period's reading (:class:`RoutePlanner`).
+        rest : ndarray, shape (3,), optional
+            Rest position of the load [m]: the suspension point's ``(x_t, y_t)``
+            with the load height ``z``, where the load hangs once its swing has
+            died out. When given, the next NP is planned from it and arrival at
+            NP and at the goal is judged on it; the swing about it is what the
+            swing margin covers, and T (the swinging load) is only checked for
+            contact with a recognised obstacle (``TOO_CLOSE``). Two reasons: a
+            swinging load passes through NP only twice per period (0.5 deg of
+            swing moves it 5.7 mm on a 0.65 m rope; an undamped one, in
+            feed-forward mode, may never stay within ``arrive_tol``), and a
+            plan made from the swinging load feeds the swing back into the
+            trolley command, which pumps an undamped swing up. Default: T
+            (plan from the load itself).
+        t : float, optional
+            Time of the call [s]: enables the time rules ``stuck_time`` and
+            ``time_limit`` (codes 12 and 13). Default: no time rules.
+
+        Returns
+        -------
+        PlanStep
+            The current plan. ``REACHED``, ``STUCK`` and ``TOO_CLOSE`` are latched
+            until ``reset()``.
+        """
+        T = self._vec("T", T)
+        v = float(speed)
+        if not math.isfinite(v) or v < 0.0:
+            raise InputError("speed", speed, "must be finite and >= 0 [m/s]")
+        self._check_map(recognised)
+        P = T if rest is None else self._vec("rest", rest)
+        if self._start is None:
+            self._start = P[:2].copy()
+        return self._period(T, v, recognised, P, rest is not None, t)
+
+    def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
+        """Bearing a steered sensor fan should face [rad], in (-pi, pi].
+
+        The fan looks at the look point of the last planning step:
+        :class:`SrinivasPlanner` the point ``fan_lookahead`` along the way on
+        (escape: along the coarse path, the cells the load will need next;
+        otherwise along the step, or toward the goal when the step is vertical),
+        :class:`RoutePlanner` the route's next unseen point or ``fan_lookahead``
+        along the route.
+
+        Parameters
+        ----------
+        x_t, y_t : float
+            Trolley position [m] (the fan's pivot).
+        current : float
+            The fan's present bearing [rad]: kept before the first plan and when
+            the look point is above the trolley (within 1 cm horizontally).
+
+        Returns
+        -------
+        float
+            [rad]
+        """
+        look = self._look
+        if look is None:
+            return float(current)
+        dx, dy = float(look[0]) - float(x_t), float(look[1]) - float(y_t)
+        if math.hypot(dx, dy) < 0.01:
+            return float(current)
+        return math.atan2(dy, dx)
+
+    def _check_map(self, recognised: Any) -> None:
+        raise NotImplementedError
+
+    def _period(
+        self, T: np.ndarray, v: float, recognised: Any, P: np.ndarray, swinging: bool, t: Any
+    ) -> PlanStep:
+        raise NotImplementedError
+
+    def _vec(self, name: str, x: np.ndarray) -> np.ndarray:
+        """``x`` as a finite 3-vector within 0.05 m of the workspace [m] (else InputError)."""
+        a = np.asarray(x, dtype=float)
+        if a.shape != (3,) or not np.all(np.isfinite(a)):
+            raise InputError(name, x, "must be a finite 3-vector [m]")
+        if not self.workspace.contains(a, tol=0.05):
+            raise InputError(name, tuple(a), "more than 0.05 m outside the workspace [m]")
+        return a
+
+    def _finish(self, step: PlanStep) -> PlanStep:
+        """Latch ``step`` as the terminal plan."""
+        self._step = step
+        self._terminal = True
+        return step

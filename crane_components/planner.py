@@ -38,7 +38,14 @@ from .errors import InputError, ParameterError
 from .geometry import Workspace
 from .grid import HeightGrid
 from .params import DEFAULT_PARAMETERS, CraneParameters
-from .plan_types import REASON_TEXT, PlannerConfig, PlanReason, PlanStatus, PlanStep
+from .plan_types import (
+    REASON_TEXT,
+    OnlinePlanner,
+    PlannerConfig,
+    PlanReason,
+    PlanStatus,
+    PlanStep,
+)
 from .planner_polytope import PolytopeSteps
 from .planner_unknown import GuardedUnknown
 from .srinivas import grid_from_boxes, load_clearance, srinivas_direction, srinivas_objective
@@ -59,7 +66,7 @@ __all__ = [
 _DEFAULT_CONFIG = PlannerConfig()
 
 
-class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
+class SrinivasPlanner(OnlinePlanner, GuardedUnknown, PolytopeSteps):
     """On-line 3-D Srinivas planner with the paper's stop-and-go loop.
 
     Parameters
@@ -213,25 +220,7 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
                 "state", type(state).__name__, f"not a planner state ({exc})"
             ) from exc
 
-    @property
-    def steps(self) -> int:
-        """Number of planning steps (NP computations) so far."""
-        return self._steps
-
-    @property
-    def current(self) -> PlanStep | None:
-        """The current plan (None before the first :meth:`update`)."""
-        return self._step
-
     # ------------------------------------------------------------------ checks
-    def _check_T(self, T: np.ndarray) -> np.ndarray:
-        t = np.asarray(T, dtype=float)
-        if t.shape != (3,) or not np.all(np.isfinite(t)):
-            raise InputError("T", T, "must be a finite 3-vector [m]")
-        if not self.workspace.contains(t, tol=0.05):
-            raise InputError("T", tuple(t), "more than 0.05 m outside the workspace [m]")
-        return t
-
     def _check_grid(self, grid: HeightGrid) -> None:
         if not isinstance(grid, HeightGrid):
             raise InputError("grid", type(grid).__name__, "must be a HeightGrid")
@@ -260,7 +249,7 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
         Pure but for two caches: the point a steered sensor fan should look at
         (:meth:`fan_heading`) and the progress measure of the STUCK rules.
         """
-        T = self._check_T(T)
+        T = self._vec("T", T)
         self._search_ahead: np.ndarray | None = None
         step = self._next_position(T, grid)
         if self._search_ahead is not None:
@@ -276,35 +265,6 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
             if n >= 1e-3:
                 self._look = T + s * (self.config.fan_lookahead / n)
         return step
-
-    def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
-        """Bearing a steered sensor fan should face [rad], in (-pi, pi].
-
-        The fan looks at the point ``fan_lookahead`` along the way on, as
-        planned at the last planning step (escape: along the coarse path, the
-        cells the load will need next; otherwise along the step, or toward the
-        goal when the step is vertical).
-
-        Parameters
-        ----------
-        x_t, y_t : float
-            Trolley position [m] (the fan's pivot).
-        current : float
-            The fan's present bearing [rad]: kept before the first plan and when
-            the look point is above the trolley (within 1 cm horizontally).
-
-        Returns
-        -------
-        float
-            [rad]
-        """
-        look = self._look
-        if look is None:
-            return float(current)
-        dx, dy = float(look[0]) - float(x_t), float(look[1]) - float(y_t)
-        if math.hypot(dx, dy) < 0.01:
-            return float(current)
-        return math.atan2(dy, dx)
 
     def _next_position(self, T: np.ndarray, grid: HeightGrid) -> PlanStep:
         self._check_grid(grid)
@@ -421,56 +381,13 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
         )
 
     # ------------------------------------------------------------------ on-line loop
-    def update(
-        self,
-        T: np.ndarray,
-        speed: float,
-        grid: HeightGrid,
-        rest: np.ndarray | None = None,
-        t: float | None = None,
+    def _check_map(self, recognised: Any) -> None:
+        self._check_grid(recognised)
+
+    def _period(
+        self, T: np.ndarray, v: float, grid: Any, P: np.ndarray, swinging: bool, t: Any
     ) -> PlanStep:
-        """On-line stop-and-go (paper Fig. 5): keep NP until arrival, then re-plan.
-
-        Parameters
-        ----------
-        T : ndarray, shape (3,)
-            Measured load position [m]; the next NP is planned from it.
-        speed : float
-            Measured speed of the crane [m/s] (>= 0): the trolley speed in the
-            crane system.
-        grid : HeightGrid
-            Current recognised obstacles.
-        rest : ndarray, shape (3,), optional
-            Rest position of the load [m]: the suspension point's ``(x_t, y_t)``
-            with the load height ``z``, where the load hangs once its swing has
-            died out. When given, the next NP is planned from it and arrival at
-            NP and at the goal is judged on it; the swing about it is what the
-            swing margin covers, and T (the swinging load) is only checked for
-            contact with a recognised obstacle (``TOO_CLOSE``). Two reasons: a
-            swinging load passes through NP only twice per period (0.5 deg of
-            swing moves it 5.7 mm on a 0.65 m rope; an undamped one, in
-            feed-forward mode, may never stay within ``arrive_tol``), and a
-            plan made from the swinging load feeds the swing back into the
-            trolley command, which pumps an undamped swing up. Default: T
-            (plan from the load itself).
-        t : float, optional
-            Time of the call [s]: enables the time rules ``stuck_time`` and
-            ``time_limit`` (codes 12 and 13). Default: no time rules.
-
-        Returns
-        -------
-        PlanStep
-            The current plan. ``REACHED``, ``STUCK`` and ``TOO_CLOSE`` are latched
-            until :meth:`reset`.
-        """
-        T = self._check_T(T)
-        v = float(speed)
-        if not math.isfinite(v) or v < 0.0:
-            raise InputError("speed", speed, "must be finite and >= 0 [m/s]")
-        self._check_grid(grid)
-        P = T if rest is None else self._check_T(rest)
-        if self._start is None:
-            self._start = P[:2].copy()
+        """:meth:`update` after its checks: keep NP until arrival, then re-plan."""
         grid = self._effective(grid)
         if self._terminal:
             assert self._step is not None
@@ -481,7 +398,7 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
                 PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached", 1)
             )
         t_now = None if t is None else float(finite_input("t", t))
-        if rest is not None:
+        if swinging:
             gap = self._contact_gap(T, grid)  # clearance(T, grid)[0]
             if gap <= 0.0:
                 return self._finish(
@@ -574,9 +491,4 @@ class SrinivasPlanner(GuardedUnknown, PolytopeSteps):
                 PlanStep(T.copy(), PlanStatus.STUCK, step.r_fc, step.obstacle, why, code)
             )
         self._step = step
-        return step
-
-    def _finish(self, step: PlanStep) -> PlanStep:
-        self._step = step
-        self._terminal = True
         return step

@@ -87,7 +87,7 @@ class PolytopeSteps:
         O : ndarray, shape (3,), or None
             Nearest obstacle point to the load's centre [m] (None if none).
         """
-        T = self._check_T(T)
+        T = self._vec("T", T)
         self._check_grid(grid)
         gap, _, obs = self._obstacles(T, self._effective(grid))
         return (float(gap.min()) if gap.size else math.inf), obs

@@ -56,7 +56,7 @@ from .errors import InputError, ParameterError
 from .geometry import Workspace
 from .occupancy import OccupancyRecognizer
 from .params import DEFAULT_PARAMETERS, CraneParameters
-from .planner import PlanReason, PlanStatus, PlanStep
+from .plan_types import OnlinePlanner, PlanReason, PlanStatus, PlanStep
 from .route import Route, RouteSearch
 from .route_config import RouteConfig
 from .route_guard import GuardMixin
@@ -69,7 +69,7 @@ def _on(v: float) -> bool:
     return 0.0 < v < math.inf
 
 
-class RoutePlanner(GuardMixin):
+class RoutePlanner(OnlinePlanner, GuardMixin):
     """The route mode's planner (module docstring).
 
     Parameters
@@ -173,16 +173,6 @@ class RoutePlanner(GuardMixin):
             raise ParameterError("state", type(state).__name__, "not a route planner state")
         self.__dict__.update(copy.deepcopy(state))
         self._ver = -1  # the search field is rebuilt from the map
-
-    @property
-    def steps(self) -> int:
-        """Next positions handed out so far."""
-        return self._steps
-
-    @property
-    def current(self) -> PlanStep | None:
-        """The current plan (None before the first :meth:`update`)."""
-        return self._step
 
     @property
     def route(self) -> Route | None:
@@ -361,56 +351,26 @@ class RoutePlanner(GuardMixin):
         return np.array([xy[k, 0], xy[k, 1], z[k]])
 
     def fan_heading(self, x_t: float, y_t: float, current: float) -> float:
-        """Bearing a steered fan should face [rad]: toward the look point of the last update."""
+        """As :meth:`OnlinePlanner.fan_heading`; a held load's viewpoint bearing comes first."""
         if self._view_heading is not None:
             return self._view_heading
-        look = self._look
-        if look is None:
-            return float(current)
-        dx, dy = float(look[0]) - float(x_t), float(look[1]) - float(y_t)
-        if math.hypot(dx, dy) < 0.01:
-            return float(current)
-        return math.atan2(dy, dx)
+        return super().fan_heading(x_t, y_t, current)
 
     # ------------------------------------------------------------------ on-line loop
-    def update(
+    def _check_map(self, recognised: Any) -> None:
+        if not isinstance(recognised, OccupancyRecognizer):
+            raise InputError("rec", type(recognised).__name__, "must be an OccupancyRecognizer")
+
+    def _period(
         self,
         T: np.ndarray,
-        speed: float,
+        v: float,
         rec: OccupancyRecognizer,
-        rest: np.ndarray | None = None,
-        t: float | None = None,
+        P: np.ndarray,
+        swinging: bool,
+        t: Any,
     ) -> PlanStep:
-        """One planner period (module docstring); the current plan.
-
-        Parameters
-        ----------
-        T : ndarray, shape (3,)
-            Measured load position [m].
-        speed : float
-            Trolley speed [m/s] (>= 0).
-        rec : OccupancyRecognizer
-            The recognizer, updated with this period's reading.
-        rest : ndarray, shape (3,), optional
-            Rest position of the load (suspension point X-Y, load height) [m];
-            default T. Arrival and planning use it.
-        t : float, optional
-            Time [s]: enables the time rules.
-
-        Returns
-        -------
-        PlanStep
-            REACHED and STUCK are latched until :meth:`reset`.
-        """
-        T = self._vec("T", T)
-        v = float(speed)
-        if not math.isfinite(v) or v < 0.0:
-            raise InputError("speed", speed, "must be finite and >= 0 [m/s]")
-        if not isinstance(rec, OccupancyRecognizer):
-            raise InputError("rec", type(rec).__name__, "must be an OccupancyRecognizer")
-        P = T if rest is None else self._vec("rest", rest)
-        if self._start is None:
-            self._start = P[:2].copy()
+        """:meth:`update` after its checks (module docstring)."""
         if self._terminal:
             assert self._step is not None
             return self._step
@@ -577,18 +537,5 @@ class RoutePlanner(GuardMixin):
                 )
         return PlanStep(P.copy(), PlanStatus.MOVING, 0.0, None, why, int(PlanReason.HOLDING))
 
-    def _vec(self, name: str, x: np.ndarray) -> np.ndarray:
-        a = np.asarray(x, dtype=float)
-        if a.shape != (3,) or not np.all(np.isfinite(a)):
-            raise InputError(name, x, "must be a finite 3-vector [m]")
-        if not self.workspace.contains(a, tol=0.05):
-            raise InputError(name, tuple(a), "more than 0.05 m outside the workspace [m]")
-        return a
-
     def _stuck(self, P: np.ndarray, code: PlanReason, why: str) -> PlanStep:
         return self._finish(PlanStep(P.copy(), PlanStatus.STUCK, 0.0, None, why, int(code)))
-
-    def _finish(self, step: PlanStep) -> PlanStep:
-        self._step = step
-        self._terminal = True
-        return step
