@@ -60,14 +60,17 @@ import math
 
 import numpy as np
 
-from ._checks import finite_input, nonnegative
-from .errors import InputError, ParameterError
+from ._checks import nonnegative
+from .errors import ParameterError
 from .geometry import Workspace
 from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
 from .params import DEFAULT_PARAMETERS, CraneParameters
-from .uss import SensorConfig, cone_directions
+from .uss import SensorConfig, _cached_directions, _check_reading
 
 __all__ = ["OccupancyRecognizer"]
+
+#: the rays of a cone's rim test: the axis and the outer ring of 12
+_RIM_RINGS = ((0.0, 1), (1.0, 12))
 
 
 def _clip(a: np.ndarray, hi: int) -> np.ndarray:
@@ -181,15 +184,13 @@ class OccupancyRecognizer:
         self.H = c.height(params)
         self.Z = ws.z_size
         self._cos = math.cos(c.half_angle)
-        dep = math.radians(c.depression_deg)
-        self._dep = dep
         steep = math.sin(c.steepest)
         self.floor_in_range = steep > 0.0 and self.H / steep <= c.r_max
         self._sin_steep = steep
         #: fine-cell centre coordinates [m]
         self.xc = (np.arange(self.nxf) + 0.5) * self.fine
         self.yc = (np.arange(self.nyf) + 0.5) * self.fine
-        self._rim: dict[float, np.ndarray] = {}
+        self._rim: dict[tuple, np.ndarray] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -285,14 +286,7 @@ class OccupancyRecognizer:
     # ------------------------------------------------------------------ update
     def _rim_dirs(self, heading: float) -> np.ndarray:
         """Axis and outer-ring ray directions of every cone, shape (count, 13, 3)."""
-        d = self._rim.get(heading)
-        if d is None:
-            c = self.config
-            d = cone_directions(c.bearings(heading), self._dep, c.half_angle, ((0.0, 1), (1.0, 12)))
-            if len(self._rim) > 512:
-                self._rim.clear()
-            self._rim[heading] = d
-        return d
+        return _cached_directions(self._rim, self.config, heading, _RIM_RINGS, limit=512)
 
     def update(
         self, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None = None
@@ -305,22 +299,12 @@ class OccupancyRecognizer:
 
         Parameters
         ----------
-        ranges : ndarray, shape (count,)
-            Ranges [m] as produced by :meth:`UltrasonicArray.measure`.
-        x_t, y_t : float
-            Trolley position at the time of the reading [m].
-        heading : float, optional
-            Bearing of the middle sensor [rad]; defaults to ``config.heading``.
+        ranges, x_t, y_t, heading
+            As :meth:`~crane_components.recognition.ObstacleRecognizer.update`: the
+            ranges [m], the trolley position [m] and the middle sensor's bearing [rad].
         """
         c = self.config
-        r = np.asarray(ranges, dtype=float)
-        if r.shape != (c.count,):
-            raise InputError("ranges", r.shape, f"must have shape ({c.count},)")
-        if not np.all(np.isfinite(r)) or np.any(r < 0.0):
-            raise InputError("ranges", ranges, "must be finite and >= 0")
-        x_t = finite_input("x_t", x_t)
-        y_t = finite_input("y_t", y_t)
-        h = float(c.heading if heading is None else finite_input("heading", heading))
+        r, x_t, y_t, h = _check_reading(c, ranges, x_t, y_t, heading)
         oz = self.H
         ox, oy = x_t + c.mount_offset * math.cos(h), y_t + c.mount_offset * math.sin(h)
         echo = r < c.r_max

@@ -12,12 +12,12 @@ import math
 
 import numpy as np
 
-from ._checks import finite_input, nonnegative
-from .errors import InputError, ParameterError
+from ._checks import nonnegative
+from .errors import ParameterError
 from .geometry import Workspace
 from .grid import FREE, OCCUPIED, UNKNOWN, HeightGrid
 from .params import DEFAULT_PARAMETERS, CraneParameters
-from .uss import DENSE_RINGS, FREE_RINGS, SensorConfig, _origin, cone_directions
+from .uss import DENSE_RINGS, FREE_RINGS, SensorConfig, _cached_directions, _check_reading, _origin
 
 __all__ = ["ObstacleRecognizer"]
 
@@ -162,17 +162,7 @@ class ObstacleRecognizer:
         return sum(1 << k for k, n in enumerate(self.silent.tolist()) if n >= readings)
 
     def _directions(self, heading: float, rings: tuple[tuple[float, int], ...]) -> np.ndarray:
-        key = (heading, rings)
-        d = self._dirs_cache.get(key)
-        if d is None:
-            c = self.config
-            d = cone_directions(
-                c.bearings(heading), math.radians(c.depression_deg), c.half_angle, rings
-            )
-            if len(self._dirs_cache) > 64:
-                self._dirs_cache.clear()
-            self._dirs_cache[key] = d
-        return d
+        return _cached_directions(self._dirs_cache, self.config, heading, rings)
 
     def _index(
         self, pts: np.ndarray, cell: float, nx: int, ny: int
@@ -492,16 +482,7 @@ class ObstacleRecognizer:
         (``tests/test_recognition.py`` keeps it as the reference).
         """
         c = self.config
-        r = np.asarray(ranges, dtype=float)
-        if r.shape != (c.count,):
-            raise InputError("ranges", r.shape, f"must have shape ({c.count},)")
-        if not np.all(np.isfinite(r)):
-            raise InputError("ranges", ranges, "must be finite")
-        if np.any(r < 0.0):
-            raise InputError("ranges", ranges, "must be >= 0")
-        x_t = finite_input("x_t", x_t)
-        y_t = finite_input("y_t", y_t)
-        h = float(c.heading if heading is None else finite_input("heading", heading))
+        r, x_t, y_t, h = _check_reading(c, ranges, x_t, y_t, heading)
         o = _origin(c, self.params, x_t, y_t, h)
         o0, o1 = float(o[0]), float(o[1])
 

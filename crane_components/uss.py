@@ -344,6 +344,48 @@ def first_hits(
     return t
 
 
+def _cached_directions(
+    cache: dict[tuple, np.ndarray],
+    config: SensorConfig,
+    heading: float,
+    rings: tuple[tuple[float, int], ...],
+    limit: int = 64,
+) -> np.ndarray:
+    """:func:`cone_directions` of ``config`` at ``heading``, memoised in ``cache``.
+
+    The cache is keyed by ``(heading, rings)`` and cleared once it holds more than
+    ``limit`` entries (a steered fan visits many headings).
+    """
+    key = (heading, rings)
+    d = cache.get(key)
+    if d is None:
+        depression = math.radians(config.depression_deg)
+        d = cone_directions(config.bearings(heading), depression, config.half_angle, rings)
+        if len(cache) > limit:
+            cache.clear()
+        cache[key] = d
+    return d
+
+
+def _check_reading(
+    config: SensorConfig, ranges: np.ndarray, x_t: float, y_t: float, heading: float | None
+) -> tuple[np.ndarray, float, float, float]:
+    """A recognizer's reading checked: ``(ranges, x_t, y_t, heading)``, the heading defaulted.
+
+    Raises :class:`InputError` for ranges of the wrong shape, not finite or < 0, and
+    for a position or heading that is not finite.
+    """
+    r = np.asarray(ranges, dtype=float)
+    if r.shape != (config.count,):
+        raise InputError("ranges", r.shape, f"must have shape ({config.count},)")
+    if not np.all(np.isfinite(r)):
+        raise InputError("ranges", ranges, "must be finite")
+    if np.any(r < 0.0):
+        raise InputError("ranges", ranges, "must be >= 0")
+    h = float(config.heading if heading is None else finite_input("heading", heading))
+    return r, finite_input("x_t", x_t), finite_input("y_t", y_t), h
+
+
 def _origin(config: SensorConfig, params: CraneParameters, x_t: float, y_t: float, h: float):
     return np.array(
         [
@@ -392,7 +434,7 @@ class UltrasonicArray:
             b.check_inside(self.workspace)
         self.obstacles = boxes
         self._lo, self._hi = boxes_array(boxes)
-        self._dirs_cache: dict[float, np.ndarray] = {}
+        self._dirs_cache: dict[tuple, np.ndarray] = {}
         self._fan_cache: dict[float, tuple] = {}
         # the last pose cast and its true ranges (read-only): :meth:`measure` reuses
         # them while the trolley stands still; the noise is drawn anew at every reading
@@ -410,16 +452,7 @@ class UltrasonicArray:
     def directions(self, heading: float | None = None) -> np.ndarray:
         """Sampled ray directions, shape (count, 61, 3) for the default pattern."""
         h = float(self.config.heading if heading is None else heading)
-        d = self._dirs_cache.get(h)
-        if d is None:
-            c = self.config
-            d = cone_directions(
-                c.bearings(h), math.radians(c.depression_deg), c.half_angle, SENSOR_RINGS
-            )
-            if len(self._dirs_cache) > 64:
-                self._dirs_cache.clear()
-            self._dirs_cache[h] = d
-        return d
+        return _cached_directions(self._dirs_cache, self.config, h, SENSOR_RINGS)
 
     def origin(self, x_t: float, y_t: float, heading: float | None = None) -> np.ndarray:
         """Position of the sensors [m] for trolley position ``(x_t, y_t)``."""
