@@ -22,21 +22,22 @@ class CraneError(Exception):
 
 
 class _NamedValueError(CraneError, ValueError):
-    """A value that is at fault, with the name it goes by and the rule it breaks.
-
-    Parameters
-    ----------
-    name : str
-        Name of the offending parameter or input, e.g. ``"L0"``, ``"u_x"``.
-    value : object
-        The rejected value.
-    reason : str
-        What the value must satisfy, e.g. ``"must be > 0"``.
-    """
+    """A value that is at fault, with the name it goes by and the rule it breaks."""
 
     kind = "value"  # the word that starts the message
 
     def __init__(self, name: str, value: object, reason: str) -> None:
+        """The error ``"<kind> '<name>' = <value>: <reason>"``.
+
+        Parameters
+        ----------
+        name : str
+            Name of the offending parameter or input, e.g. ``"L0"``, ``"u_x"``.
+        value : object
+            The rejected value.
+        reason : str
+            What the value must satisfy, e.g. ``"must be > 0"``, ``"must be finite"``.
+        """
         self.name = name
         self.value = value
         self.reason = reason
@@ -44,32 +45,12 @@ class _NamedValueError(CraneError, ValueError):
 
 
 class ParameterError(_NamedValueError):
-    """A parameter is out of its valid range (e.g. a rope length <= 0).
-
-    Parameters
-    ----------
-    name : str
-        Name of the parameter, e.g. ``"L0"``.
-    value : object
-        The rejected value.
-    reason : str
-        What the value must satisfy, e.g. ``"must be > 0"``.
-    """
+    """A parameter out of its valid range (e.g. a rope length <= 0): ``(name, value, reason)``."""
 
     kind = "parameter"
 
 
 class InputError(_NamedValueError):
-    """An input signal is invalid (NaN, infinite, wrong shape).
-
-    Parameters
-    ----------
-    name : str
-        Name of the input, e.g. ``"u_x"``.
-    value : object
-        The rejected value.
-    reason : str
-        What the value must satisfy, e.g. ``"must be finite"``.
-    """
+    """An input signal is invalid (NaN, infinite, wrong shape): ``(name, value, reason)``."""
 
     kind = "input"

@@ -125,10 +125,8 @@ def zvd_shaper(omega: float, zeta: float = 0.0) -> Impulses:
 
     Parameters
     ----------
-    omega : float
-        Natural frequency [rad/s], > 0.
-    zeta : float, optional
-        Damping ratio, in [0, 1).
+    omega, zeta : float
+        Natural frequency [rad/s] and damping ratio, as in :func:`zv_shaper`.
 
     Returns
     -------
@@ -151,10 +149,8 @@ def ei_shaper(omega: float, zeta: float = 0.0, vtol: float = 0.05) -> Impulses:
 
     Parameters
     ----------
-    omega : float
-        Natural frequency [rad/s], > 0.
-    zeta : float, optional
-        Damping ratio, in [0, 1).
+    omega, zeta : float
+        Natural frequency [rad/s] and damping ratio, as in :func:`zv_shaper`.
     vtol : float, optional
         Tolerable residual vibration, a fraction in (0, 1) (default 0.05 = 5 %).
 
