@@ -323,11 +323,13 @@ class OnlinePlanner:
     A subclass sets ``workspace``, ``goal``, ``_start``, ``_step``, ``_steps`` and
     ``_terminal`` and implements ``_check_map(recognised)`` (raises
     :class:`~crane_components.errors.InputError` for a map of the wrong kind) and
-    ``_period(T, speed, recognised, P, t)`` (one planner period from the checked
-    inputs: ``P`` is the position planned from, ``rest`` or ``T``).
+    ``_period(T, speed, recognised, P, swinging, t)`` (one planner period from the
+    checked inputs, once neither a latched plan nor the goal answers: ``P`` is the
+    position planned from, ``rest`` or ``T``; ``swinging``: ``rest`` was given).
     """
 
     workspace: Any
+    config: Any
     goal: np.ndarray
     _look: np.ndarray | None
     _start: np.ndarray | None
@@ -392,6 +394,14 @@ class OnlinePlanner:
         P = T if rest is None else self._vec("rest", rest)
         if self._start is None:
             self._start = P[:2].copy()
+        if self._terminal:
+            assert self._step is not None
+            return self._step
+        if float(np.linalg.norm(P - self.goal)) < self.config.goal_tol:
+            code = int(PlanReason.REACHED)
+            return self._finish(
+                PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached", code)
+            )
         return self._period(T, v, recognised, P, rest is not None, t)
 
     def fan_heading(self, x_t: float, y_t: float, current: float) -> float:

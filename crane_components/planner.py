@@ -389,14 +389,7 @@ class SrinivasPlanner(OnlinePlanner, GuardedUnknown, PolytopeSteps):
     ) -> PlanStep:
         """:meth:`update` after its checks: keep NP until arrival, then re-plan."""
         grid = self._effective(grid)
-        if self._terminal:
-            assert self._step is not None
-            return self._step
         cfg = self.config
-        if float(np.linalg.norm(P - self.goal)) < cfg.goal_tol:
-            return self._finish(
-                PlanStep(self.goal.copy(), PlanStatus.REACHED, 0.0, None, "goal reached", 1)
-            )
         t_now = None if t is None else float(finite_input("t", t))
         if swinging:
             gap = self._contact_gap(T, grid)  # clearance(T, grid)[0]

@@ -371,21 +371,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin):
         t: Any,
     ) -> PlanStep:
         """:meth:`update` after its checks (module docstring)."""
-        if self._terminal:
-            assert self._step is not None
-            return self._step
         cfg = self.config
-        if float(np.linalg.norm(P - self.goal)) < cfg.goal_tol:
-            return self._finish(
-                PlanStep(
-                    self.goal.copy(),
-                    PlanStatus.REACHED,
-                    0.0,
-                    None,
-                    "goal reached",
-                    int(PlanReason.REACHED),
-                )
-            )
         t_now = None if t is None else finite_input("t", t)
         if t_now is not None:
             if self._t0 is None:

@@ -295,35 +295,41 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
     return fmi2OK;
 }
 
-/* A call that only moves the instance from phase `allowed` to phase `next`. */
-static fmi2Status transition(fmi2Component comp, const char *fn, int allowed, int next) {
+/* Leaving initialisation: the model is built from the parameter values; an invalid
+ * one puts the instance in PH_ERROR. Returns 0, or -1 (logged). */
+static int build_model(FmuInstance *c) {
+    char why[WHY_SIZE];
+    if (fmu_model_build(&c->d, why, sizeof why) != 0) {
+        c->d.phase = PH_ERROR;
+        c->d.valid = 0;
+        fmu_log(c, fmi2Error, "fmi2ExitInitializationMode: invalid parameter %s", why);
+        return -1;
+    }
+    c->d.valid = 1;
+    return 0;
+}
+
+/* A call that moves the instance from phase `allowed` to phase `next`; `enter`, if
+ * not NULL, runs first and may refuse (-1: fmi2Error, the phase is its to set). */
+static fmi2Status transition(fmi2Component comp, const char *fn, int allowed, int next,
+                             int (*enter)(FmuInstance *)) {
     FmuInstance *c = (FmuInstance *)comp;
     if (bad_call(c, fn, allowed)) return fmi2Error;
+    if (enter && enter(c) != 0) return fmi2Error;
     c->d.phase = next;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
-    return transition(comp, "fmi2EnterInitializationMode", PH_INSTANTIATED, PH_INIT);
+    return transition(comp, "fmi2EnterInitializationMode", PH_INSTANTIATED, PH_INIT, NULL);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
-    FmuInstance *c = (FmuInstance *)comp;
-    char why[WHY_SIZE];
-    if (bad_call(c, "fmi2ExitInitializationMode", PH_INIT)) return fmi2Error;
-    if (fmu_model_build(&c->d, why, sizeof why) != 0) {
-        c->d.phase = PH_ERROR;
-        c->d.valid = 0;
-        fmu_log(c, fmi2Error, "fmi2ExitInitializationMode: invalid parameter %s", why);
-        return fmi2Error;
-    }
-    c->d.valid = 1;
-    c->d.phase = PH_STEP;
-    return fmi2OK;
+    return transition(comp, "fmi2ExitInitializationMode", PH_INIT, PH_STEP, build_model);
 }
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
-    return transition(comp, "fmi2Terminate", PH_STEP, PH_TERMINATED);
+    return transition(comp, "fmi2Terminate", PH_STEP, PH_TERMINATED, NULL);
 }
 
 fmi2Status fmi2Reset(fmi2Component comp) {
