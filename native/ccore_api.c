@@ -25,6 +25,7 @@
 #define AXIS_FROM_ARRAY(name) ax->name = v[k++];
 #define ZOH_FROM_ARRAY(name, row, col) ax->name = v[k++];
 #define MEAS_FROM_ARRAY(name) m.name = in[k++];
+#define MEAS_FROM_OUTPUTS(name) in[k++] = o->name;
 
 /* ------------------------------------------------------------------ plant */
 typedef struct {
@@ -173,15 +174,8 @@ long ccpair_run(CcPlant *p, CcController *c, double h, double *in, double *u, lo
     *why = 0;
     for (i = 0; i < n; i++) {
         const CmOutputs *o = &p->out;
-        in[3] = o->x_t; /* the outputs before this tick's plant step */
-        in[4] = o->y_t;
-        in[5] = o->vx_t;
-        in[6] = o->vy_t;
-        in[7] = o->alpha;
-        in[8] = o->beta;
-        in[9] = o->dalpha;
-        in[10] = o->dbeta;
-        in[11] = o->z_load;
+        int k = 3; /* the measurement, after the target: the outputs before this tick's step */
+        AC_MEAS(MEAS_FROM_OUTPUTS)
         rc = ccp_step(p, h, u[0], u[1], u[2]);
         if (rc) {
             *why = rc;
