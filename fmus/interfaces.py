@@ -37,7 +37,9 @@ Conventions common to all four FMUs:
 - SI units; angles in rad. Load position = centre of the load column's bottom face.
 - Inputs are held over a communication step; every output is computed in
   `fmi2DoStep` and refers to the END of the step (no direct feed-through,
-  `dependencies=""`). Outputs after initialisation are the core's initial outputs.
+  `dependencies=""`). Outputs read during and after initialisation are the initial
+  outputs of a core built from the parameters set so far (rebuilt at the first read
+  after a parameter set; the declared start values only while none is set).
 - Parameters are `variability="fixed"`, `initial="exact"`; they can be set only
   before `fmi2ExitInitializationMode` (later sets are logged as errors and ignored).
 - `canGetAndSetFMUstate` and `canSerializeFMUstate` are true: the whole core
