@@ -28,6 +28,14 @@ map with the planner's margin) drops the layouts without a route; success
 without noise, one row each:
 
     .venv/bin/python -m benchmarks.transport --family wall --seeds 1000-1003 --json
+
+``--native plant`` swaps the plant instance for the C FMU ``CranePlantNative.fmu``
+of ``native/`` (built into a temporary folder, ``python -m native.build``), the
+master's ``--swap`` (:attr:`crane_cosim.master.run.RunOptions.swaps`), so that the
+plant's 1 ms steps run in C; ``--native pair`` swaps the controller too
+(``AntiSwayControllerNative.fmu``). A combination that sets a parameter the native
+FMU lacks is refused before any run, naming the parameters (docs/performance.md,
+"Native FMUs in the transports").
 """
 
 from __future__ import annotations
@@ -53,7 +61,15 @@ from crane_cosim.app.crane_sweep import SETTLE_AFTER_S  # noqa: E402
 from crane_cosim.app.families import family_layout, family_names, feasible_seeds, parse_seeds  # noqa: E402
 from crane_cosim.app.sweep import RunPoint, RunTask, execute_run  # noqa: E402
 
-__all__ = ["COMBINATIONS", "main", "run_combination", "run_family"]
+__all__ = [
+    "COMBINATIONS",
+    "NATIVE",
+    "main",
+    "native_swaps",
+    "run_combination",
+    "run_family",
+    "unsupported_parameters",
+]
 
 #: Sensor noise of the "noisy" runs [m] (one HC-SR04 quantisation step).
 NOISE = 0.003
@@ -121,8 +137,51 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
 }
 
 
+#: ``--native``: the instances swapped for the C FMUs of ``native/`` (docs/native.md)
+NATIVE: dict[str, tuple[str, ...]] = {"plant": ("plant",), "pair": ("plant", "controller")}
+
+
+def native_swaps(which: str, out_dir: Path) -> tuple[str, ...]:
+    """Build the native FMUs of ``NATIVE[which]`` into ``out_dir``; return their swaps.
+
+    Each swap is ``INSTANCE=FILE.fmu`` with an absolute path (``--swap``).
+    """
+    from native.build import build_native_controller, build_native_plant
+
+    build = {"plant": build_native_plant, "controller": build_native_controller}
+    return tuple(f"{inst}={build[inst](out_dir).resolve()}" for inst in NATIVE[which])
+
+
+def unsupported_parameters(label: str, swaps: tuple[str, ...]) -> list[str]:
+    """``instance.variable`` parameters of combination ``label`` missing in a swapped FMU.
+
+    The parameters are those the variant's system sets
+    (:func:`crane_cosim.app.scenario.crane_system`) plus the combination's own
+    bindings; a swapped FMU must declare each of its instance's (names from its
+    ``modelDescription.xml``).
+    """
+    from fmpy import read_model_description
+
+    from crane_cosim.app.scenario import VARIANTS, crane_system
+
+    combo = COMBINATIONS[label]
+    spec = crane_system(VARIANTS[combo["variant"]])
+    wanted = {f"{c.name}.{k}" for c in spec.components for k in c.parameters}
+    wanted |= {k for k in combo if "." in k}
+    missing = []
+    for swap in swaps:
+        inst, _, fmu = swap.partition("=")
+        have = {f"{inst}.{v.name}" for v in read_model_description(fmu).modelVariables}
+        missing += sorted(k for k in wanted if k.startswith(f"{inst}.") and k not in have)
+    return missing
+
+
 def _run(
-    params: dict[str, Any], fmu_dir: str | None, timeout: float, settle: float = SETTLE_AFTER_S
+    params: dict[str, Any],
+    fmu_dir: str | None,
+    timeout: float,
+    settle: float = SETTLE_AFTER_S,
+    swaps: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """One isolated run; its whole summary.json (plus ``status``, ``error``, ``run_cpu_s``)."""
     tmp = Path(tempfile.mkdtemp(prefix="crane_bench_"))
@@ -136,6 +195,7 @@ def _run(
             interval=0.01,
             keep=True,
             fmu_dir=fmu_dir,
+            swaps=swaps,
         )
         row = execute_run(task)
         summary: dict[str, Any] = {}
@@ -206,6 +266,7 @@ def run_combination(
     first_seed: int = 0,
     stop_time: float = 60.0,
     journal: Path | None = None,
+    swaps: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Paper experiment + layouts for one combination; one result row.
 
@@ -236,7 +297,7 @@ def run_combination(
     progress = _Progress(len(jobs), label)
 
     def one(job: tuple[dict[str, Any], float]) -> dict[str, Any]:
-        s = _run(job[0], fmu_dir, timeout, job[1])
+        s = _run(job[0], fmu_dir, timeout, job[1], swaps)
         _journal_line(journal, lock, label, job[0], s)
         with lock:
             progress.done(s.get("run_cpu_s"))
@@ -305,6 +366,7 @@ def run_family(
     timeout: float,
     stop_time: float = 100.0,
     journal: Path | None = None,
+    swaps: tuple[str, ...] = (),
 ) -> list[dict[str, Any]]:
     """The feasible layouts of one family, with and without noise: one row per noise.
 
@@ -330,7 +392,7 @@ def run_family(
     progress = _Progress(len(jobs), f"{label} | {family}")
 
     def one(params: dict[str, Any]) -> dict[str, Any]:
-        s = _run(params, fmu_dir, timeout, SETTLE_AFTER_S)
+        s = _run(params, fmu_dir, timeout, SETTLE_AFTER_S, swaps)
         _journal_line(journal, lock, f"{label} | {family}", params, s)
         with lock:
             progress.done(s.get("run_cpu_s"))
@@ -413,6 +475,7 @@ def _family_main(a: argparse.Namespace, labels: list[str]) -> int:
                 a.timeout,
                 a.stop_time,
                 a.journal,
+                a.swaps,
             )
     print(_throughput(rows, time.perf_counter() - t0, a.workers), file=sys.stderr)
     if a.json:
@@ -460,6 +523,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--family", help="layout family (crane_cosim.app.families) or 'all'")
     ap.add_argument("--seeds", default="1000-1039", help="family seeds (default 1000-1039)")
+    ap.add_argument(
+        "--native",
+        choices=sorted(NATIVE),
+        help="run the plant (plant) or the plant and the controller (pair) as the C FMUs "
+        "of native/, swapped in for the pythonfmu ones",
+    )
     a = ap.parse_args(argv)
     if a.stop_time is None:
         a.stop_time = 100.0 if a.family else 60.0
@@ -473,10 +542,36 @@ def main(argv: list[str] | None = None) -> int:
             parse_seeds(a.seeds)
         except ValueError as exc:
             ap.error(str(exc))
+    if a.native is None:
+        a.swaps = ()
+        return _main(a, labels)
+    with tempfile.TemporaryDirectory(prefix="crane_native_") as tmp:
+        a.swaps = native_swaps(a.native, Path(tmp))
+        for lb in labels:
+            missing = unsupported_parameters(lb, a.swaps)
+            if missing:
+                ap.error(
+                    f"--native {a.native}: combination {lb!r} sets {', '.join(missing)}, "
+                    "which the native FMUs do not have"
+                )
+        return _main(a, labels)
+
+
+def _main(a: argparse.Namespace, labels: list[str]) -> int:
+    """The benchmark of the parsed command line ``a`` (``a.swaps``: the swaps of every run)."""
+    if a.family is not None:
         return _family_main(a, labels)
     rows = [
         run_combination(
-            lb, a.layouts, a.workers, a.fmu_dir, a.timeout, a.first_seed, a.stop_time, a.journal
+            lb,
+            a.layouts,
+            a.workers,
+            a.fmu_dir,
+            a.timeout,
+            a.first_seed,
+            a.stop_time,
+            a.journal,
+            a.swaps,
         )
         for lb in labels
     ]

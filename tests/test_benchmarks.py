@@ -149,3 +149,58 @@ def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments(capsys)
     ):
         err = _refused(module.main, bad_args, capsys)
         assert words in err, err
+
+
+@pytest.mark.slow
+def test_transport_native_plant_swap_gives_the_same_run(built_fmus: Path, tmp_path: Path) -> None:
+    """``--native``: the swaps reach the run; the C plant gives the Python plant's bytes.
+
+    The native plant is bit-identical to the Python nonlinear plant (docs/native.md),
+    so a short ``beyond_paper`` transport must write the same ``results.csv``; a swap
+    to a missing file must fail the run (so the swap is really applied). ``--native
+    pair`` is refused before any run, naming the controller options beyond the
+    paper that ``beyond_paper`` sets and the C controller lacks.
+    """
+    from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS
+
+    from benchmarks.transport import BEYOND, native_swaps, unsupported_parameters
+    from crane_cosim.app.scenario import BEYOND_EXTRA
+    from crane_cosim.app.sweep import RunPoint, RunTask, execute_run
+
+    swaps = native_swaps("pair", tmp_path / "c_fmus")
+    plant = swaps[:1]
+    assert plant[0].startswith("plant=") and plant[0].endswith("CranePlantNative.fmu")
+    assert unsupported_parameters(BEYOND, plant) == []
+    expected = sorted(
+        k for k in BEYOND_EXTRA if k.startswith("controller.") and k[11:] in EXTENSION_PARAMETERS
+    )
+    assert expected and unsupported_parameters(BEYOND, swaps) == expected
+
+    def run(name: str, sw: tuple[str, ...]) -> dict:
+        params = {"variant": "beyond_paper", "stop_time": 1.0}
+        task = RunTask(
+            point=RunPoint(0, name, {}, params),
+            run_dir=str(tmp_path / name),
+            settle_after_s=3.0,
+            keep=True,
+            fmu_dir=str(built_fmus),
+            swaps=sw,
+        )
+        return execute_run(task)
+
+    py, nat = run("python", ()), run("native", plant)
+    assert py["status"] == nat["status"] == "ok", (py["error"], nat["error"])
+    assert (py["outcome"], py["planner_status"]) == (nat["outcome"], nat["planner_status"])
+    csv_py = (tmp_path / "python" / "results.csv").read_bytes()
+    assert len(csv_py.splitlines()) > 50
+    assert (tmp_path / "native" / "results.csv").read_bytes() == csv_py
+    bad = run("bad", (f"plant={tmp_path / 'missing.fmu'}",))
+    assert bad["status"] == "failed" and "missing.fmu" in bad["error"], bad
+
+
+@pytest.mark.slow  # builds both native FMUs (gcc)
+def test_transport_refuses_native_pair_for_beyond_paper(capsys) -> None:
+    from benchmarks.transport import main
+
+    err = _refused(main, ["--family", "wall", "--seeds", "1100", "--native", "pair"], capsys)
+    assert "controller.shaper" in err and "native FMUs do not have" in err, err

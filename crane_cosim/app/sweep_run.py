@@ -69,6 +69,9 @@ class RunTask:
     app : str
         Import name of the sweep application's module
         (:func:`~crane_cosim.app.sweep_app.get_app`).
+    swaps : tuple of str
+        ``INSTANCE=FILE.fmu`` replacements of the run (``crane-cosim run --swap``,
+        :attr:`~crane_cosim.master.run.RunOptions.swaps`), absolute paths.
     """
 
     point: RunPoint
@@ -83,6 +86,7 @@ class RunTask:
     fmu_dir: str | None = None
     warm: bool = True
     app: str = DEFAULT_APP
+    swaps: tuple[str, ...] = ()
 
 
 def _last_line(text: str) -> str:
@@ -167,6 +171,7 @@ def execute_run(task: RunTask) -> dict[str, Any]:
                         "settle_after_s": task.settle_after_s,
                         "interval": task.interval,
                         "plots": task.plots,
+                        "swaps": list(task.swaps),
                         "params": point.params,
                         "values": values,
                     },
@@ -258,6 +263,7 @@ def run_one(run_dir: Path, fmu_slave: Any = None) -> int:
         plots=bool(cfg.get("plots", False)),
         settle_after_s=cfg.get("settle_after_s"),
         interval=cfg.get("interval"),
+        swaps=tuple(cfg.get("swaps") or ()),
     )
     try:
         report = run_scenario(run_dir, opts, fmu_slave=fmu_slave)
