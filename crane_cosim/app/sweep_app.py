@@ -27,12 +27,15 @@ __all__ = ["DEFAULT_APP", "SweepApp", "get_app"]
 
 #: Import name of the module whose ``APP`` sweeps use unless told otherwise
 #: (relative to this package, so it follows the package's import name).
-DEFAULT_APP = f"{__package__}.crane_sweep" if __package__ else "crane_cosim.app.crane_sweep"
+DEFAULT_APP = f"{__package__}.crane_sweep"
 
 
 @dataclass(frozen=True)
 class SweepApp:
     """The system-specific parts of a sweep (all callables are module-level functions).
+
+    An application module exposes one as ``APP``; a sweep file's ``app`` names the
+    module and :func:`get_app` finds it (default :data:`DEFAULT_APP`, the crane's).
 
     Parameters
     ----------
