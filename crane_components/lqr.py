@@ -1,10 +1,11 @@
 """LQR design of the anti-sway controller (paper eqs. (13)-(14)) and its gain schedule.
 
 :func:`lqr_gains` solves the continuous-time LQR of the design model eq. (12)
-with ``control.lqr``; :class:`GainSchedule` tabulates it over rope lengths and
-interpolates in ``log L`` (beyond the paper). The exact zero-order hold of the
-design model (the controller's reference model) and the stability check of the
-sampled loop live here too.
+(the stabilising Riccati solution of :func:`scipy.linalg.solve_continuous_are`,
+the same computation as ``control.lqr`` without slycot); :class:`GainSchedule`
+tabulates it over rope lengths and interpolates in ``log L`` (beyond the paper).
+The exact zero-order hold of the design model (the controller's reference model)
+and the stability check of the sampled loop live here too.
 """
 
 from __future__ import annotations
@@ -13,9 +14,7 @@ import bisect
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
-import scipy.interpolate
 import scipy.linalg
 
 from ._checks import positive
@@ -81,7 +80,11 @@ def lqr_gains(
     """LQR state-feedback gain of one horizontal axis (eqs. (13)-(14)).
 
     Solves the continuous-time LQR of the design model eq. (12)
-    (:func:`crane_cosim.crane_components.model.axis_state_space`) with ``control.lqr``.
+    (:func:`crane_cosim.crane_components.model.axis_state_space`): ``X`` from
+    :func:`scipy.linalg.solve_continuous_are`, ``F = R^-1 B^T X``. This is what
+    ``control.lqr`` computes when slycot is not installed, bit for bit (tested);
+    python-control itself is not imported, its import costs about 2 s in every
+    fresh interpreter that loads the controller.
 
     Parameters
     ----------
@@ -114,8 +117,10 @@ def lqr_gains(
         positive("L", L)
     A, B = axis_state_space(params, axis, L)
     try:
-        K, _, _ = control.lqr(A, B, np.diag(q), np.array([[r]]))
-    except Exception as exc:  # python-control / scipy raise several types
+        R_ = np.array([[r]])
+        X = scipy.linalg.solve_continuous_are(A, B, np.diag(q), R_)
+        K = np.linalg.solve(R_, B.T @ X)
+    except Exception as exc:  # scipy raises several types (LinAlgError, ValueError)
         raise ParameterError("Q", q, f"LQR has no solution for R = {r}: {exc}") from exc
     F = np.asarray(K, dtype=float).reshape(4)
     if not np.all(np.isfinite(F)):
@@ -136,6 +141,8 @@ class _CubicTable:
     """Cubic spline (not-a-knot) of several quantities in ``log L``, evaluated in plain floats."""
 
     def __init__(self, L: np.ndarray, values: np.ndarray) -> None:
+        import scipy.interpolate  # only scheduled designs need it (import: about 0.5 s)
+
         x = np.log(np.asarray(L, dtype=float))
         cs = scipy.interpolate.CubicSpline(x, np.asarray(values, dtype=float), axis=0)
         self.x = [float(v) for v in x]
@@ -162,13 +169,13 @@ class _CubicTable:
 
 
 class GainSchedule:
-    """LQR gains of one axis scheduled on the rope length: a table of ``control.lqr``.
+    """LQR gains of one axis scheduled on the rope length: a table of :func:`lqr_gains`.
 
     At construction :func:`lqr_gains` is solved on ``n`` rope lengths spaced
     geometrically over ``[L_min, L_max]``; :meth:`__call__` interpolates the four
     gains with a not-a-knot cubic spline in ``log L`` (lengths outside the range
     are clamped to it). With the default 16 points over 0.1-0.975 m the
-    interpolated gains agree with ``control.lqr`` at intermediate lengths to a
+    interpolated gains agree with :func:`lqr_gains` at intermediate lengths to a
     relative 2e-5 of each gain's largest value (tested; linear interpolation
     would give 4e-3).
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 
 from ._checks import finite, nonnegative, positive
 from .errors import ParameterError
@@ -24,7 +23,10 @@ def notch_coefficients(
     ``s = c (z - 1)/(z + 1)`` with ``c = omega_n / tan(omega_n h / 2)``. This is
     :func:`scipy.signal.bilinear` with the sampling rate ``fs = c / 2`` instead
     of ``1/h`` (``scipy.signal.cont2discrete(method="bilinear")`` does not
-    pre-warp). The map sends ``s = 0`` to ``z = 1`` (unit DC gain kept) and
+    pre-warp); :func:`_tustin` computes it here with numpy in the same floating
+    point operations, so the coefficients equal scipy's bit for bit (tested)
+    without importing ``scipy.signal`` (about 1.8 s in every fresh interpreter).
+    The map sends ``s = 0`` to ``z = 1`` (unit DC gain kept) and
     ``s = j omega_n`` to ``z = exp(j omega_n h)`` exactly (the notch stays on
     the sampled pendulum poles).
 
@@ -57,10 +59,33 @@ def notch_coefficients(
     c = omega_n / math.tan(0.5 * omega_n * h)
     num = [1.0, 2.0 * zeta * omega_n, omega_n**2]
     den = [1.0, 2.0 * damping * omega_n, omega_n**2]
-    b, a = scipy.signal.bilinear(num, den, fs=0.5 * c)
-    b = np.asarray(b, dtype=float) / a[0]
-    a = np.asarray(a, dtype=float) / a[0]
-    return b, a
+    b, a = _tustin(num, c), _tustin(den, c)
+    return b / a[0], a / a[0]
+
+
+def _tustin(poly: list[float], c: float) -> np.ndarray:
+    """``(z + 1)^n poly(c (z - 1)/(z + 1))`` for a polynomial ``poly`` of degree ``n`` in ``s``.
+
+    Coefficients in powers of ``s`` and of ``z`` highest first. As in
+    :func:`scipy.signal.bilinear` the factor ``c`` [1/s] is split as ``sqrt(c)``
+    between ``(z + 1)`` and ``(z - 1)``, and the terms are summed from the
+    constant one up, so the rounding is scipy's.
+    """
+    n = len(poly) - 1
+    root = np.sqrt(c)
+    plus = np.array([1.0, 1.0]) / root  # (z + 1) / sqrt(c), lowest power first
+    minus = np.array([-1.0, 1.0]) * root  # (z - 1) sqrt(c)
+
+    def power(p: np.ndarray, k: int) -> np.ndarray:
+        out = np.array([1.0])
+        for i in range(k):
+            out = p if i == 0 else np.convolve(out, p)
+        return out
+
+    total = sum(
+        np.convolve(coef * power(plus, n - k), power(minus, k)) for k, coef in enumerate(poly[::-1])
+    )
+    return np.asarray(total, dtype=float)[::-1]
 
 
 class NotchFilter:

@@ -142,6 +142,21 @@ def test_gains_follow_the_parameters() -> None:
     assert abs(ctrl.F_x[2] - lqr_gains(P, "x", CASE1.Q, 1.0)[2]) > 0.1
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    q=st.tuples(*[st.floats(1e-3, 1e3)] * 4),
+    r=st.floats(1e-2, 1e2),
+    L=st.floats(0.1, 1.0),
+    axis=st.sampled_from("xy"),
+)
+def test_gains_are_control_lqr_bit_for_bit(q: tuple, r: float, L: float, axis: str) -> None:
+    """lqr_gains solves the Riccati equation with scipy itself: control.lqr's result exactly."""
+    K, T, D = P.axis(axis)
+    A, B = axis_matrices(K, T, L, P.g, D, P.m)
+    ref, _, _ = control.lqr(A, B, np.diag(q), np.array([[r]]))
+    np.testing.assert_array_equal(lqr_gains(P, axis, q, r, L), np.ravel(ref))
+
+
 @pytest.mark.parametrize("weights", [CASE1, CASE2])
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_closed_loop_stable(weights: LqrWeights, axis: str) -> None:
@@ -203,6 +218,25 @@ def test_notch_is_prewarped_tustin() -> None:
         return (s**2 + 2 * zeta * wn * s + wn**2) / (s**2 + wn * s + wn**2)
 
     np.testing.assert_allclose(resp, G(1j * c * np.tan(W * h / 2)), rtol=1e-10, atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    wn=st.floats(0.2, 30.0),
+    zeta=st.floats(0.0, 0.99),
+    frac=st.floats(1e-4, 0.999),
+    damping=st.floats(0.01, 3.0),
+)
+def test_notch_is_scipy_bilinear_bit_for_bit(wn: float, zeta: float, frac: float, damping: float):
+    """Computed without scipy.signal, the coefficients are scipy.signal.bilinear's exactly."""
+    h = frac * math.pi / wn
+    b, a = notch_coefficients(wn, zeta, h, damping)
+    c = wn / math.tan(0.5 * wn * h)
+    num = [1.0, 2.0 * zeta * wn, wn**2]
+    den = [1.0, 2.0 * damping * wn, wn**2]
+    B, A = scipy.signal.bilinear(num, den, fs=0.5 * c)
+    np.testing.assert_array_equal(b, B / A[0])
+    np.testing.assert_array_equal(a, A / A[0])
 
 
 def test_notch_filter_matches_lfilter_and_state_copies() -> None:
