@@ -73,6 +73,15 @@ def built_fmus() -> Path:
 
 
 @pytest.fixture(scope="session")
+def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tests' pythonfmu FMU (``tests/fault_fmus/crane_errtest_fault.py``: a gain
+    with fault injection), built once per session and worker."""
+    from fault_fmus.scenario import build_fault_fmu
+
+    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu"))
+
+
+@pytest.fixture(scope="session")
 def build_once_per_run() -> Callable[[Path, list[str]], subprocess.CompletedProcess | None]:
     """:func:`build_once` for test modules (conftest is not imported by name)."""
     return build_once

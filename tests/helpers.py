@@ -7,12 +7,25 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Callable
+import textwrap
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+from hypothesis import strategies as st
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The default scenario (the paper's 2-DOF case 2).
+SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
+#: The transport figures every crane run reports (summary.json, the benchmarks' rows).
+TRANSPORT_FIGURES = (
+    "transport_time_s",
+    "max_swing_deg",
+    "residual_swing_deg",
+    "final_error_mm",
+    "min_clearance_mm",
+    "collisions",
+)
 
 
 def cli(
@@ -43,6 +56,52 @@ def cli(
         timeout=timeout,
         env=env,
     )
+
+
+def points(lower: Sequence[float], upper: Sequence[float]) -> st.SearchStrategy[np.ndarray]:
+    """Hypothesis: points of the box ``[lower, upper]`` (coordinates drawn one by one) [m]."""
+    coords = (st.floats(lo, hi) for lo, hi in zip(lower, upper, strict=True))
+    return st.tuples(*coords).map(np.array)
+
+
+def run_script(
+    tmp_path: Path,
+    source: str,
+    *args: object,
+    env: dict[str, str] | None = None,
+    timeout: float = 120,
+) -> subprocess.CompletedProcess:
+    """Run the Python script ``source`` (dedented) in a fresh interpreter, from the repository.
+
+    Parameters
+    ----------
+    tmp_path : Path
+        Folder the script is written to (``driver.py``).
+    source : str
+        The script.
+    *args : object
+        Its command line (as strings).
+    env : dict, optional
+        Its environment (default: this one's).
+    timeout : float
+        [s].
+    """
+    script = tmp_path / "driver.py"
+    script.write_text(textwrap.dedent(source))
+    return subprocess.run(
+        [sys.executable, str(script), *(str(a) for a in args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def script_report(proc: subprocess.CompletedProcess) -> object:
+    """The JSON a :func:`run_script` script printed last; the script must have exited 0."""
+    assert proc.returncode == 0, f"exit code {proc.returncode}\n{proc.stderr[-2000:]}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def cosim_summary(

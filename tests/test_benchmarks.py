@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT, TRANSPORT_FIGURES
 
 
 def _json(*args: str, timeout: float = 600.0) -> list[dict]:
@@ -48,17 +48,7 @@ def test_transport_json_rows_have_the_issue_keys(built_fmus: Path, tmp_path: Pat
     )
     assert len(rows) == 1
     row = rows[0]
-    for key in (
-        "mode",
-        "layouts",
-        "success_rate",
-        "collisions",
-        "transport_time_s",
-        "max_swing_deg",
-        "residual_swing_deg",
-        "final_error_mm",
-        "min_clearance_mm",
-    ):
+    for key in ("mode", "layouts", "success_rate", *TRANSPORT_FIGURES):
         assert key in row, key
     assert row["mode"] == "2dof case2 + paper planner" and row["layouts"] == 1
     assert 0.0 <= row["success_rate"] <= 1.0 and row["collisions"] == 0

@@ -12,10 +12,7 @@ from pathlib import Path
 import pytest
 from crane_cosim.master.errors import EXIT_NO_SUCCESS
 
-from tests.helpers import cli
-
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
+from tests.helpers import ROOT, SCENARIO, TRANSPORT_FIGURES, cli
 
 
 def test_help_of_every_command() -> None:
@@ -96,19 +93,8 @@ def test_run_writes_results_summary_and_figures(short_run: Path) -> None:
     assert times[0] == 0.0 and times[-1] == pytest.approx(2.0, abs=1e-12)
     assert len(times) == 2001
     s = json.loads((short_run / "summary.json").read_text())
-    for key in (
-        "reached_goal",
-        "transport_time_s",
-        "max_swing_deg",
-        "residual_swing_deg",
-        "final_error_mm",
-        "min_clearance_mm",
-        "collisions",
-        "sim_time_s",
-        "wall_time_s",
-        "steps",
-    ):
-        assert key in s
+    for key in ("reached_goal", *TRANSPORT_FIGURES, "sim_time_s", "wall_time_s", "steps"):
+        assert key in s, key
     assert s["ended"] == "completed" and s["steps"] == 2000 and s["sim_time_s"] == 2.0
     assert s["reached_goal"] is False  # 2 s is far too short to arrive
     for png in ("path_xy.png", "path_xz.png", "swing.png"):

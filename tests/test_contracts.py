@@ -26,17 +26,9 @@ from tests.fmu_helpers.rewrite import (
     set_type,
     set_unit,
 )
-from tests.test_cli import cli
+from tests.helpers import ROOT, SCENARIO, cli
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 PAPER = ("paper_2dof_case1", "paper_2dof_case2", "paper_feedforward")
-BLOCK_OF = {
-    "plant": "CranePlant",
-    "sensor": "UltrasonicSensor",
-    "planner": "PathPlanner",
-    "controller": "AntiSwayController",
-}
 REFERENCE = ("x_r", "y_r", "z_r", "vx_r", "vy_r")
 
 
@@ -81,11 +73,12 @@ def test_paper_scenarios_need_only_required_variables() -> None:
     for name in PAPER:
         with load_system(ROOT / "scenarios" / name) as loaded:
             spec = loaded.spec
+        block_of = {c.name: Path(c.fmu).stem for c in spec.components}  # the FMU it runs
         for c in spec.components:
-            needed[BLOCK_OF[c.name]].update(c.parameters)
+            needed[block_of[c.name]].update(c.parameters)
         for k in spec.connections:
-            needed[BLOCK_OF[k.start_component]].add(k.start_variable)
-            needed[BLOCK_OF[k.end_component]].add(k.end_variable)
+            needed[block_of[k.start_component]].add(k.start_variable)
+            needed[block_of[k.end_component]].add(k.end_variable)
     for block, names in needed.items():
         v = _by_name(block)
         assert {n for n in names if not v[n]["required"]} == set(), block

@@ -27,6 +27,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 H = 1e-3
+RAIL = st.floats(0.0, 1.2)  # a trolley position on the x rail [m]
 
 # Paper §4.4, as printed.
 PRINTED = {
@@ -319,12 +320,7 @@ def test_trapezoid_reverses_when_target_is_behind() -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    p0=st.floats(0.0, 1.2),
-    t1=st.floats(0.0, 1.2),
-    t2=st.floats(0.0, 1.2),
-    switch=st.integers(0, 6000),
-)
+@given(p0=RAIL, t1=RAIL, t2=RAIL, switch=st.integers(0, 6000))
 def test_trapezoid_new_target_while_moving(p0: float, t1: float, t2: float, switch: int) -> None:
     V, A, h = 0.1, 0.2, 2e-3
     ref = TrapezoidalReference(V, A, h, p0)

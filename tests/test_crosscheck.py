@@ -30,9 +30,8 @@ from crane_cosim.app.crosscheck import (
     crosscheck,
     read_trajectories,
 )
+from tests.helpers import SCENARIO
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 FMUS = ("CranePlant.fmu", "UltrasonicSensor.fmu", "PathPlanner.fmu", "AntiSwayController.fmu")
 
 

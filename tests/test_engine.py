@@ -8,11 +8,7 @@ of two discrete first-order subsystems propagated with matrix powers.
 from __future__ import annotations
 
 import csv
-import json
 import logging
-import subprocess
-import sys
-import textwrap
 from fractions import Fraction
 from pathlib import Path
 
@@ -24,6 +20,8 @@ from crane_cosim.master.observers import CallbackObserver, CsvObserver, LastValu
 from crane_cosim.master.system import Component, Connection, SystemSpec
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from tests.helpers import run_script, script_report
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -95,13 +93,11 @@ def test_exact_step_count_and_stamps(tmp_path, start, stop, base, n):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    mantissa=st.integers(1, 99),
-    exponent=st.integers(1, 4),
+    base=st.builds(lambda m, e: m * 10.0**-e, st.integers(1, 99), st.integers(1, 4)),  # 0.01-9.9
     n=st.integers(1, 3000),
     start_ticks=st.integers(0, 50),
 )
-def test_clock_counts_whole_ticks_from_float_stop(mantissa, exponent, n, start_ticks):
-    base = mantissa * 10.0**-exponent
+def test_clock_counts_whole_ticks_from_float_stop(base, n, start_ticks):
     start = start_ticks * base
     stop = start + n * base  # float arithmetic, possibly off by some ulps
     clock = Clock(start, base)
@@ -593,46 +589,8 @@ def test_csv_interval_must_be_on_the_grid(tmp_path):
 
 
 # ---------------------------------------------------------------------------
-# the FMPy path: a real pythonfmu FMU, built and run in fresh subprocesses
+# the FMPy path: a real pythonfmu FMU (the session's fault_fmu), run in a fresh subprocess
 # ---------------------------------------------------------------------------
-FMU_SCRIPT = """
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
-
-
-class crane_cosim_engine_test_gain(Fmi2Slave):
-    author = "crane-cosim tests"
-    description = "y = k * u; fails on request (mode 1: discard, mode 2: exception)"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.k = 2.0
-        self.u = 0.0
-        self.y = 0.0
-        self.fail_time = -1.0
-        self.fail_mode = 0
-        tunable = Fmi2Variability.tunable
-        fixed = Fmi2Variability.fixed
-        self.register_variable(Real("k", causality=Fmi2Causality.parameter, variability=tunable))
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Real("y", causality=Fmi2Causality.output))
-        self.register_variable(
-            Real("fail_time", causality=Fmi2Causality.parameter, variability=fixed)
-        )
-        self.register_variable(
-            Integer("fail_mode", causality=Fmi2Causality.parameter, variability=fixed)
-        )
-
-    def do_step(self, current_time, step_size):
-        if 0 <= self.fail_time <= current_time + 1e-12:
-            self.log(f"gain overflow at t={current_time}", Fmi2Status.error)
-            if self.fail_mode == 1:
-                return False
-            raise RuntimeError("gain exploded")
-        self.y = self.k * self.u
-        return True
-"""
-
 DRIVER = """
 import json, os, sys
 from pathlib import Path
@@ -649,7 +607,7 @@ for mode in (0, 1, 2):
     tmp = g.unzip_directory
     params = {"gain": {"k": 3.0}}
     if mode:
-        params["gain"].update(fail_time=0.3, fail_mode=mode)
+        params["gain"].update(fault_time=0.3, fault=mode)
     path = out / f"results{mode}.csv"
     ex = Execution([src, g], [Connection("src", "y", "gain", "u")], stop_time=0.5,
                    base_step=0.1, parameters=params, observers=[CsvObserver(path)])
@@ -666,45 +624,22 @@ print(json.dumps(report))
 """
 
 
-@pytest.fixture(scope="module")
-def gain_fmu(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("fmu")
-    script = d / "crane_cosim_engine_test_gain.py"
-    script.write_text(FMU_SCRIPT)
-    subprocess.run(
-        [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(d)],
-        check=True,
-        capture_output=True,
-        cwd=d,
-    )
-    return d / "crane_cosim_engine_test_gain.fmu"
-
-
-def test_fmpy_slave_runs_a_real_fmu(gain_fmu, tmp_path):
-    driver = tmp_path / "driver.py"
-    driver.write_text(textwrap.dedent(DRIVER))
-    proc = subprocess.run(
-        [sys.executable, str(driver), str(gain_fmu), str(tmp_path)],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
-        timeout=120,
-    )
-    assert proc.returncode == 0, proc.stderr
-    report = json.loads(proc.stdout.strip().splitlines()[-1])
+def test_fmpy_slave_runs_a_real_fmu(fault_fmu, tmp_path):
+    env = {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"}
+    report = script_report(run_script(tmp_path, DRIVER, fault_fmu, tmp_path, env=env))
     ok = report["0"]
     assert ok["tmp_existed"] and not ok["tmp_exists_after"] and "error" not in ok
     rows = [[float(v) for v in r.split(",")] for r in ok["rows"][1:]]
-    assert ok["rows"][0] == "time,src.y,gain.y"
+    assert ok["rows"][0] == "time,src.y,gain.y,gain.t_out"
     # Jacobi: gain.y(t_m) = k * src.y(t_{m-1}) = 3 t_{m-1}; parameter k = 3 applied
-    for m, (t, y_src, y_gain) in enumerate(rows):
+    for m, (t, y_src, y_gain, t_out) in enumerate(rows):
         assert t == m / 10 and y_src == pytest.approx(t, abs=1e-12)
         assert y_gain == pytest.approx(3.0 * max(m - 1, 0) / 10, abs=1e-12)
+        assert t_out == pytest.approx(t, abs=1e-12)  # the end of the FMU's last step
     for mode, status in (("1", "fmi2Discard"), ("2", "fmi2Fatal")):
         entry = report[mode]
         comp, t, st_, log, call = entry["error"]
         assert (comp, t, st_, call) == ("gain", 0.3, status, "fmi2DoStep")
-        assert "gain overflow at t=0.3" in log  # the FMU's own message
+        assert f"fault {mode} at t=0.3" in log  # the FMU's own message
         assert not entry["tmp_exists_after"]
         assert [r.split(",")[0] for r in entry["rows"][1:]] == ["0.0", "0.1", "0.2", "0.3"]

@@ -23,7 +23,7 @@ import pytest
 from crane_cosim.master.errors import EXIT_INPUT, MasterError
 from crane_cosim.master.run import RunOptions
 from crane_cosim.master.ssp import load_system, open_system
-from fault_fmus.scenario import build_fault_fmu, cli, error_line, fake_fmu, ssd_text, write_scenario
+from fault_fmus.scenario import cli, error_line, fake_fmu, ssd_text, write_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -44,11 +44,6 @@ CTRL = [
     ("xmm", "input", "Real", {"unit": "mm"}),
     ("u", "output", "Real", {"unit": "V"}),
 ]
-
-
-@pytest.fixture(scope="session")
-def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu_err"))
 
 
 def two(tmp: Path, conns=(("plant", "x", "ctrl", "x"), ("ctrl", "u", "plant", "u")), **kw) -> Path:

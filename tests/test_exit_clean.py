@@ -22,17 +22,14 @@ Two checks, each in fresh subprocesses running the paper's four-FMU system:
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
+from tests.helpers import SCENARIO, run_script, script_report
+
 RUNS = 5
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc / ELF only")
@@ -85,27 +82,15 @@ DRIVER = textwrap.dedent(
 )
 
 
-def _run(tmp_path: Path, build: Path, i: int) -> subprocess.CompletedProcess[str]:
-    driver = tmp_path / "driver.py"
-    driver.write_text(DRIVER)
-    return subprocess.run(
-        [sys.executable, str(driver), str(SCENARIO), str(tmp_path / f"run{i}"), str(build)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-
-
 def test_runs_exit_cleanly_and_pythonfmu_state_is_released(built_fmus, tmp_path):
     checked = 0
     for i in range(RUNS):
-        proc = _run(tmp_path, built_fmus, i)
+        proc = run_script(tmp_path, DRIVER, SCENARIO, tmp_path / f"run{i}", built_fmus)
         err = proc.stderr.lower()
         assert proc.returncode == 0, f"run {i}: exit code {proc.returncode}\n{proc.stderr[-2000:]}"
         for word in ("corrupted", "aborted", "double free", "segmentation fault"):
             assert word not in err, f"run {i}: {word!r} on stderr\n{proc.stderr[-2000:]}"
-        report = json.loads(proc.stdout.strip().splitlines()[-1])
+        report = script_report(proc)
         assert report["ended"] == "completed"
         # a library still mapped at exit must hold no PyState for its destructors
         for model, raw in report["py_states"].items():
@@ -145,111 +130,45 @@ LOG_DRIVER = textwrap.dedent(
 
 
 def test_log_messages_reach_their_own_slave_after_others_are_gone(built_fmus, tmp_path):
-    driver = tmp_path / "log_driver.py"
-    driver.write_text(LOG_DRIVER)
-    proc = subprocess.run(
-        [sys.executable, str(driver), str(built_fmus)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
     # before the fix: b received a's messages, then a's next message called b's
     # garbage-collected ctypes callback (SIGSEGV, exit code -11)
-    assert proc.returncode == 0, f"exit code {proc.returncode}\n{proc.stderr[-2000:]}"
-    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    report = script_report(run_script(tmp_path, LOG_DRIVER, built_fmus))
     assert report["logs"]["b"] == []
     assert len(report["logs"]["a"]) == 1 and "not initialised" in report["logs"]["a"][0]
     assert "not initialised" in report["first"] and "not initialised" in report["second"]
     assert len(report["a_after"]) == 2
 
 
-FAILING_FMU = """
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+FAIL_DRIVER = r"""
+import json, sys
+from crane_cosim.master.engine import Execution, FmpySlave, MockSlave
+from crane_cosim.master.errors import FmuError
+from crane_cosim.master.system import Connection
 
-
-class crane_cosim_exit_test_fail(Fmi2Slave):
-    author = "crane-cosim tests"
-    description = "y = u; at t >= 0.2: mode 1 logs a message with % and discards, 2 raises"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.u = 0.0
-        self.y = 0.0
-        self.mode = 0
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Real("y", causality=Fmi2Causality.output))
-        self.register_variable(
-            Integer("mode", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
-        )
-
-    def do_step(self, current_time, step_size):
-        if self.mode and current_time >= 0.2 - 1e-12:
-            if self.mode == 1:
-                self.log("load at 50% of %s %d", Fmi2Status.discard)
-                return False
-            raise RuntimeError("exploded")
-        self.y = self.u
-        return True
+report = {}
+for fault in (1, 9, 9):
+    src = MockSlave("src", outputs={"y": 0.0}, output=lambda t, s, u, p: {"y": t})
+    f = FmpySlave(sys.argv[1], "f")
+    ex = Execution([src, f], [Connection("src", "y", "f", "u")], stop_time=0.5,
+                   base_step=0.1, parameters={"f": {"fault": fault, "fault_time": 0.2}})
+    try:
+        with ex:
+            ex.run()
+    except FmuError as exc:
+        report[fault] = [exc.status, exc.log, f.unzip_directory]
+print(json.dumps(report))
 """
 
-FAIL_DRIVER = textwrap.dedent(
-    r"""
-    import json, sys
-    from crane_cosim.master.engine import Execution, FmpySlave, MockSlave
-    from crane_cosim.master.errors import FmuError
-    from crane_cosim.master.system import Connection
 
-    report = {}
-    for mode in (1, 2, 2):
-        src = MockSlave("src", outputs={"y": 0.0}, output=lambda t, s, u, p: {"y": t})
-        f = FmpySlave(sys.argv[1], "f")
-        ex = Execution([src, f], [Connection("src", "y", "f", "u")], stop_time=0.5,
-                       base_step=0.1, parameters={"f": {"mode": mode}})
-        try:
-            with ex:
-                ex.run()
-        except FmuError as exc:
-            report[mode] = [exc.status, exc.log, f.unzip_directory]
-    print(json.dumps(report))
-    """
-)
-
-
-@pytest.fixture(scope="module")
-def failing_fmu(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("fail_fmu")
-    script = d / "crane_cosim_exit_test_fail.py"
-    script.write_text(FAILING_FMU)
-    subprocess.run(
-        [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(d)],
-        check=True,
-        capture_output=True,
-        cwd=d,
-        timeout=120,
-    )
-    return d / "crane_cosim_exit_test_fail.fmu"
-
-
-def test_fatal_fmu_is_not_freed_twice_and_percent_survives(failing_fmu, tmp_path):
-    driver = tmp_path / "fail_driver.py"
-    driver.write_text(FAIL_DRIVER)
-    proc = subprocess.run(
-        [sys.executable, str(driver), str(failing_fmu)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        # the debug allocator poisons freed Python memory: a second release of
-        # pythonfmu's objects in fmi2FreeInstance after fmi2Fatal crashes at once
-        env={**os.environ, "PYTHONMALLOC": "debug"},
-    )
-    assert proc.returncode == 0, f"exit code {proc.returncode}\n{proc.stderr[-2000:]}"
-    report = json.loads(proc.stdout.strip().splitlines()[-1])
+def test_fatal_fmu_is_not_freed_twice_and_percent_survives(fault_fmu, tmp_path):
+    # the debug allocator poisons freed Python memory: a second release of
+    # pythonfmu's objects in fmi2FreeInstance after fmi2Fatal crashes at once
+    env = {**os.environ, "PYTHONMALLOC": "debug"}
+    report = script_report(run_script(tmp_path, FAIL_DRIVER, fault_fmu, env=env))
     status, log, unzip = report["1"]
     assert status == "fmi2Discard"
-    assert "load at 50% of %s %d" in log  # the text as logged, not used as a format
-    status, log, unzip = report["2"]
-    assert status == "fmi2Fatal" and "exploded" in log
+    # the text as logged, not used as a format (tests/fault_fmus/crane_errtest_fault.py)
+    assert "fault 1 at t=0.2: 100% injected, %s %d stay as written" in log
+    status, log, unzip = report["9"]  # an exception: fmi2Fatal, pythonfmu cites its text
+    assert status == "fmi2Fatal" and "injected exception at t=0.2" in log
     assert unzip is None  # the temporary folder is removed even though the FMU is not freed

@@ -23,16 +23,11 @@ from crane_cosim.master.errors import FmuError, NonFiniteError
 from crane_cosim.master.guards import NonFiniteGuard
 from crane_cosim.master.observers import CsvObserver
 from crane_cosim.master.system import Connection
-from fault_fmus.scenario import build_fault_fmu, cli, error_line, ssd_text, write_scenario
+from fault_fmus.scenario import cli, error_line, ssd_text, write_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 FAULT_T = 0.3
-
-
-@pytest.fixture(scope="session")
-def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu"))
 
 
 def scenario(tmp: Path, fmu: Path, fault: int, algorithm: str = "jacobi", **extra) -> Path:

@@ -24,10 +24,9 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from crane_cosim.app.crosscheck import crosscheck, fmi2_only_skips, format_table
+from tests.helpers import ROOT, SCENARIO
 
-ROOT = Path(__file__).resolve().parents[1]
 BUILD3 = ROOT / "fmus" / "build" / "fmi3"
-SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 NAMES = ("CranePlant", "UltrasonicSensor", "PathPlanner", "AntiSwayController")
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 

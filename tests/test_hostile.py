@@ -27,7 +27,7 @@ import pytest
 from crane_cosim.master.errors import EXIT_FAULT, EXIT_INPUT, ConfigError, MasterError
 from crane_cosim.master.numbers import json_loads, xs_double, xs_int
 from crane_cosim.master.ssp import MAX_TICK_COUNT, load_system
-from fault_fmus.scenario import build_fault_fmu, cli, error_line, fake_fmu, ssd_text, write_scenario
+from fault_fmus.scenario import cli, error_line, fake_fmu, ssd_text, write_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from lxml import etree
@@ -40,11 +40,6 @@ PLANT = [
     ("mode", "parameter", "Integer", {"variability": "fixed"}),
 ]
 CTRL = [("x", "input", "Real", {"unit": "m"}), ("u", "output", "Real", {"unit": "V"})]
-
-
-@pytest.fixture(scope="session")
-def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu_hostile"))
 
 
 def two(tmp: Path, **kw) -> Path:

@@ -44,10 +44,8 @@ from crane_cosim.master.othertools import tool_missing
 
 from crane_cosim.app.crosscheck import read_trajectories
 from native.build import build_native_controller, build_native_plant, qfmu_python
-from tests.helpers import run_with_and_without_swap
+from tests.helpers import ROOT, SCENARIO, run_with_and_without_swap
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "scenarios" / "paper_2dof_case2"
 EPS = float(np.finfo(float).eps)
 H = 1e-3  # base step = plant and controller step of the scenario [s]
 DELTA_EPS = 16.0  # per-step plant difference, in eps * scale (4 libm calls x 4 RK4 stages)

@@ -21,7 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crane_cosim.app.summary import TransportLayout, planner_reason, transport_summary
-from tests.helpers import cosim_summary
+from tests.helpers import cosim_summary, points
 
 BOX = Box(0.6, 0.8, 0.25, 0.5, 0.2)
 
@@ -184,11 +184,11 @@ def test_planning_grid_makes_unknown_cells_columns_of_their_bound() -> None:
     i=st.integers(4, 18),
     j=st.integers(1, 12),
     h=st.floats(0.02, 0.34),
-    x=st.floats(0.05, 0.6),
-    y=st.floats(0.05, 0.7),
+    start=points((0.05, 0.05), (0.6, 0.7)),
 )
-def test_bound_of_a_cell_covered_by_a_box_is_not_below_the_box(i, j, h, x, y) -> None:
+def test_bound_of_a_cell_covered_by_a_box_is_not_below_the_box(i, j, h, start) -> None:
     """A box covering whole cells: no unknown cell's bound is below its top."""
+    x, y = start
     box = Box(0.05 * i, 0.05 * (i + 2), 0.05 * j, 0.05 * (j + 2), h)
     arr = UltrasonicArray([box])
     rec = ObstacleRecognizer()

@@ -23,6 +23,8 @@ from crane_cosim.crane_components.planner import (
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.helpers import points
+
 S = np.array([0.05, 0.10, 0.0])
 G = np.array([1.05, 0.65, 0.32])
 R, H = 0.05, 0.03
@@ -40,7 +42,7 @@ def fibonacci_sphere(n: int) -> np.ndarray:
 
 SPHERE = fibonacci_sphere(4000)
 
-vec = st.tuples(*[st.floats(-2.0, 2.0, allow_nan=False)] * 3).map(np.array)
+vec = points((-2.0,) * 3, (2.0,) * 3)
 
 
 def run_loop(planner: SrinivasPlanner, grid: HeightGrid, T0: np.ndarray, n: int = 1000):
@@ -214,21 +216,15 @@ def test_too_close():
 
 @settings(max_examples=80, deadline=None)
 @given(
-    x=st.floats(0.0, 1.2),
-    y=st.floats(0.0, 0.75),
-    z=st.floats(0.0, 0.35),
-    bx=st.floats(0.0, 1.0),
-    by=st.floats(0.0, 0.55),
-    bh=st.floats(0.01, 0.35),
-    gx=st.floats(0.05, 1.15),
-    gy=st.floats(0.05, 0.70),
-    gz=st.floats(0.0, 0.32),
+    T=points((0.0, 0.0, 0.0), (1.2, 0.75, 0.35)),
+    corner=points((0.0, 0.0, 0.01), (1.0, 0.55, 0.35)),  # (x, y, height) of a 0.2 m box
+    goal=points((0.05, 0.05, 0.0), (1.15, 0.70, 0.32)),
 )
-def test_np_stays_in_workspace_and_clear(x, y, z, bx, by, bh, gx, gy, gz):
+def test_np_stays_in_workspace_and_clear(T, corner, goal):
+    bx, by, bh = corner
     box = Box(bx, bx + 0.2, by, by + 0.2, bh)
     grid = grid_from_boxes([box])
-    p = SrinivasPlanner(np.array([gx, gy, gz]))
-    T = np.array([x, y, z])
+    p = SrinivasPlanner(goal)
     s = p.next_position(T, grid)
     assert Workspace().contains(s.np, tol=1e-12)
     assert np.linalg.norm(s.np - T) <= p.config.r_fc_max + 1e-12
@@ -247,7 +243,7 @@ def test_np_stays_in_workspace_and_clear(x, y, z, bx, by, bh, gx, gy, gz):
 
 @settings(max_examples=100, deadline=None)
 @given(
-    T=st.tuples(st.floats(-0.5, 1.5), st.floats(-0.5, 1.5), st.floats(-0.3, 0.6)).map(np.array),
+    T=points((-0.5, -0.5, -0.3), (1.5, 1.5, 0.6)),
     bx=st.floats(0.0, 1.0),
     by=st.floats(0.0, 1.0),
     bh=st.floats(0.0, 0.35),

@@ -10,10 +10,7 @@ that the reader is checked against the SSP standard, not against our writer.
 from __future__ import annotations
 
 import math
-import os
 import stat
-import subprocess
-import sys
 import textwrap
 import zipfile
 from dataclasses import replace
@@ -531,10 +528,10 @@ def test_check_raises_validation_error_with_parse_and_fmu_problems(tmp_path, fmu
         open_system(tmp_path)
 
 
-def test_real_pythonfmu_fmu_validates(gain_fmu, tmp_path):
+def test_real_pythonfmu_fmu_validates(fault_fmu, tmp_path):
     spec = SystemSpec(
         "gains",
-        (Component("a", gain_fmu, {"k": 3.0}), Component("b", gain_fmu, {"k": 0.5}, 0.01)),
+        (Component("a", fault_fmu, {"k": 3.0}), Component("b", fault_fmu, {"k": 0.5}, 0.01)),
         (Connection("a", "y", "b", "u"), Connection("b", "y", "a", "u")),
         stop_time=1.0,
         base_step=0.001,
@@ -546,7 +543,7 @@ def test_real_pythonfmu_fmu_validates(gain_fmu, tmp_path):
             "SystemStructure.ssd",
             "resources/a.ssv",
             "resources/b.ssv",
-            f"resources/{gain_fmu.name}",
+            f"resources/{fault_fmu.name}",
         ]
     with open_system(archive, stop_time=2.0) as loaded:
         assert loaded.spec.stop_time == 2.0
@@ -938,44 +935,3 @@ def test_mutated_ssd_only_raises_master_errors(tmp_path_factory, data):
             assert all(isinstance(p, str) and "\n" not in p for p in problems)
     except MasterError as exc:
         assert "\n" not in str(exc)
-
-
-# --------------------------------------------------------------------------- pythonfmu
-
-
-GAIN_SCRIPT = """
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-class {name}(Fmi2Slave):
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.u = 0.0
-        self.y = 0.0
-        self.k = 2.0
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Real("y", causality=Fmi2Causality.output))
-        self.register_variable(
-            Real("k", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable)
-        )
-
-    def do_step(self, current_time, step_size):
-        self.y = self.k * self.u
-        return True
-"""
-
-
-@pytest.fixture(scope="session")
-def gain_fmu(tmp_path_factory) -> Path:
-    """A real pythonfmu FMU, built in a subprocess (unique module name)."""
-    name = f"crane_ssp_test_gain_{os.getpid()}"
-    work = tmp_path_factory.mktemp("gain")
-    script = work / f"{name}.py"
-    script.write_text(GAIN_SCRIPT.format(name=name), encoding="utf-8")
-    subprocess.run(
-        [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(work / "out")],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )
-    return work / "out" / f"{name}.fmu"

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +36,14 @@ from hypothesis import strategies as st
 from crane_cosim.app.crane_sweep import scenario_for
 from crane_cosim.app.layouts import LOW_HEIGHT, TALL_HEIGHT, random_layout
 from crane_cosim.app.scenario import FMU_FILES, PAPER_GOAL, PAPER_LAYOUT, PAPER_START
-from crane_cosim.app.sweep import WALL_COLUMNS, expand, load_sweep, parse_sweep, sweep
+from crane_cosim.app.sweep import (
+    WALL_COLUMNS,
+    SweepResult,
+    expand,
+    load_sweep,
+    parse_sweep,
+    sweep,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -268,15 +276,28 @@ def cluster():
         c.close()
 
 
+@dataclass
+class FakeSweeps:
+    """Sweeps with the fake run command: on the module's cluster unless told otherwise."""
+
+    command: list[str]
+    log: Path  # one line per run the fake command started
+    cluster: str
+
+    def __call__(self, spec: dict, out: Path, **kw: object) -> SweepResult:
+        kw.setdefault("scheduler", self.cluster)
+        return sweep(spec, out, run_command=self.command, **kw)
+
+    def calls(self) -> list[str]:
+        """The runs started so far (their folder names)."""
+        return self.log.read_text().split() if self.log.exists() else []
+
+
 @pytest.fixture
-def fake(tmp_path: Path) -> tuple[list[str], Path]:
+def fake(tmp_path: Path, cluster: str) -> FakeSweeps:
     script = tmp_path / "fake_run.py"
     script.write_text(FAKE_RUN)
-    return [PY, str(script)], tmp_path / "calls.log"
-
-
-def _calls(log: Path) -> list[str]:
-    return log.read_text().split() if log.exists() else []
+    return FakeSweeps([PY, str(script)], tmp_path / "calls.log", cluster)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -285,9 +306,8 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 def test_failure_and_timeout_are_rows_and_do_not_stop_the_sweep(
-    cluster: str, fake: tuple[list[str], Path], tmp_path: Path
+    fake: FakeSweeps, tmp_path: Path
 ) -> None:
-    cmd, log = fake
     spec = {
         "name": "f",
         "timeout_s": 3.0,
@@ -299,7 +319,7 @@ def test_failure_and_timeout_are_rows_and_do_not_stop_the_sweep(
             {"weights.Q[1]": 300.0},
         ],
     }
-    res = sweep(spec, tmp_path / "out", scheduler=cluster, run_command=cmd)
+    res = fake(spec, tmp_path / "out")
     status = [r["status"] for r in res.rows]
     assert status == ["ok", "failed", "timeout", "failed", "ok"]
     assert "deliberate crash" in res.rows[1]["error"]
@@ -307,51 +327,47 @@ def test_failure_and_timeout_are_rows_and_do_not_stop_the_sweep(
     assert "outside the workspace" in res.rows[3]["error"]
     assert res.rows[0]["transport_time_s"] == pytest.approx(11.0)
     assert res.rows[4]["transport_time_s"] == pytest.approx(13.0)
-    assert len(_calls(log)) == 4  # the bad layout never reached a subprocess
+    assert len(fake.calls()) == 4  # the bad layout never reached a subprocess
     table = _rows(res.table)
     assert [r["status"] for r in table] == status
     assert not (tmp_path / "out" / "runs").exists()  # run folders deleted by default
     assert res.parquet is not None and res.parquet.exists()
 
 
-def test_resume_skips_finished_runs(
-    cluster: str, fake: tuple[list[str], Path], tmp_path: Path
-) -> None:
-    cmd, log = fake
+def test_resume_skips_finished_runs(fake: FakeSweeps, tmp_path: Path) -> None:
     spec = {"name": "r", "grid": {"weights.Q[1]": [0.0, 100.0, 200.0, 300.0, 400.0]}}
     out = tmp_path / "out"
-    first = sweep(spec, out, scheduler=cluster, run_command=cmd, keep_runs=True)
-    assert len(_calls(log)) == 5 and first.resumed == 0
+    first = fake(spec, out, keep_runs=True)
+    assert len(fake.calls()) == 5 and first.resumed == 0
     assert all((out / "runs" / r["run"] / "summary.json").exists() for r in first.rows)
     # an interruption after two runs: the journal keeps two rows and a torn line
     journal = out / "runs.jsonl"
     lines = journal.read_text().splitlines()
     journal.write_text("\n".join(lines[:2]) + "\n" + lines[2][:15])
-    log.unlink()
-    second = sweep(spec, out, scheduler=cluster, run_command=cmd)
+    fake.log.unlink()
+    second = fake(spec, out)
     kept = {json.loads(x)["run"] for x in lines[:2]}
     assert second.resumed == 2
-    assert sorted(_calls(log)) == sorted(r["run"] for r in first.rows if r["run"] not in kept)
+    assert sorted(fake.calls()) == sorted(r["run"] for r in first.rows if r["run"] not in kept)
     assert [r["transport_time_s"] for r in second.rows] == pytest.approx(
         [10.0, 11.0, 12.0, 13.0, 14.0]
     )
-    log.unlink()
-    third = sweep(spec, out, scheduler=cluster, run_command=cmd)
-    assert third.resumed == 5 and _calls(log) == []
+    fake.log.unlink()
+    third = fake(spec, out)
+    assert third.resumed == 5 and fake.calls() == []
 
 
 def test_same_seed_same_table_and_local_cluster_by_default(
-    cluster: str, fake: tuple[list[str], Path], tmp_path: Path
+    fake: FakeSweeps, tmp_path: Path
 ) -> None:
-    cmd, _ = fake
     spec = {
         "name": "d",
         "seed": 11,
         "grid": {"weights.Q[1]": [100.0, 200.0]},
         "random": {"samples": 3, "sensor_noise_std": {"uniform": [0.0, 0.01]}},
     }
-    a = sweep(spec, tmp_path / "a", workers=1, run_command=cmd)  # own LocalCluster
-    b = sweep(spec, tmp_path / "b", scheduler=cluster, run_command=cmd)
+    a = fake(spec, tmp_path / "a", workers=1, scheduler=None)  # its own LocalCluster
+    b = fake(spec, tmp_path / "b")
     ta, tb = _rows(a.table), _rows(b.table)
     for r in ta + tb:
         for c in WALL_COLUMNS:

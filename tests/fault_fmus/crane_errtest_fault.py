@@ -1,14 +1,21 @@
-"""Fault-injection FMU for tests/test_faults.py and tests/test_errors.py (built with pythonfmu).
+"""The one pythonfmu FMU of the tests: a gain with fault injection (``tests/conftest.py``
+builds it once per session as the fixture ``fault_fmu``).
 
-Outputs: ``t_out`` = the time at the end of the last step [s], ``y`` = the
-input ``u`` (direct feedthrough). From the first step that starts at or after
-``fault_time`` [s] the step misbehaves as ``fault`` says:
+Outputs: ``t_out`` = the time at the end of the last step [s], ``y`` = ``k`` times
+the input ``u`` (direct feedthrough; ``k`` a tunable parameter, 1 by default).
+From the first step that starts at or after ``fault_time`` [s] the step
+misbehaves as ``fault`` says:
 
 0 none, 1 return False (fmi2Discard), 2 raise (fmi2Fatal), 3 y = NaN,
 4 y = +inf, 5 hang ``hang_s`` [s] of wall time, 6 ``os.abort()``,
-7 segmentation fault (read address 0), 8 ``os._exit(3)``.
+7 segmentation fault (read address 0), 8 ``os._exit(3)``, 9 raise as 2 does,
+without logging first.
 
-Every fault logs ``fault <n> at t=<t>`` first (fmi2Error category).
+Every fault but 9 logs ``fault <n> at t=<t>: 100% injected, %s %d stay as
+written`` first (fmi2Error category): the ``%`` signs test that a master passes
+an FMU's message on as text, never as a format string. pythonfmu reports an
+exception's text in its fmi2Fatal message only when nothing was logged in the
+step (fault 9); after a logged message it reports "unknown error" (fault 2).
 """
 
 import ctypes
@@ -19,34 +26,42 @@ import time
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
+_IN, _OUT, _PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
+_FIXED, _TUNABLE = Fmi2Variability.fixed, Fmi2Variability.tunable
+#: name, type, causality, variability (None: the default), start value
+VARIABLES = (
+    ("u", Real, _IN, None, 0.0),
+    ("y", Real, _OUT, None, 0.0),
+    ("t_out", Real, _OUT, None, 0.0),
+    ("k", Real, _PAR, _TUNABLE, 1.0),
+    ("fault", Integer, _PAR, _FIXED, 0),
+    ("fault_time", Real, _PAR, _FIXED, 0.0),
+    ("hang_s", Real, _PAR, _FIXED, 30.0),
+)
+
 
 class crane_errtest_fault(Fmi2Slave):
     author = "crane-cosim tests"
-    description = "fault injection: discard, fatal, NaN, inf, hang, abort, segfault, exit"
+    description = "y = k u; faults: discard, fatal, NaN, inf, hang, abort, segfault, exit"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.u = 0.0
-        self.y = 0.0
-        self.t_out = 0.0
-        self.fault = 0
-        self.fault_time = 0.0
-        self.hang_s = 30.0
-        fixed = Fmi2Variability.fixed
-        par = Fmi2Causality.parameter
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Real("y", causality=Fmi2Causality.output))
-        self.register_variable(Real("t_out", causality=Fmi2Causality.output))
-        self.register_variable(Integer("fault", causality=par, variability=fixed))
-        self.register_variable(Real("fault_time", causality=par, variability=fixed))
-        self.register_variable(Real("hang_s", causality=par, variability=fixed))
+        for name, kind, causality, variability, start in VARIABLES:
+            setattr(self, name, start)
+            extra = {} if variability is None else {"variability": variability}
+            self.register_variable(kind(name, causality=causality, **extra))
 
     def do_step(self, current_time, step_size):
         self.t_out = current_time + step_size
-        self.y = self.u
+        self.y = self.k * self.u
         if self.fault and current_time >= self.fault_time - 1e-9:
-            self.log(f"fault {self.fault} at t={current_time:.6g}", Fmi2Status.error)
             mode = self.fault
+            if mode == 9:
+                raise RuntimeError(f"injected exception at t={current_time:.6g}")
+            self.log(
+                f"fault {mode} at t={current_time:.6g}: 100% injected, %s %d stay as written",
+                Fmi2Status.error,
+            )
             if mode == 1:
                 return False
             if mode == 2:
