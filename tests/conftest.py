@@ -82,6 +82,16 @@ def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The native (C) FMUs ``{"plant": ..., "controller": ...}``, built once per session
+    and worker (gcc; the test modules that use them skip without it)."""
+    from native.build import build_native_controller, build_native_plant
+
+    out = tmp_path_factory.mktemp("native_fmus")
+    return {"plant": build_native_plant(out), "controller": build_native_controller(out)}
+
+
+@pytest.fixture(scope="session")
 def build_once_per_run() -> Callable[[Path, list[str]], subprocess.CompletedProcess | None]:
     """:func:`build_once` for test modules (conftest is not imported by name)."""
     return build_once

@@ -208,13 +208,10 @@ def variable_table(md: object) -> dict[str, tuple]:
     }
 
 
-def built_native(
-    tmp_path_factory: object, build: Callable[[Path], Path], folder: str
-) -> tuple[Path, object, str]:
-    """Build a native FMU into a fresh folder: ``(fmu, FMPy model description, extracted dir)``."""
+def built_native(fmu: Path) -> tuple[Path, object, str]:
+    """A built native FMU as ``(fmu, FMPy model description, extracted dir)``."""
     from fmpy import extract, read_model_description
 
-    fmu = build(tmp_path_factory.mktemp(folder))  # type: ignore[attr-defined]
     return fmu, read_model_description(str(fmu)), extract(str(fmu))
 
 

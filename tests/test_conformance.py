@@ -33,12 +33,10 @@ def test_our_fmus_pass(block: str, built_fmus: Path) -> None:
     assert report.lines()[-1].startswith(f"PASS {block}")
 
 
-def test_native_plant_and_controller_pass(tmp_path: Path) -> None:
-    from native.build import build_native_controller, build_native_plant
-
+def test_native_plant_and_controller_pass(native_fmus: dict[str, Path]) -> None:
     for block, fmu in (
-        ("CranePlant", build_native_plant(tmp_path)),
-        ("AntiSwayController", build_native_controller(tmp_path)),
+        ("CranePlant", native_fmus["plant"]),
+        ("AntiSwayController", native_fmus["controller"]),
     ):
         report = run_conformance(block, fmu)
         assert report.passed, "\n".join(report.lines())

@@ -109,10 +109,10 @@ def _build(out: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("fmus")
-    _build(out)
-    return out
+def built(built_fmus: Path) -> Path:
+    """The session's build (``crane-cosim build`` into fmus/build, tests/conftest.py); the
+    rebuild test compares it with a build by :func:`build_all` in a fresh folder."""
+    return built_fmus
 
 
 def _scenario(name: str, built: Path) -> dict:

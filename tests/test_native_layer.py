@@ -24,8 +24,6 @@ from native import generate
 from native.build import (
     CONTROLLER_IDENTIFIER,
     MODEL_IDENTIFIER,
-    build_native_controller,
-    build_native_plant,
     fmi_include_dir,
 )
 
@@ -50,11 +48,10 @@ pytestmark = pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("native_layer")
+def fmus(native_fmus: dict[str, Path]) -> dict[str, Path]:
     return {
-        MODEL_IDENTIFIER: build_native_plant(out),
-        CONTROLLER_IDENTIFIER: build_native_controller(out),
+        MODEL_IDENTIFIER: native_fmus["plant"],
+        CONTROLLER_IDENTIFIER: native_fmus["controller"],
     }
 
 

@@ -58,8 +58,8 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not ava
 
 # ---- fixtures ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def native(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object, str]:
-    return built_native(tmp_path_factory, build_native_plant, "native")
+def native(native_fmus: dict[str, Path]) -> tuple[Path, object, str]:
+    return built_native(native_fmus["plant"])
 
 
 class Native(NativeInstance):

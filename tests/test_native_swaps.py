@@ -32,7 +32,6 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,7 +42,7 @@ from crane_cosim.crane_components.params import DEFAULT_PARAMETERS, CraneParamet
 from crane_cosim.master.othertools import tool_missing
 
 from crane_cosim.app.crosscheck import read_trajectories
-from native.build import build_native_controller, build_native_plant, qfmu_python
+from native.build import qfmu_python
 from tests.helpers import ROOT, SCENARIO, run_with_and_without_swap
 
 EPS = float(np.finfo(float).eps)
@@ -54,13 +53,6 @@ STOP = "10"  # simulated seconds of every run here
 DISCRETE = ("planner.status", "planner.reason_code", "planner.sensor_faults")
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not available")
-
-
-@pytest.fixture(scope="module")
-def native_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Both native FMUs, built once for this module."""
-    out = tmp_path_factory.mktemp("native_swaps")
-    return {"plant": build_native_plant(out), "controller": build_native_controller(out)}
 
 
 def state_disturbance_gain(params: CraneParameters, n: int) -> float:
