@@ -93,6 +93,7 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "ccc_reset": (None, [_VP]),
     "ccc_step": (_I, [_VP, _VP]),
     "ccc_profile_done": (_I, [_VP]),
+    "ccpair_run": (_L, [_VP, _VP, _D, _VP, _VP, _L, _VP]),
 }
 
 
@@ -344,11 +345,14 @@ class NativeCranePlant(_CObject, CranePlant):
             if rc == 4:
                 raise ParameterError(name, value, "step size without coefficients")
             raise InputError(name, value, "must be finite")
+        self._advance_clock(h, 1)
+
+    def _advance_clock(self, h: float, n: int) -> None:  # the time bookkeeping of n steps
         if h != self._h_last:
             self._t_base += self._n * self._h_last
             self._n = 0
             self._h_last = h
-        self._n += 1
+        self._n += n
 
 
 # =========================================================================== controller
@@ -395,7 +399,7 @@ class NativeAntiSwayController(_CObject):
         If the library cannot be built or loaded.
     """
 
-    _TRANSIENT = ("_lib", "_buf", "_in", "_cstep")
+    _TRANSIENT = ("_lib", "_buf", "_in", "_cstep", "_pair_in")
 
     def __init__(
         self,
@@ -441,6 +445,7 @@ class NativeAntiSwayController(_CObject):
         self._in = ctypes.create_string_buffer(_INPUT.size)
         self._in_addr = ctypes.addressof(self._in)
         self._cstep = self._lib.ccc_step
+        self._pair_in = (ctypes.c_double * 12)()  # run_pair's input buffer
 
     def reset(self) -> None:
         """As :meth:`AntiSwayController.reset`."""
