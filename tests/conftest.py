@@ -97,35 +97,38 @@ def build_once_per_run() -> Callable[[Path, list[str]], subprocess.CompletedProc
     return build_once
 
 
-#: The longest test files (about 20 s or more each on two cores, `--durations`),
-#: longest first. Under pytest-xdist (``--dist loadfile --no-loadscope-reorder``)
+#: The longest test files, longest first by their test time in a run of the whole
+#: suite (junit times, 2026-12-17 17:15, a loaded machine); the paper experiment
+#: ahead (its three runs start in parallel), the real-time pacing files last.
+#: Under pytest-xdist (``--dist loadfile --no-loadscope-reorder``)
 #: files are handed to the workers in collection order, one at a time as a worker
 #: frees up: starting with the long ones lets both workers finish together. Only
 #: the order changes, never what runs; files not named here keep their order.
 LONG_FILES_FIRST = (
     "test_paper_experiment.py",
+    "test_native_swaps.py",
     "test_benchmarks.py",
     "test_fuzz.py",
-    "test_native_swaps.py",
-    "test_fmus.py",
-    "test_geometry.py",
-    "test_crosscheck.py",
+    "test_hostile.py",
     "test_sweep.py",
     "test_fmi3.py",
-    "test_warm.py",
+    "test_fmus.py",
+    "test_geometry.py",
     "test_cli.py",
-    "test_exit_clean.py",
-    "test_conformance.py",
-    "test_native_controller.py",
-    "test_steered_fan.py",
-    "test_wheel.py",
-    "test_hostile.py",
     "test_errors.py",
+    "test_crosscheck.py",
+    "test_conformance.py",
+    "test_wheel.py",
+    "test_steered_fan.py",
+    "test_warm.py",
+    "test_native_controller.py",
+    "test_faults.py",
+    "test_exit_clean.py",
     "test_physical_faults.py",
+    "test_cores_api.py",
     "test_pacing.py",
     "test_route_mode.py",
     "test_fmu_rollback.py",
-    "test_cores_api.py",
 )
 
 
