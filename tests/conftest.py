@@ -73,40 +73,62 @@ def built_fmus() -> Path:
 
 
 @pytest.fixture(scope="session")
+def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tests' pythonfmu FMU (``tests/fault_fmus/crane_errtest_fault.py``: a gain
+    with fault injection), built once per session and worker."""
+    from fault_fmus.scenario import build_fault_fmu
+
+    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu"))
+
+
+@pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The native (C) FMUs ``{"plant": ..., "controller": ...}``, built once per session
+    and worker (gcc; the test modules that use them skip without it)."""
+    from native.build import build_native_controller, build_native_plant
+
+    out = tmp_path_factory.mktemp("native_fmus")
+    return {"plant": build_native_plant(out), "controller": build_native_controller(out)}
+
+
+@pytest.fixture(scope="session")
 def build_once_per_run() -> Callable[[Path, list[str]], subprocess.CompletedProcess | None]:
     """:func:`build_once` for test modules (conftest is not imported by name)."""
     return build_once
 
 
-#: The longest test files (about 20 s or more each on two cores, `--durations`),
-#: longest first. Under pytest-xdist (``--dist loadfile --no-loadscope-reorder``)
+#: The longest test files, longest first by their test time in a run of the whole
+#: suite (junit times, 2026-12-17 17:15, a loaded machine); the paper experiment
+#: ahead (its three runs start in parallel), the real-time pacing files last.
+#: Under pytest-xdist (``--dist loadfile --no-loadscope-reorder``)
 #: files are handed to the workers in collection order, one at a time as a worker
 #: frees up: starting with the long ones lets both workers finish together. Only
 #: the order changes, never what runs; files not named here keep their order.
 LONG_FILES_FIRST = (
     "test_paper_experiment.py",
+    "test_native_swaps.py",
     "test_benchmarks.py",
     "test_fuzz.py",
-    "test_native_swaps.py",
-    "test_fmus.py",
-    "test_geometry.py",
-    "test_crosscheck.py",
+    "test_hostile.py",
     "test_sweep.py",
     "test_fmi3.py",
-    "test_warm.py",
+    "test_fmus.py",
+    "test_geometry.py",
     "test_cli.py",
-    "test_exit_clean.py",
-    "test_conformance.py",
-    "test_native_controller.py",
-    "test_steered_fan.py",
-    "test_wheel.py",
-    "test_hostile.py",
     "test_errors.py",
+    "test_crosscheck.py",
+    "test_conformance.py",
+    "test_wheel.py",
+    "test_steered_fan.py",
+    "test_warm.py",
+    "test_native_controller.py",
+    "test_faults.py",
+    "test_exit_clean.py",
     "test_physical_faults.py",
+    "test_cores_api.py",
     "test_pacing.py",
     "test_route_mode.py",
     "test_fmu_rollback.py",
-    "test_cores_api.py",
 )
 
 
