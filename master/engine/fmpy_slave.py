@@ -4,10 +4,17 @@ The FMU is extracted once into a temporary folder, its value references are
 resolved once, and every exchange is one batched ``fmi2Get*`` / ``fmi2Set*``
 call on preallocated ctypes arrays pointing at the engine's numpy buffers.
 The per-step calls (``fmi2DoStep`` and the bound readers and writers) go to
-ctypes function pointers of the FMU's library bound here once, with their
-argument types, and check the returned status themselves: FMPy's wrapper
-(a Python frame, a dict look-up and a call-logger test per call) is used for
-loading, instantiation and the calls made once.
+ctypes function pointers of the FMU's library bound here once and check the
+returned status themselves: FMPy's wrapper (a Python frame, a dict look-up and
+a call-logger test per call) is used for loading, instantiation and the calls
+made once. The readers and writers declare no argument types: their
+arguments are ctypes objects made once (the instance, the value-reference
+array, its length, the buffer pointer), which ctypes passes as they are,
+instead of running each declared pointer type's ``from_param`` check (two
+``isinstance`` tests through the metaclass) per argument and call. For a
+pythonfmu FMU the per-step pointers are bound as Python-API functions
+(``ctypes.PyDLL``): the call keeps the GIL, which the FMU's first act would be
+to take back (``PyGILState_Ensure``), so that a step costs no GIL hand-over.
 The FMU's log messages arrive through a logger callback and are kept in a
 bounded queue so that an :class:`~crane_cosim.master.errors.FmuError` can cite them. The
 temporary folder is removed by :meth:`FmpySlave.free` in every path.
@@ -224,7 +231,7 @@ class FmpySlave(Slave):
                 _release_pythonfmu_state(self._fmu)
             self._instantiated = True
             self._comp = ctypes.c_void_p(self._fmu.component)
-            self._step = self._c_function(
+            self._step = self._per_step_function(
                 "fmi2DoStep", [ctypes.c_void_p, fmi2Real, fmi2Real, fmi2Boolean]
             )
         except BaseException:
@@ -356,6 +363,19 @@ class FmpySlave(Slave):
         f.restype = ctypes.c_int
         return f
 
+    def _per_step_function(self, name: str, argtypes: list | None = None) -> Any:
+        """``name`` of the FMU's library for the hot loop, returning the status.
+
+        ``argtypes`` None: called with ctypes objects only (see the module
+        docstring). A Python-API function (the GIL kept) for pythonfmu's library.
+        """
+        dll = self._fmu.dll
+        lib = ctypes.PyDLL if _is_pythonfmu(self._fmu) else ctypes.CDLL
+        f = lib(dll._name, handle=dll._handle)[name]
+        f.argtypes = argtypes
+        f.restype = ctypes.c_int
+        return f
+
     def _failed(self, status: int, call: str) -> FmuError:
         """The error of a per-step call that returned ``status`` (> fmi2Warning)."""
         if status == _FATAL:
@@ -382,9 +402,7 @@ class FmpySlave(Slave):
         ctype = ctypes.POINTER(_CTYPES[kind])
         ptr = buf.ctypes.data_as(ctype)
         call = f"fmi2{direction}{kind.capitalize()}"
-        f = self._c_function(
-            call, [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t, ctype]
-        )
+        f = self._per_step_function(call)
         comp = ctypes.c_void_p(self._fmu.component)
         nvr = ctypes.c_size_t(n)
         failed = self._failed
