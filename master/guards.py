@@ -5,14 +5,16 @@ that delegates every call to the slave it wraps and adds a check.
 
 - :class:`SlaveWrapper`: plain delegation (the base of the guards here and of
   :class:`~crane_cosim.master.isolation.IsolatedSlave`'s users).
-- :class:`NonFiniteGuard`: after every batched read of Real values, one
-  vectorised ``np.isfinite(buffer).all()``; a NaN or infinite output stops the
-  run with a :class:`~crane_cosim.master.errors.NonFiniteError` naming the component, the
-  variable and the time, or (``on_nonfinite="continue"``) is logged once per
-  variable and counted.
+- :class:`NonFiniteGuard`: after every batched read of Real values, the sum
+  of the values read (finite exactly when every value is, unless finite
+  values overflow it, which ``np.isfinite`` then settles); a NaN or infinite
+  output stops the run with a :class:`~crane_cosim.master.errors.NonFiniteError`
+  naming the component, the variable and the time, or
+  (``on_nonfinite="continue"``) is logged once per variable and counted.
 
-Cost: one extra Python call and one ``isfinite`` over the component's Real
-outputs per read (about a microsecond for a few dozen outputs).
+Cost: one extra Python call, one ``tolist`` and one ``sum`` over the
+component's Real outputs per read (about 0.4 us for a dozen outputs, where
+``np.isfinite(buffer).all()`` took several times that).
 """
 
 from __future__ import annotations
@@ -146,11 +148,12 @@ class NonFiniteGuard(SlaveWrapper):
         if kind != "real":
             return inner
         refs = tuple(int(r) for r in references)
-        isfinite = np.isfinite
+        isfinite, values = np.isfinite, out.tolist
 
         def read() -> None:
             inner()
-            if not isfinite(out).all():
+            total = sum(values())
+            if total - total != 0.0 and not isfinite(out).all():  # a NaN or an inf summed
                 self._nonfinite(refs, out)
 
         read.keep = getattr(inner, "keep", None)

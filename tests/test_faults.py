@@ -180,10 +180,13 @@ def test_fmi2_error_stops_and_keeps_rows(tmp_path):
 @settings(max_examples=40, deadline=None)
 @given(
     st.lists(
-        st.sampled_from([0.0, 1.5, -2.0, math.nan, math.inf, -math.inf]), min_size=1, max_size=6
+        st.sampled_from([0.0, 1.5, -2.0, 1.7e308, -1.7e308, math.nan, math.inf, -math.inf]),
+        min_size=1,
+        max_size=6,
     ),
 )
 def test_guard_names_the_first_nonfinite_output(values):
+    # (+-1.7e308: finite values whose sum overflows, which the guard must not refuse)
     outputs = {f"y{i}": 0.0 for i in range(len(values))}
 
     def output(t, s, u, p):
