@@ -184,9 +184,10 @@ class CraneSlave(Fmi2Slave):
             for t in _CAST
         }
         # per list of value references, resolved at its first use: a getter of the output
-        # names (reads) and the input names (Real writes); see _read and _write_real
-        self._getters: dict[tuple, Any] = {}
+        # names per type (reads) and the input names (Real writes); see _read and _write_real
+        self._getters: dict[str, dict[tuple[int, ...], Any]] = {t: {} for t in _CAST}
         self._setters: dict[tuple[int, ...], tuple[str, ...]] = {}
+        self._h_ok = _NAN  # the last communication step size found valid (see do_step)
         self._sync_inputs()
         for v in sorted(self.VARIABLES, key=lambda v: v.vr):
             fv = _TYPES[v.type](
@@ -284,11 +285,17 @@ class CraneSlave(Fmi2Slave):
             why = self.failure if self.phase == "failed" else "FMU is not initialised"
             self.log(f"fmi2DoStep refused in state {self.phase!r}: {why}", Fmi2Status.discard)
             return False
-        if not (math.isfinite(step_size) and step_size > 0.0 and math.isfinite(current_time)):
-            self.log(
-                f"fmi2DoStep refused: communication step {step_size!r} must be finite and > 0",
-                Fmi2Status.discard,
-            )
+        if step_size != self._h_ok:  # checked once per distinct step size (NaN: every time)
+            if not (math.isfinite(step_size) and step_size > 0.0):
+                self.log(
+                    f"fmi2DoStep refused: communication step {step_size!r} must be finite and > 0",
+                    Fmi2Status.discard,
+                )
+                return False
+            self._h_ok = step_size
+        if not math.isfinite(current_time):
+            msg = f"fmi2DoStep refused: time {current_time!r} must be finite"
+            self.log(msg, Fmi2Status.discard)
             return False
         if self._nonfinite:  # checked when set (see _set); report the first declared
             name = next(n for n in self._real_inputs if n in self._nonfinite)
@@ -401,17 +408,17 @@ class CraneSlave(Fmi2Slave):
         self.log(f"{what}: bad value reference or type in {list(vrs)}: {exc}", Fmi2Status.error)
 
     def _read(self, typ: str, vrs: list[int]) -> list[Any]:
-        cast, o = _CAST[typ], self.outputs
-        key = (typ, *vrs)
-        get = self._getters.get(key)
+        cast, o, getters = _CAST[typ], self.outputs, self._getters[typ]
+        key = tuple(vrs)
+        get = getters.get(key)
         if get is None:  # first read of this list: resolve the names once
-            if len(self._getters) >= _MAX_LISTS:
-                self._getters.clear()
+            if len(getters) >= _MAX_LISTS:
+                getters.clear()
             try:
                 names = [self._out_table[typ][vr] for vr in vrs]
             except KeyError:
                 names = None
-            get = self._getters[key] = _names_getter(names)
+            get = getters[key] = _names_getter(names)
         if get is not _NO_GETTER:
             try:  # the common case: outputs only, all computed
                 return list(map(cast, get(o)))
@@ -436,6 +443,23 @@ class CraneSlave(Fmi2Slave):
             else:
                 v[n] = u[n] = cast(x)
 
+    def _fast_write_real(self, names: tuple[str, ...], values: list[float]) -> bool:
+        """Set the inputs ``names`` to ``values`` if all are finite numbers (else False)."""
+        if len(values) != len(names) or type(values) is not list:
+            return False
+        try:  # pythonfmu passes floats; a NaN or inf makes the sum non-finite
+            total = sum(values)
+            if total - total != 0.0:  # not all finite (or an overflowing sum): general path
+                return False
+            new = dict(zip(names, map(float, values), strict=True))  # (lengths checked)
+        except Exception:  # not numbers: the general path names the culprit
+            return False
+        self.values.update(new)
+        self._u.update(new)
+        if self._nonfinite:
+            self._nonfinite.difference_update(names)
+        return True
+
     def _write_real(self, vrs: list[int], values: list[float]) -> None:
         key = tuple(vrs)
         names = self._setters.get(key)
@@ -445,18 +469,8 @@ class CraneSlave(Fmi2Slave):
             table = self._set_table["Real"]
             names = tuple(table.get(vr) for vr in vrs)
             names = self._setters[key] = () if None in names or not names else names
-        if names and len(values) == len(names) and type(values) is list:
-            try:  # pythonfmu passes floats; a NaN or inf makes the sum non-finite
-                total = sum(values)
-            except TypeError:  # not numbers: the general path names the culprit
-                total = _NAN
-            if total - total == 0.0:  # all finite (an overflowing sum takes the general path)
-                new = dict(zip(names, map(float, values), strict=True))
-                self.values.update(new)
-                self._u.update(new)
-                if self._nonfinite:
-                    self._nonfinite.difference_update(names)
-                return
+        if names and self._fast_write_real(names, values):
+            return
         fast, v, u, bad = self._set_table["Real"], self.values, self._u, self._nonfinite
         for vr, x in zip(vrs, values, strict=True):
             n = fast.get(vr)
@@ -470,6 +484,12 @@ class CraneSlave(Fmi2Slave):
                 bad.discard(n)
 
     def get_real(self, vrs: list[int]) -> list[float]:
+        get = self._getters["Real"].get(tuple(vrs))
+        if get is not None and get is not _NO_GETTER:  # a list of outputs read before
+            try:
+                return list(map(float, get(self.outputs)))
+            except Exception:  # (an output not computed yet) the general path below
+                pass
         try:
             return self._read("Real", vrs)
         except Exception as exc:
@@ -491,6 +511,9 @@ class CraneSlave(Fmi2Slave):
             return [False] * len(vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
+        names = self._setters.get(tuple(vrs))  # a list of inputs written before
+        if names and self._fast_write_real(names, values):
+            return
         try:
             self._write_real(vrs, values)
         except Exception as exc:

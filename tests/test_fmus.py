@@ -281,7 +281,8 @@ def test_instances_and_fmus_are_independent(built: Path) -> None:
 def test_bad_calls_give_fmi_statuses_and_messages(built: Path) -> None:
     r = _scenario("bad", built)
     p = r["plant"]
-    assert p["statuses"] == [2, 2, 2, 2, 0]  # NaN, inf, h = 0, h < 0 -> discard; then OK
+    # NaN, inf, h = 0, h < 0 -> discard; then OK; then h = NaN, t = NaN -> discard
+    assert p["statuses"] == [2, 2, 2, 2, 0, 2, 2]
     assert p["before"] == p["after"]  # a refused step leaves the state intact
     assert p["final"] == p["ref"]
     msgs = [m[3] for m in p["logs"]]

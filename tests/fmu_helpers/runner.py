@@ -332,11 +332,14 @@ def scenario_bad(d: Path) -> dict:
     st_hneg = f.step(1e-3, -1e-3)
     f.set(u_x=1.0)
     st_ok = f.step(1e-3, 1e-3)
+    # after a valid step size (checked once per distinct size): NaN size and NaN time
+    st_hnan = f.step(2e-3, float("nan"))
+    st_tnan = f.step(float("nan"), 1e-3)
     core = PlantCore()
     core.step(1e-3, 1.0, 0.0, 0.0)
     core.step(1e-3, 1.0, 0.0, 0.0)
     res["plant"] = dict(
-        statuses=[st_nan, st_inf, st_h0, st_hneg, st_ok],
+        statuses=[st_nan, st_inf, st_h0, st_hneg, st_ok, st_hnan, st_tnan],
         before=before,
         after=after,
         final=f.get(*PLANT_OUT),
