@@ -584,6 +584,46 @@ def test_from_spec_applies_component_settings(tmp_path):
     assert res.init_settled and res.ticks == 10
 
 
+def test_csv_and_last_value_interleave_kinds_in_declaration_order(tmp_path):
+    # reals, integers and booleans interleaved in one component and across two: every
+    # column is its output function's value (integers and booleans written as integers)
+    def out_a(t, s, u, p):
+        n = round(t * 10)
+        return {"x": t / 3, "k": n * n, "on": n % 2 == 1, "y": -t}
+
+    a = MockSlave(
+        "a",
+        outputs={"x": 0.0, "k": 0, "on": False, "y": 0.0},
+        output=out_a,
+        kinds={"k": "integer", "on": "boolean"},
+    )
+    b = MockSlave(
+        "b",
+        outputs={"m": 0, "z": 0.0},
+        output=lambda t, s, u, p: {"m": 7 - round(t * 10), "z": t * t},
+        kinds={"m": "integer"},
+    )
+    path = tmp_path / "r.csv"
+    last = LastValueObserver(["b.z", "a.k", "a.x", "b.m"])
+    ex = Execution([a, b], [], stop_time=0.5, base_step=0.1, observers=[CsvObserver(path), last])
+    with ex:
+        ex.run()
+    rows = list(csv.reader(path.open()))
+    assert rows[0] == ["time", "a.x", "a.k", "a.on", "a.y", "b.m", "b.z"]
+    for row in rows[1:]:
+        t = float(row[0])
+        n = round(t * 10)
+        assert [row[i] for i in (2, 3, 5)] == [str(n * n), str(n % 2), str(7 - n)]
+        reals = [float(row[i]) for i in (1, 4, 6)]
+        assert reals == pytest.approx([t / 3, -t, t * t], abs=1e-15)
+    got = last.values()
+    assert [got["a.k"], got["b.m"]] == [25, 2] and [type(got["a.k"]), type(got["b.m"])] == [
+        int,
+        int,
+    ]
+    assert [got["b.z"], got["a.x"]] == pytest.approx([0.25, 0.5 / 3], abs=1e-15)
+
+
 def test_csv_interval_must_be_on_the_grid(tmp_path):
     obs = CsvObserver(tmp_path / "r.csv", interval=0.15)
     ex = Execution([clock_source()], [], stop_time=1.0, base_step=0.1, observers=[obs])

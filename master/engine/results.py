@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,11 @@ class Probe:
             and parts[0][3].dtype == np.float64
             and np.array_equal(parts[0][2], np.arange(n))
         )
+        # per part: src.take(idx, out=tmp, mode="clip") bound once (no Python frame), the
+        # positions in the row, the values gathered (see read)
+        self._gathers = tuple(
+            (partial(src.take, idx, None, tmp, "clip"), pos, tmp) for src, idx, pos, tmp in parts
+        )
 
     @classmethod
     def over(
@@ -133,8 +139,8 @@ class Probe:
         """Fill ``out`` (float64, length ``len(names)``) with the current values."""
         if self._fast:
             src, idx, _, _ = self._parts[0]
-            np.take(src, idx, out=out, mode="clip")
+            src.take(idx, None, out, "clip")
             return
-        for src, idx, pos, tmp in self._parts:
-            np.take(src, idx, out=tmp, mode="clip")
-            out[pos] = tmp
+        for gather, pos, tmp in self._gathers:  # (methods, not numpy's Python-level wrappers)
+            gather()
+            out.put(pos, tmp)
