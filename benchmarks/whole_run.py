@@ -45,6 +45,7 @@ _ROOT = Path(__file__).resolve().parents[1]
 
 def _child(scenario: str, out: str) -> dict[str, Any]:
     """In the fresh interpreter: one ``run_scenario`` with the two instants taken."""
+    import dataclasses
     import hashlib
 
     import control  # noqa: F401  (what the FMUs import: before either instant)
@@ -71,10 +72,12 @@ def _child(scenario: str, out: str) -> dict[str, Any]:
             marks["last_row"] = now()
 
     master_run.CsvObserver = TimedCsv  # the name run_ssp makes its observer with
+    opts = RunOptions(out_dir=Path(out), plots=False, progress=False)
     start = now()
-    report = run_scenario(
-        scenario, RunOptions(out_dir=Path(out), plots=False, progress=False), fmu_slave=loaded
-    )
+    if hasattr(opts, "fmu_slave"):  # the in-process FMU factory is a run option
+        report = run_scenario(scenario, dataclasses.replace(opts, fmu_slave=loaded))
+    else:  # (trees before that: a keyword of run_scenario)
+        report = run_scenario(scenario, opts, fmu_slave=loaded)
     end = now()
     with open(Path(out) / "results.csv", "rb") as f:
         digest = hashlib.sha256(f.read()).hexdigest()
