@@ -33,7 +33,7 @@ from .sweep_spec import RunPoint
 __all__ = ["RunTask", "execute_run", "result_row", "run_one"]
 
 #: ``python -m`` name of the module whose ``--run-one`` runs a prepared run folder.
-_RUN_ONE = f"{__package__}.sweep" if __package__ else "crane_cosim.app.sweep"
+_RUN_ONE = f"{__package__}.sweep"
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,9 @@ class RunTask:
     app : str
         Import name of the sweep application's module
         (:func:`~crane_cosim.app.sweep_app.get_app`).
+    swaps : tuple of str
+        ``INSTANCE=FILE.fmu`` replacements of the run (``crane-cosim run --swap``,
+        :attr:`~crane_cosim.master.run.RunOptions.swaps`), absolute paths.
     """
 
     point: RunPoint
@@ -83,6 +86,7 @@ class RunTask:
     fmu_dir: str | None = None
     warm: bool = True
     app: str = DEFAULT_APP
+    swaps: tuple[str, ...] = ()
 
 
 def _last_line(text: str) -> str:
@@ -167,6 +171,7 @@ def execute_run(task: RunTask) -> dict[str, Any]:
                         "settle_after_s": task.settle_after_s,
                         "interval": task.interval,
                         "plots": task.plots,
+                        "swaps": list(task.swaps),
                         "params": point.params,
                         "values": values,
                     },
@@ -242,8 +247,8 @@ def _die_with_parent() -> None:
 def run_one(run_dir: Path, fmu_slave: Any = None) -> int:
     """``python -m crane_cosim.app.sweep --run-one RUN_DIR``: run a prepared run folder.
 
-    ``fmu_slave``: see :func:`~crane_cosim.app.run.run_scenario` (a warm worker's FMU
-    instances, :mod:`crane_cosim.app.warm`).
+    ``fmu_slave``: :attr:`~crane_cosim.master.run.RunOptions.fmu_slave` of the run (a
+    warm worker's FMU instances, :mod:`crane_cosim.app.warm`).
     """
     _die_with_parent()
     from crane_cosim.master.errors import MasterError
@@ -258,9 +263,11 @@ def run_one(run_dir: Path, fmu_slave: Any = None) -> int:
         plots=bool(cfg.get("plots", False)),
         settle_after_s=cfg.get("settle_after_s"),
         interval=cfg.get("interval"),
+        swaps=tuple(cfg.get("swaps") or ()),
+        fmu_slave=fmu_slave,
     )
     try:
-        report = run_scenario(run_dir, opts, fmu_slave=fmu_slave)
+        report = run_scenario(run_dir, opts)
     except MasterError as exc:
         print(f"crane-cosim sweep --run-one: error: {exc}", file=sys.stderr)
         return 2
