@@ -23,16 +23,11 @@ from crane_cosim.master.errors import FmuError, NonFiniteError
 from crane_cosim.master.guards import NonFiniteGuard
 from crane_cosim.master.observers import CsvObserver
 from crane_cosim.master.system import Connection
-from fault_fmus.scenario import build_fault_fmu, cli, error_line, ssd_text, write_scenario
+from fault_fmus.scenario import cli, error_line, ssd_text, write_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 FAULT_T = 0.3
-
-
-@pytest.fixture(scope="session")
-def fault_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fault_fmu(tmp_path_factory.mktemp("fault_fmu"))
 
 
 def scenario(tmp: Path, fmu: Path, fault: int, algorithm: str = "jacobi", **extra) -> Path:
@@ -180,10 +175,13 @@ def test_fmi2_error_stops_and_keeps_rows(tmp_path):
 @settings(max_examples=40, deadline=None)
 @given(
     st.lists(
-        st.sampled_from([0.0, 1.5, -2.0, math.nan, math.inf, -math.inf]), min_size=1, max_size=6
+        st.sampled_from([0.0, 1.5, -2.0, 1.7e308, -1.7e308, math.nan, math.inf, -math.inf]),
+        min_size=1,
+        max_size=6,
     ),
 )
 def test_guard_names_the_first_nonfinite_output(values):
+    # (+-1.7e308: finite values whose sum overflows, which the guard must not refuse)
     outputs = {f"y{i}": 0.0 for i in range(len(values))}
 
     def output(t, s, u, p):

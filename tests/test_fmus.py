@@ -111,10 +111,10 @@ def _build(out: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("fmus")
-    _build(out)
-    return out
+def built(built_fmus: Path) -> Path:
+    """The session's build (``crane-cosim build`` into fmus/build, tests/conftest.py); the
+    rebuild test compares it with a build by :func:`build_all` in a fresh folder."""
+    return built_fmus
 
 
 def _scenario(name: str, built: Path) -> dict:
@@ -287,7 +287,8 @@ def test_instances_and_fmus_are_independent(built: Path) -> None:
 def test_bad_calls_give_fmi_statuses_and_messages(built: Path) -> None:
     r = _scenario("bad", built)
     p = r["plant"]
-    assert p["statuses"] == [2, 2, 2, 2, 0]  # NaN, inf, h = 0, h < 0 -> discard; then OK
+    # NaN, inf, h = 0, h < 0 -> discard; then OK; then h = NaN, t = NaN -> discard
+    assert p["statuses"] == [2, 2, 2, 2, 0, 2, 2]
     assert p["before"] == p["after"]  # a refused step leaves the state intact
     assert p["final"] == p["ref"]
     msgs = [m[3] for m in p["logs"]]
