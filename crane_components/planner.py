@@ -48,6 +48,7 @@ from .plan_types import (
 )
 from .planner_polytope import PolytopeSteps
 from .planner_unknown import GuardedUnknown
+from .search import CoarseSearch
 from .srinivas import grid_from_boxes, load_clearance, srinivas_direction, srinivas_objective
 
 __all__ = [
@@ -144,8 +145,6 @@ class SrinivasPlanner(OnlinePlanner, GuardedUnknown, PolytopeSteps):
             self._start0 = st[:2].copy()
         self._search = None
         if config.escape:
-            from .search import CoarseSearch
-
             self._search = CoarseSearch(
                 self.lower_bound,
                 self.upper_bound,

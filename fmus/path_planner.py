@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from crane_cosim.crane_components.errors import ParameterError
@@ -18,12 +18,10 @@ from crane_cosim.crane_components.planner import (
 )
 from crane_cosim.crane_components.recognition import ObstacleRecognizer
 from crane_cosim.crane_components.route_config import RouteConfig
+from crane_cosim.crane_components.route_policy import RoutePlanner  # eager: docs/performance.md
 from crane_cosim.fmus._common import crane_parameter_vars
 from crane_cosim.fmus._sensing import obstacles, sensor_config, sensor_vars, workspace
 from crane_cosim.fmus._slave import CraneSlave, Var
-
-if TYPE_CHECKING:
-    from crane_cosim.crane_components.route_policy import RoutePlanner
 
 __all__ = ["PathPlanner"]
 
@@ -212,10 +210,6 @@ class PathPlanner(CraneSlave):
                 shadow=p["route_shadow"],
                 **{n: p[n] for n in _ROUTE_SHARED},
             )
-            # imported here: the route mode's modules import scipy.ndimage and
-            # scipy.sparse.csgraph (about 0.8 s in every fresh interpreter)
-            from crane_cosim.crane_components.route_policy import RoutePlanner
-
             rec = OccupancyRecognizer(ws, p["cell"], sensor_config(p), params)
             self.memo["recognizer"], self.memo["grid"] = rec, None
             goal = np.array([p["x_g"], p["y_g"], p["z_g"]])

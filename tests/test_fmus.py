@@ -355,3 +355,48 @@ def test_changed_sources_get_new_module_names_and_both_load(built: Path, tmp_pat
     decay = 1.0 - math.exp(-1.0 / DEFAULT_PARAMETERS.T_x)
     assert vx_old == pytest.approx(0.2242 * decay, abs=1e-12)
     assert vx_new == pytest.approx(0.3 * decay, abs=1e-12)
+
+
+def test_a_later_instance_in_the_same_process_finds_every_planner_module(
+    built: Path, tmp_path: Path
+) -> None:
+    """pythonfmu runs an FMU's sources in the host's interpreter, where its bundled package
+    stays in ``sys.modules`` with the path of the folder it was first unpacked to. A second
+    instance unpacked elsewhere after that folder is gone must still find every module its
+    mode needs (here: the route mode and the escape search after a plain first instance)."""
+    from tests.helpers import run_script, script_report
+
+    script = """
+        import json, shutil, sys, tempfile
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        fmu = sys.argv[1]
+        md = read_model_description(fmu)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        steps = []
+        for params in ({}, {"algorithm": 1}, {"escape": True}):
+            d = extract(fmu, unzipdir=tempfile.mkdtemp())
+            s = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+            s.instantiate()
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            for name, value in params.items():
+                if isinstance(value, bool):
+                    s.setBoolean([vr[name]], [value])
+                else:
+                    s.setInteger([vr[name]], [value])
+            s.exitInitializationMode()
+            try:
+                s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.05)
+                steps.append("ok")
+            except Exception as exc:  # fmi2Discard: the core could not be built
+                steps.append(str(exc))
+            s.terminate()
+            s.freeInstance()
+            shutil.rmtree(d, ignore_errors=True)  # the first unpacked folder is gone
+        print(json.dumps(steps))
+    """
+    steps = script_report(run_script(tmp_path, script, built / "PathPlanner.fmu"))
+    assert steps == ["ok", "ok", "ok"]
