@@ -40,7 +40,11 @@ RUNS = (
 def _run(name: str, out: Path) -> tuple[dict[str, np.ndarray], dict]:
     exe = Path(sys.executable).with_name("crane-cosim")
     cmd = [str(exe), "run", str(ROOT / "scenarios" / name), "--out", str(out)]
-    subprocess.run([*cmd, "--quiet", "--no-plots"], check=True, cwd=ROOT)
+    # exit 3 = completed without success (the paper's feed-forward run crosses a
+    # workspace bound): its results are what the figure compares
+    done = subprocess.run([*cmd, "--quiet", "--no-plots"], cwd=ROOT)
+    if done.returncode not in (0, 3):
+        raise SystemExit(f"{name}: crane-cosim run exited {done.returncode}")
     with open(out / "results.csv", newline="") as f:
         rows = list(csv.reader(f))
     head, data = rows[0], np.array(rows[1:], dtype=float)
