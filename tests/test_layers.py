@@ -124,7 +124,13 @@ def test_every_package_folder_is_listed_for_the_wheel() -> None:
             rel = init.parent.relative_to(ROOT / folder)
             if "build" not in rel.parts:
                 found.add(".".join([name, *rel.parts]))
-    assert found == listed
+    data = {n for n in cfg["package-data"] if n != "*"}  # data folders, listed as packages
+    assert all(n in listed for n in data)
+    for name in data:
+        head = max((n for n in PACKAGES.values() if name.startswith(n + ".")), key=len)
+        folder = next(f for f, n in PACKAGES.items() if n == head)
+        assert (ROOT / folder / name.removeprefix(head + ".").replace(".", "/")).is_dir(), name
+    assert found | data == listed
     assert cfg["package-dir"] == {
         "crane_cosim": "crane_cosim",
         **{n: f for f, n in PACKAGES.items() if not f.startswith("crane_cosim/")},
