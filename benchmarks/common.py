@@ -2,11 +2,16 @@
 
 :func:`run_in_process`: a system run in our engine with plain FMPy slaves (no
 run guards, no isolation), as the engine measurements need it.
+:func:`add_tree_arguments` and :func:`source_trees`: the ``--runs`` and
+``--tree NAME=PATH`` options of the benchmarks that time source trees in
+alternation.
 """
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from crane_cosim.master.engine import Execution
 from crane_cosim.master.engine.fmpy_slave import FmpySlave
@@ -14,7 +19,9 @@ from crane_cosim.master.engine.results import RunResult
 from crane_cosim.master.observers import Observer
 from crane_cosim.master.system import SystemSpec
 
-__all__ = ["run_in_process"]
+__all__ = ["add_tree_arguments", "run_in_process", "source_trees"]
+
+_ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_in_process(
@@ -31,3 +38,15 @@ def run_in_process(
         ex.initialize()
         ready = clock()
         return ex.run(), ready
+
+
+def add_tree_arguments(ap: argparse.ArgumentParser) -> None:
+    """Add ``--runs`` (runs per tree, default 3) and ``--tree NAME=PATH`` (repeatable)."""
+    ap.add_argument("--runs", type=int, default=3, help="runs per tree (default 3)")
+    ap.add_argument("--tree", action="append", default=[], help="NAME=PATH of a source tree")
+
+
+def source_trees(specs: Sequence[str]) -> dict[str, Path]:
+    """``{name: resolved path}`` of the ``--tree`` values; this tree as ``"this"`` if none."""
+    trees = dict(t.split("=", 1) for t in specs) or {"this": str(_ROOT)}
+    return {k: Path(v).resolve() for k, v in trees.items()}

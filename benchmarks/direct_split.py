@@ -29,7 +29,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-_ROOT = Path(__file__).resolve().parents[1]
+from benchmarks.common import add_tree_arguments, source_trees
+
 _BLOCKS = ("plant", "controller", "sensor", "planner", "recording")
 
 
@@ -103,16 +104,14 @@ def _run(tree: Path, ssp: Path, sig: Path, work: Path, core: int = 0) -> dict[st
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=3, help="runs per tree (default 3)")
-    ap.add_argument("--tree", action="append", default=[], help="NAME=PATH of a source tree")
+    add_tree_arguments(ap)
     ap.add_argument(
         "--fmu-dir", type=Path, default=None, help="crane FMUs for the SSP (default: build)"
     )
     ap.add_argument("--native", action="store_true", help="the compiled plant and controller cores")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    trees = dict(t.split("=", 1) for t in args.tree) or {"this": str(_ROOT)}
-    trees = {k: Path(v).resolve() for k, v in trees.items()}
+    trees = source_trees(args.tree)
     from benchmarks import cosim_speed as cs
 
     report: dict[str, Any] = {

@@ -40,7 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-_ROOT = Path(__file__).resolve().parents[1]
+from benchmarks.common import add_tree_arguments, source_trees
 
 
 def _child(scenario: str, out: str) -> dict[str, Any]:
@@ -124,13 +124,11 @@ _KEYS = (
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=3, help="runs per tree (default 3)")
-    ap.add_argument("--tree", action="append", default=[], help="NAME=PATH of a source tree")
+    add_tree_arguments(ap)
     ap.add_argument("--scenario", default="paper_2dof_case2", help="a folder of scenarios/")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    trees = dict(t.split("=", 1) for t in args.tree) or {"this": str(_ROOT)}
-    trees = {k: Path(v).resolve() for k, v in trees.items()}
+    trees = source_trees(args.tree)
     report: dict[str, Any] = {
         "scenario": args.scenario,
         "runs": args.runs,
