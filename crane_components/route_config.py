@@ -52,6 +52,14 @@ class RouteConfig:
         whose surroundings are not yet known; the load backs off to it [m]
         (0.30: the cells within reach of such a point are then at least
         ``view_near`` away).
+    view_by_height : bool
+        ``view_min`` and ``view_near`` grow with what a route point needs seen:
+        a point at planned height ``z`` needs its surroundings free below
+        ``z - margin``, which the fan's steepest ray (depression + half the
+        beam) reaches only from ``(mount height - (z - margin)) / tan(steepest)``
+        away (0.21 m at the travel height, 0.35 m for a goal on the floor); the
+        load keeps that far from such a point, backs off to it, and the fan
+        looks at the first point beyond it (False: the fixed distances).
     shadow : float
         Unknown cells within this of a recognised column count as free in the
         guard map [m]: the beam-width shadow beside an obstacle's edge, which
@@ -93,6 +101,20 @@ class RouteConfig:
         shorter steps and back-offs do not interrupt it, no hand-over is planned,
         and only such steps let viewpoints already chosen be chosen again [m]
         (0: off, every way that opens is taken at once).
+    every_candidate : bool
+        When the ways to the (at most 8) spread candidates for the next position
+        are all blocked in the guard map, the other route points ahead within
+        ``step`` (at least 2 cm away) are tried too, farthest first: a chord that
+        cuts a bend of the route may enter unseen space that the route itself
+        keeps clear of. Not in a hand-over (the load goes on to its NP and
+        plans from there) (False: only the spread candidates).
+    level_first : bool
+        When the way to a lower candidate fails only because the load is
+        assumed to come down at once (space beside the way seen free only
+        higher), the next position is the candidate's X-Y at the load's
+        present height, provided that way and the candidate itself keep the
+        margin: the load lowers where the route point's surroundings are known
+        (False: such candidates are skipped).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
@@ -116,6 +138,7 @@ class RouteConfig:
     fan_lookahead: float = 0.43
     sense_range: float = 1.0
     view_min: float = 0.21
+    view_by_height: bool = True
     shadow: float = 0.0
     hypothesis_cost: float = 0.2
     descent_slope: float = 1.0
@@ -127,6 +150,8 @@ class RouteConfig:
     fan_phases_deg: tuple[float, ...] = (0.0, 10.0, -10.0, 5.0, -5.0, 15.0, -15.0)
     view_offsets_deg: tuple[float, ...] = (0.0, -10.0, 10.0, -5.0, 5.0, -15.0, 15.0)
     held_step_min: float = 0.05
+    every_candidate: bool = True
+    level_first: bool = True
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0

@@ -166,6 +166,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         self._visited: list[tuple[float, float, float]] = []
         self._shadow_at = -1
         self._shadow = np.zeros((0, 0), dtype=bool)
+        self._geo: tuple[float, float] | None = None
 
     def get_state(self) -> dict[str, Any]:
         """A deep copy of the whole mutable state (FMU state saving)."""
@@ -239,11 +240,17 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
             if cand.size:
                 bx, by = xy[bad, 0], xy[bad, 1]
                 d = np.hypot(xy[cand, 0, None] - bx[None, :], xy[cand, 1, None] - by[None, :])
-                cand = cand[d.min(axis=1) >= cfg.view_min]
+                cand = cand[np.all(d >= self._view_dist(z[bad], cfg.view_min)[None, :], axis=1)]
         # from the farthest, at most 8 tries spread over the candidates
         order = cand[::-1]
         if order.size > 8:
             order = order[np.unique(np.linspace(0, order.size - 1, 8).round().astype(int))]
+        if cfg.every_candidate and extra == 0.0 and order.size < cand.size:
+            # then the others ahead, farthest first: where the chords to the spread
+            # candidates cut into unseen space beside a bend, a nearer point
+            # along the route may still be reached through seen space
+            rest = np.setdiff1d(cand[(cand > 0) & (s[cand] >= 0.02)], order)
+            order = np.concatenate([order, rest[::-1]])
         for k in order:
             Q = self.goal.copy() if k == last else np.array([xy[k, 0], xy[k, 1], z[k]])
             if np.hypot(*(Q[:2] - P[:2])) < 1e-3 and abs(Q[2] - P[2]) < 1e-3:
@@ -252,6 +259,13 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 continue  # not worth a step
             if bool(np.all(self.clearance_ok(self._way(P, Q), bound, extra))):
                 return Q, "step along the route"
+            if cfg.level_first and Q[2] < P[2] - 1e-3:
+                # lowering at once is what failed: stay at P's height over the way
+                # (seen free there) and come down where Q's surroundings are known
+                H = np.array([Q[0], Q[1], P[2]])
+                way = self._way(P, H)
+                if bool(np.all(self.clearance_ok(np.vstack([way, Q]), bound, extra))):
+                    return H, "step along the route"
         # no horizontal progress: hoist where the load is, if height is what is missing
         ahead = np.flatnonzero(s <= 0.15)
         pts = np.column_stack([xy[ahead], np.full(ahead.size, self.search.z_cap)])
@@ -274,16 +288,27 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         if U is not None and extra == 0.0:
             dxy = P[:2] - U[:2]
             dist = float(np.hypot(dxy[0], dxy[1]))
-            if dist < cfg.view_min:
+            vmin = float(self._view_dist(U[2:3], cfg.view_min)[0])
+            if dist < vmin:
                 u = dxy / dist if dist > 1e-9 else -np.array(self._route.xy[-1] - P[:2])
                 u = u / max(float(np.hypot(u[0], u[1])), 1e-12)
-                for back in (cfg.view_min + 0.05 - dist, 0.5 * (cfg.view_min - dist) + 0.02):
+                for back in (vmin + 0.05 - dist, 0.5 * (vmin - dist) + 0.02):
                     Q = np.array([P[0] + back * u[0], P[1] + back * u[1], P[2]])
                     lo, hi = self.search.allowed_box
                     Q[:2] = np.clip(Q[:2], lo, hi)
                     if bool(np.all(self.clearance_ok(self._way(P, Q), bound))):
                         return Q, "backing off to look at the unseen route ahead"
         return None, "unseen or unsafe space ahead: holding while the fan looks"
+
+    def _view_dist(self, z: np.ndarray, base: float) -> np.ndarray:
+        """Horizontal distance [m] from which the fan's steepest ray comes down to what
+        the load at height ``z`` [m] needs (``z - margin``, at least the floor), at
+        least ``base``; ``base`` alone without ``view_by_height`` or before a reading."""
+        z = np.asarray(z, dtype=float)
+        if self._geo is None or not self.config.view_by_height:
+            return np.full(z.shape, base)
+        H, steep = self._geo
+        return np.maximum(base, (H - np.maximum(z - self.margin, 0.0)) / steep)
 
     def _penalty(self, rec: OccupancyRecognizer) -> np.ndarray | None:
         """Cost factor per node: ``hypothesis_cost`` per echo that named the
@@ -328,7 +353,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         bad = np.flatnonzero(~self.clearance_ok(pts, bound))
         if bad.size == 0:
             return None
-        md = self.config.view_near if min_dist is None else min_dist
+        md = self._view_dist(pts[bad, 2], self.config.view_near) if min_dist is None else min_dist
         far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
         return pts[far[0]] if far.size else pts[bad[0]]
 
@@ -340,7 +365,8 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
             return None
         cells = self.blocking_cells(U, bound)
         if cells.size:
-            far = np.hypot(cells[:, 0] - P[0], cells[:, 1] - P[1]) >= self.config.view_near
+            near = float(self._view_dist(U[2:3], self.config.view_near)[0])
+            far = np.hypot(cells[:, 0] - P[0], cells[:, 1] - P[1]) >= near
             if np.any(far):
                 c = cells[far].mean(axis=0)
                 return np.array([c[0], c[1], U[2]])
@@ -382,6 +408,9 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
     ) -> PlanStep:
         """:meth:`update` after its checks (module docstring)."""
         cfg = self.config
+        if self._geo is None:  # the fan: mounting height, slope of its steepest ray
+            sc = rec.config
+            self._geo = (sc.height(rec.params), math.tan(min(sc.steepest, 0.5 * math.pi - 1e-6)))
         t_now = None if t is None else finite_input("t", t)
         if t_now is not None:
             if self._t0 is None:

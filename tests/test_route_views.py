@@ -104,10 +104,13 @@ def test_held_load_goes_to_viewpoints_and_on_through_the_gap() -> None:
     viewpoints unseen space holds the load until ``unseen_time`` (code 11); with them
     it reaches the goal, never touching the true boxes. (Wall seed 0, used before,
     is now reached without viewpoints too, since the route map keeps echo-named
-    cells.)"""
+    cells; block seed 0 is reached without viewpoints too once the next position may
+    follow the route's bend, ``every_candidate``, so the rules of approach D2 are off
+    here: the viewpoints alone are tested.)"""
     lay = family_layout("block", 0)
     kw = {"speed": 0.2, "hoist_speed": 0.1, "t_max": 60.0}
-    off = kinematic_route_drive(lay.boxes, lay.start, lay.goal, RouteConfig(viewpoints=False), **kw)
+    bare = RouteConfig(viewpoints=False, every_candidate=False, view_by_height=False)
+    off = kinematic_route_drive(lay.boxes, lay.start, lay.goal, bare, **kw)
     assert off.step.code == int(PlanReason.UNSEEN)
     on = kinematic_route_drive(lay.boxes, lay.start, lay.goal, RouteConfig(), **kw)
     assert on.step.status == PlanStatus.REACHED
