@@ -115,6 +115,11 @@ class RouteConfig:
         present height, provided that way and the candidate itself keep the
         margin: the load lowers where the route point's surroundings are known
         (False: such candidates are skipped).
+    way_cells : bool
+        When every route point ahead keeps the margin but the way to the nearest
+        is blocked (cells beside the way seen free only higher than needed), those
+        cells are the held load's holding cells: the fan looks at them and the
+        viewpoints are chosen to see them (False: nothing is looked for).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
@@ -152,6 +157,7 @@ class RouteConfig:
     held_step_min: float = 0.05
     every_candidate: bool = True
     level_first: bool = True
+    way_cells: bool = True
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0

@@ -357,12 +357,43 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
         return pts[far[0]] if far.size else pts[bad[0]]
 
+    def way_holding(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray:
+        """Fine-cell indices (i, j) of the cells that block the way to the nearest route
+        point ahead (at least 2 cm on) while that point itself keeps the margin, with
+        the height each must be seen below [m], shape (n, 3): what holds a load whose
+        route points are all known (``way_cells``)."""
+        out = np.zeros((0, 3))
+        if self._route is None or not self.config.way_cells:
+            return out
+        xy, z, s = self._trim(self._route, P)
+        ahead = np.flatnonzero((s >= 0.02) & (s <= self.config.step))
+        if ahead.size == 0:
+            return out
+        k = int(ahead[0])
+        Q = np.array([xy[k, 0], xy[k, 1], z[k]])
+        if not bool(self.clearance_ok(Q[None, :], bound)[0]):
+            return out  # the point itself is held: holding_cells names its cells
+        W = self._way(P, Q)
+        rows: dict[tuple[int, int], float] = {}
+        for pt in W[~self.clearance_ok(W, bound)]:
+            for cx, cy in self.blocking_cells(pt, bound):
+                key = (math.floor(cx / self.fine), math.floor(cy / self.fine))
+                rows[key] = min(rows.get(key, math.inf), float(pt[2]) - self.margin)
+        if rows:
+            out = np.array([(i, j, v) for (i, j), v in rows.items()])
+        return out
+
     def _look_target(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
         """Where the fan should look: the cells that block the first unknown route
         point (those at least ``view_near`` from P), else that point itself."""
         U = self._unseen_point(P, bound)
         if U is None:
-            return None
+            held = self._step is not None and self._step.code == int(PlanReason.HOLDING)
+            way = self.way_holding(P, bound) if held else np.zeros((0, 3))
+            if way.size == 0:
+                return None
+            c = (way[:, :2].mean(axis=0) + 0.5) * self.fine
+            return np.array([c[0], c[1], P[2]])
         cells = self.blocking_cells(U, bound)
         if cells.size:
             near = float(self._view_dist(U[2:3], self.config.view_near)[0])

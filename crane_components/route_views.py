@@ -132,8 +132,8 @@ class ViewPlanner:
                 key = (math.floor(cx / pl.fine), math.floor(cy / pl.fine))
                 lim = float(pts[k, 2]) - pl.margin
                 rows[key] = min(rows.get(key, math.inf), lim)
-        if not rows:
-            return np.zeros((0, 3))
+        if not rows:  # no route point held: the cells across the way on (way_cells)
+            return pl.way_holding(P, bound)
         return np.array([(i, j, v) for (i, j), v in rows.items()])
 
     def choose(

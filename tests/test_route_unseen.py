@@ -161,3 +161,38 @@ def test_without_level_first_only_a_short_descending_step_is_taken() -> None:
     pl, bound, P0 = _descent(False)
     Q, _ = pl._choose(P0, bound, 0.0)
     assert Q is not None and Q[0] < 0.50
+
+
+# ---------------------------------------------------------------- way_cells
+
+
+def _way_held(way_cells: bool) -> tuple[RoutePlanner, np.ndarray]:
+    """Every route point keeps the margin; the way to the nearest one (diagonal first)
+    passes within reach of one cell seen free only down to 0.277 m (0.267 m needed)."""
+    rec = OccupancyRecognizer()
+    pl = RoutePlanner(GOAL, config=RouteConfig(way_cells=way_cells), fine=rec.fine)
+    pts = [(0.365, 0.305), (0.385, 0.315), (0.395, 0.315), (0.405, 0.325), (0.415, 0.335)]
+    xy = np.array([*pts, (0.425, 0.345), (0.435, 0.355), GOAL[:2]])
+    pl._route = Route(xy, np.zeros(len(xy)), 1.0, "crafted")
+    bound = np.zeros(rec.hits.shape)
+    bound[33, 39] = 0.277  # centre (0.335, 0.395) m
+    return pl, bound
+
+
+def test_the_cells_across_the_way_hold_the_load_when_no_route_point_does() -> None:
+    pl, bound = _way_held(True)
+    P0 = np.array([0.365, 0.305, 0.31])
+    xy = pl.route.xy[:-1]
+    assert np.all(pl.clearance_ok(np.column_stack([xy, np.full(len(xy), 0.31)]), bound))
+    assert not np.all(pl.clearance_ok(pl._way(P0, np.array([*xy[1], 0.31])), bound))
+    cells = pl.way_holding(P0, bound)
+    assert cells[:, :2].tolist() == [[33, 39]]
+    assert cells[0, 2] == pytest.approx(0.31 - pl.margin)
+    assert pl.views.holding_cells(P0, bound)[:, :2].tolist() == [[33, 39]]  # for viewpoints
+
+
+def test_without_way_cells_nothing_holds_the_load() -> None:
+    pl, bound = _way_held(False)
+    P0 = np.array([0.365, 0.305, 0.31])
+    assert pl.way_holding(P0, bound).size == 0
+    assert pl.views.holding_cells(P0, bound).size == 0
