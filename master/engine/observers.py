@@ -32,7 +32,7 @@ from crane_cosim.master.errors import ConfigError, OutputError
 
 if TYPE_CHECKING:
     from .execution import Execution
-    from .results import Probe
+    from .results import Probe, ProbeRows
 
 __all__ = [
     "CallbackObserver",
@@ -146,11 +146,14 @@ class CsvObserver(Observer):
         self._every = _every(execution, self._interval, self._decimation, "CsvObserver")
         names = self.variables if self.variables is not None else execution.output_names()
         self._probe = execution.probe(names)
-        # rows wait in one preallocated block and are written together
-        self._block = np.zeros((min(self._flush_every, _BLOCK_ROWS), len(names)))
+        # rows wait in preallocated blocks (one per type) and are formatted together
+        self._rows = self._probe.rows(min(self._flush_every, _BLOCK_ROWS))
+        self._read = self._rows.read
+        self._capacity = min(self._flush_every, _BLOCK_ROWS)
+        self._columns = [c + 1 for c in self._rows.columns]  # after "time"
+        self._width = len(names) + 1
         self._times: list[float] = []
         self._pending = 0  # rows written since the last flush
-        self._ints = [i for i, k in enumerate(self._probe.kinds) if k != "real"]
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.writing, "w", newline="", encoding="utf-8")
@@ -163,10 +166,10 @@ class CsvObserver(Observer):
         if tick % self._every:
             return
         times = self._times
-        self._probe.read(self._block[len(times)])
+        self._read(len(times))
         times.append(time)
         self.rows += 1
-        if len(times) == len(self._block):
+        if len(times) == self._capacity:
             self._write_block()
 
     def _write_block(self) -> None:
@@ -174,15 +177,9 @@ class CsvObserver(Observer):
         times, self._times = self._times, []
         if not times:
             return
-        rows = self._block[: len(times)].tolist()
-        ints = self._ints
-        lines = []
-        for time, values in zip(times, rows, strict=True):
-            for i in ints:
-                values[i] = int(values[i])
-            lines.append(repr(time) + "," + ",".join(map(repr, values)) + "\n")
+        text = _format_rows(times, self._rows, self._columns, self._width)
         try:
-            self._file.write("".join(lines))
+            self._file.write(text)
             self._pending += len(times)
             if self._pending >= self._flush_every:
                 self._file.flush()
@@ -216,6 +213,38 @@ class CsvObserver(Observer):
                 raise OutputError(self.writing, exc) from None
         if unwritten is not None and error is None:
             raise unwritten
+
+
+def _format_rows(times: list[float], rows: ProbeRows, columns: list[np.ndarray], width: int) -> str:
+    """CSV lines of ``times`` [s] and the first ``len(times)`` rows of ``rows``.
+
+    Exactly ``repr`` of each float and of each integer, in one ``%``
+    formatting pass over the whole block. A column that changes in fewer than
+    a quarter of the rows (a slower component's held output) is formatted
+    once per change; changes are found on the bits, so ``-0.0`` and ``0.0``
+    stay distinct.
+    """
+    n = len(times)
+    cells = np.empty((n, width), object)
+    cells[:, 0] = times
+    conv = ["%r"] * width
+    for block, cols in zip(rows.blocks, columns, strict=True):
+        values = block[:n]
+        cells[:, cols] = values.astype(object)
+        code = "%r" if values.dtype.kind == "f" else "%d"
+        bits = values.view(np.int64) if values.dtype == np.float64 else values
+        changed = np.ones(values.shape, bool)
+        np.not_equal(bits[1:], bits[:-1], out=changed[1:])
+        counts = np.count_nonzero(changed, axis=0)
+        for j, col in enumerate(cols.tolist()):
+            if counts[j] * 4 < n:  # held: one string per change
+                new = changed[:, j]
+                text = np.array([code % v for v in values[new, j].tolist()], object)
+                cells[:, col] = text[np.cumsum(new) - 1]
+                conv[col] = "%s"
+            else:
+                conv[col] = code
+    return (",".join(conv) + "\n") * n % tuple(cells.ravel().tolist())
 
 
 class LastValueObserver(Observer):

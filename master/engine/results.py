@@ -13,7 +13,7 @@ from crane_cosim.master.system import Connection
 
 from .slave import BUFFER_DTYPES
 
-__all__ = ["ComponentStats", "Probe", "RunResult"]
+__all__ = ["ComponentStats", "Probe", "ProbeRows", "RunResult"]
 
 
 @dataclass(frozen=True)
@@ -144,3 +144,39 @@ class Probe:
         for gather, pos, tmp in self._gathers:  # (methods, not numpy's Python-level wrappers)
             gather()
             out.put(pos, tmp)
+
+    def rows(self, count: int) -> ProbeRows:
+        """``count`` rows to read the values into, in their own types (:class:`ProbeRows`)."""
+        return ProbeRows(self._parts, count)
+
+
+class ProbeRows:
+    """A block of ``count`` rows of a probe's values, one array per type, no conversion.
+
+    Obtained from :meth:`Probe.rows`. Row ``r`` of every block is filled by
+    :meth:`read` with one bound ``take`` per type (no Python frame, no
+    float conversion of integers).
+
+    Attributes
+    ----------
+    blocks : list of numpy.ndarray
+        Per type of the probe's values (float64, int32): shape ``(count, m)``.
+    columns : list of numpy.ndarray
+        Per block: the positions of its ``m`` columns in the probe's names.
+    """
+
+    def __init__(self, parts: list[tuple], count: int) -> None:
+        self.blocks = [np.zeros((count, len(idx)), tmp.dtype) for _, idx, _, tmp in parts]
+        self.columns = [pos for _, _, pos, _ in parts]
+        self._reads = [
+            tuple(
+                partial(src.take, idx, None, block[r], "clip")
+                for (src, idx, _, _), block in zip(parts, self.blocks, strict=True)
+            )
+            for r in range(count)
+        ]
+
+    def read(self, row: int) -> None:
+        """Copy the current values into row ``row`` of every block."""
+        for take in self._reads[row]:
+            take()
