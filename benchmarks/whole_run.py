@@ -25,6 +25,12 @@ Usage::
 
     .venv/bin/python -m benchmarks.whole_run --runs 5 --json
     .venv/bin/python -m benchmarks.whole_run --tree before=/tmp/main --tree after=. --runs 5
+    .venv/bin/python -m benchmarks.whole_run --native --runs 3 --json
+
+``--native`` swaps the C plant and controller of ``native/`` (built once into
+the temporary folder by this tree's ``native.build``, the same files for every
+tree) in for the pythonfmu ones, as ``crane-cosim run --swap`` does; ``--swap
+INSTANCE=FILE.fmu`` swaps any other FMU.
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ from typing import Any
 from benchmarks.common import add_tree_arguments, source_trees
 
 
-def _child(scenario: str, out: str) -> dict[str, Any]:
+def _child(scenario: str, out: str, swaps: tuple[str, ...] = ()) -> dict[str, Any]:
     """In the fresh interpreter: one ``run_scenario`` with the two instants taken."""
     import dataclasses
     import hashlib
@@ -72,7 +78,7 @@ def _child(scenario: str, out: str) -> dict[str, Any]:
             marks["last_row"] = now()
 
     master_run.CsvObserver = TimedCsv  # the name run_ssp makes its observer with
-    opts = RunOptions(out_dir=Path(out), plots=False, progress=False)
+    opts = RunOptions(out_dir=Path(out), plots=False, progress=False, swaps=tuple(swaps))
     start = now()
     if hasattr(opts, "fmu_slave"):  # the in-process FMU factory is a run option
         report = run_scenario(scenario, dataclasses.replace(opts, fmu_slave=loaded))
@@ -95,19 +101,21 @@ def _child(scenario: str, out: str) -> dict[str, Any]:
     }
 
 
-def _run(tree: Path, scenario: str, work: Path) -> dict[str, Any]:
+def _run(tree: Path, scenario: str, work: Path, swaps: tuple[str, ...] = ()) -> dict[str, Any]:
     res = work / "child.json"
     code = (
         "import json,sys,os; "
         "import importlib.util as u; s=u.spec_from_file_location('wr', sys.argv[1]); "
         "m=u.module_from_spec(s); s.loader.exec_module(m); "
-        "open(sys.argv[4],'w').write(json.dumps(m._child(sys.argv[2], sys.argv[3]))); "
+        "r=m._child(sys.argv[2], sys.argv[3], tuple(json.loads(sys.argv[5]))); "
+        "open(sys.argv[4],'w').write(json.dumps(r)); "
         "os._exit(0)"  # no teardown with pythonfmu FMUs loaded (see master/othertools.py)
     )
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1"}
     env["OMP_NUM_THREADS"] = "1"
     path = tree / "scenarios" / scenario
     args = [sys.executable, "-c", code, __file__, str(path), str(work / "out"), str(res)]
+    args.append(json.dumps(list(swaps)))
     subprocess.run(args, cwd=tree, env=env, check=True)
     return json.loads(res.read_text())
 
@@ -127,6 +135,14 @@ def main(argv: list[str] | None = None) -> int:
     add_tree_arguments(ap)
     ap.add_argument("--scenario", default="paper_2dof_case2", help="a folder of scenarios/")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument(
+        "--swap", action="append", default=[], help="INSTANCE=FILE.fmu, as crane-cosim run --swap"
+    )
+    ap.add_argument(
+        "--native",
+        action="store_true",
+        help="swap in the native (C) plant and controller, built once by this tree's native.build",
+    )
     args = ap.parse_args(argv)
     trees = source_trees(args.tree)
     report: dict[str, Any] = {
@@ -136,9 +152,17 @@ def main(argv: list[str] | None = None) -> int:
     }
     runs: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
     with tempfile.TemporaryDirectory(prefix="whole-run-") as tmp:
+        swaps = tuple(args.swap)
+        if args.native:
+            from native.build import build_native_controller, build_native_plant
+
+            out = Path(tmp) / "native"
+            plant, controller = build_native_plant(out), build_native_controller(out)
+            swaps += (f"plant={plant}", f"controller={controller}")
+        report["swaps"] = list(swaps)
         for i in range(args.runs):
             for name, tree in trees.items():
-                r = _run(tree, args.scenario, Path(tmp))
+                r = _run(tree, args.scenario, Path(tmp), swaps)
                 runs[name].append(r)
                 print(
                     f"  run {i + 1}/{args.runs} {name}: loaded to last row "
