@@ -10,17 +10,20 @@ best of ``--repeat``) is the observer's ``observe`` calls and its ``finish``,
 i.e. reading the values from the buffers, formatting and writing; copying a
 row into the buffers is timed separately and subtracted.
 
-The observer comes from whatever source tree is first on ``PYTHONPATH``, so
-that two trees compare with the same script::
+With ``--tree NAME=PATH`` (repeatable) the ``master/engine/observers.py`` of
+each tree is loaded by file and the trees' observers replay in alternation in
+this one process (the same load, the same buffers and this tree's
+:class:`~crane_cosim.master.engine.results.Probe`); without, this tree's::
 
-    PYTHONPATH=/work/wt/base python benchmarks/csv_rows.py --json
-    PYTHONPATH=. python benchmarks/csv_rows.py --json
+    python -m benchmarks.csv_rows --tree before=/work/wt/base --tree after=. --repeat 5 --json
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import statistics
 import sys
 import tempfile
 import time
@@ -28,6 +31,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from benchmarks.common import source_trees
 
 _DEFAULT = "/tmp/baseline/paper_2dof_case2/results.csv"
 
@@ -58,10 +63,17 @@ class _Replay:
         return self._probe_type.over(self.published, names, self._located)
 
 
-def _once(path: Path, out: Path) -> tuple[float, float, int]:
-    """One replay: (observer CPU [s], copying CPU [s], rows); ``out`` is the file written."""
-    from crane_cosim.master.engine.observers import CsvObserver
+def _observer_class(tree: Path) -> type:
+    """``CsvObserver`` of ``tree``'s ``master/engine/observers.py``, loaded by file."""
+    path = tree / "master" / "engine" / "observers.py"
+    spec = importlib.util.spec_from_file_location(f"_observers_{abs(hash(tree))}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.CsvObserver
 
+
+def _once(path: Path, out: Path, observer: type) -> tuple[float, float, int]:
+    """One replay: (observer CPU [s], copying CPU [s], rows); ``out`` is the file written."""
     lines = path.read_text().splitlines()
     names = lines[0].split(",")[1:]
     cells = [line.split(",") for line in lines[1:]]
@@ -73,7 +85,7 @@ def _once(path: Path, out: Path) -> tuple[float, float, int]:
     is_int = np.array(integer)
     real_rows = table[:, 1:][:, ~is_int].copy()
     int_rows = table[:, 1:][:, is_int].astype(np.int32)
-    obs = CsvObserver(out)
+    obs = observer(out)
     obs.start(ex)
     observe = obs.observe
     c0 = time.process_time()
@@ -93,35 +105,47 @@ def _once(path: Path, out: Path) -> tuple[float, float, int]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", default=_DEFAULT, help="a results.csv to replay")
-    ap.add_argument("--repeat", type=int, default=5, help="replays; the best is reported")
+    ap.add_argument("--repeat", type=int, default=5, help="replays per tree")
+    ap.add_argument("--tree", action="append", default=[], help="NAME=PATH of a source tree")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    import crane_cosim.master as master
-
     path = Path(args.results)
-    runs = []
+    trees = source_trees(args.tree)
+    observers = {name: _observer_class(tree) for name, tree in trees.items()}
+    runs: dict[str, list[float]] = {name: [] for name in trees}
+    rows = 0
     with tempfile.TemporaryDirectory(prefix="csv-rows-") as tmp:
         out = Path(tmp) / "results.csv"
         for _ in range(args.repeat):
-            cpu, _copy, rows = _once(path, out)
-            if out.read_bytes() != path.read_bytes():
-                print("csv_rows: the file written differs from the input", file=sys.stderr)
-                return 1
-            runs.append(cpu)
-    best = min(runs)
-    report = {
-        "tree": str(Path(master.__file__).parents[1]),
-        "rows": rows,
-        "observer_cpu_s": runs,
-        "best_cpu_s": best,
-        "rows_per_s": rows / best,
-        "us_per_row": 1e6 * best / rows,
-        "identical": True,
-    }
+            for name, observer in observers.items():
+                cpu, _copy, rows = _once(path, out, observer)
+                if out.read_bytes() != path.read_bytes():
+                    print(
+                        f"csv_rows: {name} wrote a file that differs from the input",
+                        file=sys.stderr,
+                    )
+                    return 1
+                runs[name].append(cpu)
+    report: dict[str, Any] = {"results": str(path), "rows": rows, "identical": True}
+    for name, cpus in runs.items():
+        med = statistics.median(cpus)
+        report[name] = {
+            "tree": str(trees[name]),
+            "cpu_s": cpus,
+            "median_cpu_s": med,
+            "best_cpu_s": min(cpus),
+            "rows_per_s_median": rows / med,
+            "us_per_row_median": 1e6 * med / rows,
+        }
     if args.json:
         print(json.dumps(report, indent=1))
     else:
-        print(f"{report['tree']}: {rows} rows, {best:.3f} s CPU, {rows / best:,.0f} rows/s")
+        for name in runs:
+            r = report[name]
+            print(
+                f"{name}: {rows} rows, median {r['median_cpu_s']:.3f} s CPU, "
+                f"{r['rows_per_s_median']:,.0f} rows/s (best {r['best_cpu_s']:.3f} s)"
+            )
     return 0
 
 
