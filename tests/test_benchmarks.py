@@ -194,3 +194,20 @@ def test_transport_refuses_native_pair_for_beyond_paper(capsys) -> None:
 
     err = _refused(main, ["--family", "wall", "--seeds", "1100", "--native", "pair"], capsys)
     assert "controller.shaper" in err and "native FMUs do not have" in err, err
+
+
+def test_csv_rows_replays_a_results_file_byte_for_byte(tmp_path: Path, capsys) -> None:
+    """The replay benchmark writes back exactly the file it read, and a changed file is refused."""
+    from benchmarks.csv_rows import main
+
+    rows = [
+        f"{i * 1e-3!r},{math.sin(i) * 1e-7!r},{-0.0 if i % 3 else 0.5!r},{i // 7}"
+        for i in range(300)
+    ]
+    src = tmp_path / "results.csv"
+    src.write_bytes(("time,a.x,a.y,b.n\r\n" + "\n".join(rows) + "\n").encode())  # csv.writer header
+    assert main(["--results", str(src), "--repeat", "1", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["rows"] == 300 and report["identical"]
+    src.write_bytes(b"time,a.x\r\n0.0,1.50\n")  # not repr's text: the replay cannot match it
+    assert main(["--results", str(src), "--repeat", "1"]) == 1
