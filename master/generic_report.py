@@ -83,13 +83,27 @@ def generic_summary(
 
 
 def read_results_csv(path: Path) -> dict[str, np.ndarray]:
-    """Read a ``results.csv`` into ``{column: array}`` (floats)."""
+    """Read a ``results.csv`` into ``{column: array}`` (floats).
+
+    A row with another number of cells than the header (an empty line, a row
+    cut short) is left out. Rows of plain numbers (what the master and the
+    other tools' drivers write) are split on commas and read by ``float``
+    (correctly rounded: a value written by ``repr`` comes back exactly), in
+    one pass; a file with quoted cells is read by the ``csv`` module.
+    """
     with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [r for r in reader if len(r) == len(header)]
-    data = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
-    return {name: data[:, k] for k, name in enumerate(header)}
+        header = next(csv.reader([fh.readline()]))
+        text = fh.read()
+    n = len(header)
+    try:
+        if '"' in text:
+            raise ValueError("quoted cells")
+        rows = [line for line in text.splitlines() if line and line.count(",") == n - 1]
+        flat = list(map(float, ",".join(rows).split(","))) if rows else []
+    except ValueError:  # quoted or other cells: cell by cell, as the csv module splits them
+        cells = [r for r in csv.reader(text.splitlines()) if len(r) == n]
+        flat = [float(v) for r in cells for v in r]
+    return {name: col for name, col in zip(header, np.array(flat).reshape(-1, n).T, strict=True)}
 
 
 def connected_signals(spec: SystemSpec, columns: Sequence[str]) -> list[str]:

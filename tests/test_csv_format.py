@@ -116,3 +116,31 @@ def test_rows_written_before_a_failure_stay_in_the_file(tmp_path):
     obs.finish(ex, RuntimeError("the run failed"))
     lines = path.read_text().splitlines()
     assert lines[1:] == [f"{i * 0.5!r},{'-0.0' if i % 2 else '0.0'},{i}" for i in range(5)]
+
+
+def test_read_results_csv_gives_back_every_value_written(tmp_path):
+    """What the writer wrote, read back: the same bits; empty lines and short rows left out."""
+    from crane_cosim.master.generic_report import read_results_csv
+
+    rng = np.random.default_rng(7)
+    kinds = ["real", "real", "integer", "real"]
+    ex = _Published(kinds)
+    rows = _rows(rng, kinds, 400)
+    path = tmp_path / "r.csv"
+    obs = CsvObserver(path, flush_every=64)
+    obs.start(ex)
+    for i, row in enumerate(rows):
+        ex.put(row)
+        obs.observe(ex, i, i * 1e-3)
+    obs.finish(ex, None)
+    cols = read_results_csv(path)
+    assert list(cols) == ["time", *ex.names]
+    want = np.array([[float(v) for v in row] for row in rows])
+    for j, name in enumerate(ex.names):
+        assert np.array_equal(cols[name].view(np.int64), want[:, j].view(np.int64)), name
+    # a quoted header cell, an empty line and a short row (a run cut off while writing)
+    path.write_text('time,"a,b"\n0.0,1.5\n\n0.1\n0.2,-0.0\n')
+    cols = read_results_csv(path)
+    assert list(cols) == ["time", "a,b"]
+    assert cols["time"].tolist() == [0.0, 0.2] and cols["a,b"][1] == 0.0
+    assert np.signbit(cols["a,b"][1])
