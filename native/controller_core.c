@@ -536,34 +536,40 @@ static double clip(double u, double umax) {
     return u;
 }
 
-static double axis_step(AcAxis *ax, double target, double p, double v, double th, double om,
-                        double umax) {
-    double u_ref, u_ff, u, pr, vr, thr, omr;
-    trap_set_target(&ax->traj, target);
-    u_ref = trap_step(&ax->traj) / ax->K;
-    if (ax->use_notch) { /* direct form II transposed */
-        double y = ax->nb0 * u_ref + ax->z1;
-        ax->z1 = ax->nb1 * u_ref - ax->na1 * y + ax->z2;
-        ax->z2 = ax->nb2 * u_ref - ax->na2 * y;
-        u_ff = y;
-    } else {
-        u_ff = u_ref;
-    }
-    pr = ax->pr;
-    vr = ax->vr;
-    thr = ax->thr;
-    omr = ax->omr;
-    if (ax->feedback)
-        u = u_ff - (ax->F[0] * (p - pr) + ax->F[1] * (v - vr) + ax->F[2] * th + ax->F[3] * om);
+/* Feedback (F NULL: none), saturation, and the reference model's next tick; model =
+ * the swing rows (a21, a22, a23, b2, a31, a32, a33, b3) of the exact ZOH. */
+static double axis_close(AcAxis *ax, double u_ff, double p, double v, double th, double om,
+                         double umax, const double *F, const double model[8]) {
+    double u, pr = ax->pr, vr = ax->vr, thr = ax->thr, omr = ax->omr;
+    if (F != NULL)
+        u = u_ff - (F[0] * (p - pr) + F[1] * (v - vr) + F[2] * th + F[3] * om);
     else
         u = u_ff;
     u = clip(u, umax);
     /* reference state at the next tick (exact ZOH of eq. (12) under u_ff) */
     ax->pr = pr + ax->a01 * vr + ax->b0 * u_ff;
     ax->vr = ax->a11 * vr + ax->b1 * u_ff;
-    ax->thr = ax->a21 * vr + ax->a22 * thr + ax->a23 * omr + ax->b2 * u_ff;
-    ax->omr = ax->a31 * vr + ax->a32 * thr + ax->a33 * omr + ax->b3 * u_ff;
+    ax->thr = model[0] * vr + model[1] * thr + model[2] * omr + model[3] * u_ff;
+    ax->omr = model[4] * vr + model[5] * thr + model[6] * omr + model[7] * u_ff;
     return u;
+}
+
+/* The notch of eq. (11) on one sample (direct form II transposed). */
+static double notch_step(AcAxis *ax, double u_ref) {
+    double y = ax->nb0 * u_ref + ax->z1;
+    ax->z1 = ax->nb1 * u_ref - ax->na1 * y + ax->z2;
+    ax->z2 = ax->nb2 * u_ref - ax->na2 * y;
+    return y;
+}
+
+static double axis_step(AcAxis *ax, double target, double p, double v, double th, double om,
+                        double umax) {
+    const double model[8] = {ax->a21, ax->a22, ax->a23, ax->b2, ax->a31, ax->a32, ax->a33, ax->b3};
+    double u_ref, u_ff;
+    trap_set_target(&ax->traj, target);
+    u_ref = trap_step(&ax->traj) / ax->K;
+    u_ff = ax->use_notch ? notch_step(ax, u_ref) : u_ref;
+    return axis_close(ax, u_ff, p, v, th, om, umax, ax->feedback ? ax->F : NULL, model);
 }
 
 void ac_step(AcController *c, const double target[3], const AcMeas *m) {
@@ -590,3 +596,24 @@ void ac_reference(const AcController *c, double ref[5]) {
     ref[3] = c->x.vr;
     ref[4] = c->y.vr;
 }
+
+/* ------------------------------------------------------------ for controller_ext.c
+ * The pieces the options beyond the paper (controller_ext.c) reuse, unchanged. */
+int ac_check_params(const AcParams *p, char *why, size_t n) { return check_params(p, why, n); }
+int ac_axis_init(AcAxis *ax, const AcParams *p, int which, char *why, size_t n) {
+    double F[4];
+    int iters;
+    double resid;
+    return axis_init(ax, p, which, F, &iters, &resid, why, n);
+}
+void ac_axis_reset(AcAxis *ax, double p) { axis_reset(ax, p); }
+void ac_trap_reset(AcTrap *t, double position) { trap_reset(t, position); }
+void ac_trap_set_target(AcTrap *t, double target) { trap_set_target(t, target); }
+double ac_trap_step(AcTrap *t) { return trap_step(t); }
+double ac_trap_velocity(const AcTrap *t) { return trap_velocity(t); }
+double ac_notch_step(AcAxis *ax, double u_ref) { return notch_step(ax, u_ref); }
+double ac_axis_close(AcAxis *ax, double u_ff, double p, double v, double th, double om,
+                     double umax, const double *F, const double model[8]) {
+    return axis_close(ax, u_ff, p, v, th, om, umax, F, model);
+}
+double ac_clip(double u, double umax) { return clip(u, umax); }

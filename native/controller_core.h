@@ -112,4 +112,18 @@ void ac_reference(const AcController *c, double ref[5]);
 int ac_hurwitz4(const double M[16], double margin);    /* Re(eig(M)) < -margin */
 int ac_schur4(const double M[16]);                     /* |eig(M)| < 1 */
 
+/* Pieces reused by controller_ext.c (the options beyond the paper), as in ac_step. */
+int ac_check_params(const AcParams *p, char *why, size_t n);
+int ac_axis_init(AcAxis *ax, const AcParams *p, int which, char *why, size_t n); /* at p->L0 */
+void ac_axis_reset(AcAxis *ax, double p);
+void ac_trap_reset(AcTrap *t, double position);
+void ac_trap_set_target(AcTrap *t, double target);
+double ac_trap_step(AcTrap *t);
+double ac_trap_velocity(const AcTrap *t);
+double ac_notch_step(AcAxis *ax, double u_ref);
+/* feedback (F NULL: none), clip, reference model with the swing rows model[8] */
+double ac_axis_close(AcAxis *ax, double u_ff, double p, double v, double th, double om,
+                     double umax, const double *F, const double model[8]);
+double ac_clip(double u, double umax);
+
 #endif

@@ -6,7 +6,9 @@
  * from the variable values (generated fmu_variables.h, from
  * fmus/anti_sway_controller.py AntiSwayController.VARIABLES), the LQR gains as
  * calculated parameters, a communication step of n whole control periods (the
- * controller ticks n times with the inputs held), the outputs.
+ * controller ticks n times with the inputs held), the outputs. The options beyond the
+ * paper (shaper, schedule_L, design_L, ei_vtol, L_scale, keep_in and its sizes) go to
+ * controller_ext.c; without them it is the paper's controller_core.c.
  */
 #include <math.h>
 #include <stdio.h>
@@ -29,13 +31,30 @@ static void params_from_values(const FmuData *d, AcParams *p) {
     p->h = r[FMU_R_control_period];
 }
 
+static void options_from_values(const FmuData *d, AcxOptions *o) {
+    const double *r = d->r;
+    o->shaper = d->i[FMU_I_shaper];
+    o->schedule_L = d->b[FMU_B_schedule_L] ? 1 : 0;
+    o->design_L = r[FMU_R_design_L];
+    o->ei_vtol = r[FMU_R_ei_vtol];
+    o->L_scale = r[FMU_R_L_scale];
+    o->keep_in = d->b[FMU_B_keep_in] ? 1 : 0;
+    o->wall_margin = r[FMU_R_wall_margin];
+    o->top_margin = r[FMU_R_top_margin];
+    o->x_size = r[FMU_R_x_size];
+    o->y_size = r[FMU_R_y_size];
+    o->z_size = r[FMU_R_z_size];
+    o->load_radius = r[FMU_R_load_radius];
+    o->load_height = r[FMU_R_load_height];
+}
+
 /* Outputs and calculated parameters from the controller. Before the first tick the
  * reference rests at the measurement (x_t, y_t, z_load), as in the Python adapter. */
 static void write_outputs(FmuData *d) {
     static const int fx[4] = {FMU_R_F_x_1, FMU_R_F_x_2, FMU_R_F_x_3, FMU_R_F_x_4};
     static const int fy[4] = {FMU_R_F_y_1, FMU_R_F_y_2, FMU_R_F_y_3, FMU_R_F_y_4};
     double *r = d->r, ref[5];
-    const AcController *k = &d->model.ctl;
+    const AcController *k = &d->model.ctl.base;
     int i;
     r[FMU_R_u_x] = k->u[0];
     r[FMU_R_u_y] = k->u[1];
@@ -70,21 +89,22 @@ static int nonfinite_parameter(const FmuData *d) {
 
 int fmu_model_build(FmuData *d, char *why, size_t why_size) {
     AcParams p;
+    AcxOptions o;
     int k = nonfinite_parameter(d);
     if (k >= 0) {
         snprintf(why, why_size, "%s = %g: must be finite", FMU_REAL_VARS[k].name, d->r[k]);
         return -1;
     }
     params_from_values(d, &p);
-    if (ac_init(&d->model.ctl, &p, why, why_size) != 0) return -1;
+    options_from_values(d, &o);
+    if (acx_init(&d->model.ctl, &p, &o, why, why_size) != 0) return -1;
     write_outputs(d);
     return 0;
 }
 
 int fmu_model_step(FmuData *d, double h, char *why, size_t why_size) {
     const double *r = d->r;
-    double hc = d->model.ctl.h, nd = floor(h / hc + 0.5), target[3];
-    AcController next;
+    double hc = d->model.ctl.base.h, nd = floor(h / hc + 0.5), target[3];
     AcMeas m;
     long n, k;
     if (!(nd >= 1.0 && nd < 1e9 && fabs(nd * hc - h) <= 1e-9 * h)) {
@@ -99,9 +119,8 @@ int fmu_model_step(FmuData *d, double h, char *why, size_t why_size) {
     target[1] = r[FMU_R_y_n];
     target[2] = r[FMU_R_z_n];
     AC_MEAS(MEAS_FROM_VALUE)
-    next = d->model.ctl;
-    for (k = 0; k < n; k++) ac_step(&next, target, &m); /* inputs held over the step */
-    d->model.ctl = next;
+    /* inputs held over the step (in place: a tick cannot fail) */
+    for (k = 0; k < n; k++) acx_step(&d->model.ctl, target, &m, r[FMU_R_L]);
     write_outputs(d);
     return 0;
 }

@@ -8,10 +8,10 @@
 #ifndef CONTROLLER_FMU_H
 #define CONTROLLER_FMU_H
 
-#include "controller_core.h"
+#include "controller_ext.h"
 
 typedef struct {
-    AcController ctl; /* gains, coefficients and state: plain data */
+    AcxController ctl; /* the paper's controller and the options beyond it: plain data */
 } FmuModelState;
 
 #endif

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from crane_cosim.fmus._slave import UNITS, Var
-from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS, AntiSwayController
+from crane_cosim.fmus.anti_sway_controller import AntiSwayController
 from crane_cosim.fmus.crane_plant import CranePlant
 from crane_cosim.fmus.model_description import adapter_description
 from crane_cosim.fmus.model_description import model_description as write_model_description
@@ -138,17 +138,18 @@ PLANT = NativeModel(
     headers=("plant_fmu.h", "crane_model.h"),
     doc="CranePlantNative.md",
 )
-#: The controller without the parameters beyond the paper (input shapers, scheduling
-#: on L), which are not implemented in C.
+#: The controller with every parameter of the Python FMU (the options beyond the paper
+#: are controller_ext.c).
 CONTROLLER = NativeModel(
     identifier="AntiSwayControllerNative",
     slave=AntiSwayController,
-    variables=tuple(v for v in AntiSwayController.VARIABLES if v.name not in EXTENSION_PARAMETERS),
+    variables=AntiSwayController.VARIABLES,
     declared_in="fmus/anti_sway_controller.py AntiSwayController.VARIABLES",
     model_header="controller_fmu.h",
     magic=0x41434E31,  # "ACN1"
-    sources=("controller_fmu.c", "controller_core.c", "crane_model.c"),  # crane_model: cm_expm
-    headers=("controller_fmu.h", "controller_core.h", "crane_model.h"),
+    # crane_model: cm_expm
+    sources=("controller_fmu.c", "controller_core.c", "controller_ext.c", "crane_model.c"),
+    headers=("controller_fmu.h", "controller_core.h", "controller_ext.h", "crane_model.h"),
     doc="AntiSwayControllerNative.md",
 )
 MODELS: dict[str, NativeModel] = {m.identifier: m for m in (PLANT, CONTROLLER)}

@@ -12,6 +12,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -141,30 +142,41 @@ def test_family_benchmarks_filter_infeasible_layouts_and_check_arguments(capsys)
         assert words in err, err
 
 
+def _csv_columns(path: Path) -> dict[str, Any]:
+    """The numeric columns of a ``results.csv`` by name."""
+    import numpy as np
+
+    header = path.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {n: data[:, i] for i, n in enumerate(header)}
+
+
 @pytest.mark.slow
-def test_transport_native_plant_swap_gives_the_same_run(built_fmus: Path, tmp_path: Path) -> None:
+def test_transport_native_swaps_give_the_same_run(built_fmus: Path, tmp_path: Path) -> None:
     """``--native``: the swaps reach the run; the C plant gives the Python plant's bytes.
 
     The native plant is bit-identical to the Python nonlinear plant (docs/native.md),
     so a short ``beyond_paper`` transport must write the same ``results.csv``; a swap
     to a missing file must fail the run (so the swap is really applied). ``--native
-    pair`` is refused before any run, naming the controller options beyond the
-    paper that ``beyond_paper`` sets and the C controller lacks.
+    pair`` (the C controller with the options beyond the paper, controller_ext.c) gives
+    the same planner decisions and every column within 1e-9: its voltages agree with
+    the Python controller's to 1e-12 per tick (``tests/test_native_controller_ext.py``),
+    and the closed loop carries such differences on without amplifying them by 1000
+    (measured on the families' transports: 1e-14 relative in the journaled figures).
     """
-    from crane_cosim.fmus.anti_sway_controller import EXTENSION_PARAMETERS
+    import numpy as np
 
     from benchmarks.transport import BEYOND, native_swaps, unsupported_parameters
-    from crane_cosim.app.scenario import BEYOND_EXTRA
     from crane_cosim.app.sweep import RunPoint, RunTask, execute_run
 
     swaps = native_swaps("pair", tmp_path / "c_fmus")
     plant = swaps[:1]
     assert plant[0].startswith("plant=") and plant[0].endswith("CranePlantNative.fmu")
     assert unsupported_parameters(BEYOND, plant) == []
-    expected = sorted(
-        k for k in BEYOND_EXTRA if k.startswith("controller.") and k[11:] in EXTENSION_PARAMETERS
-    )
-    assert expected and unsupported_parameters(BEYOND, swaps) == expected
+    assert unsupported_parameters(BEYOND, swaps) == []
+    # a swapped FMU without the instance's parameters is named (the C plant as controller)
+    wrong = (f"controller={plant[0].partition('=')[2]}",)
+    assert "controller.shaper" in unsupported_parameters(BEYOND, wrong)
 
     def run(name: str, sw: tuple[str, ...]) -> dict:
         params = {"variant": "beyond_paper", "stop_time": 1.0}
@@ -178,19 +190,18 @@ def test_transport_native_plant_swap_gives_the_same_run(built_fmus: Path, tmp_pa
         )
         return execute_run(task)
 
-    py, nat = run("python", ()), run("native", plant)
-    assert py["status"] == nat["status"] == "ok", (py["error"], nat["error"])
-    assert (py["outcome"], py["planner_status"]) == (nat["outcome"], nat["planner_status"])
+    py, nat, both = run("python", ()), run("native", plant), run("pair", swaps)
+    assert py["status"] == nat["status"] == both["status"] == "ok", (py["error"], both["error"])
+    for r in (nat, both):
+        assert (py["outcome"], py["planner_status"]) == (r["outcome"], r["planner_status"])
     csv_py = (tmp_path / "python" / "results.csv").read_bytes()
     assert len(csv_py.splitlines()) > 50
     assert (tmp_path / "native" / "results.csv").read_bytes() == csv_py
+    a, b = (_csv_columns(tmp_path / n / "results.csv") for n in ("python", "pair"))
+    assert list(a) == list(b)
+    for name, col in a.items():
+        assert col.shape == b[name].shape, name
+        assert np.abs(col - b[name]).max() <= 1e-9, name
+    assert np.ptp(a["controller.u_x"]) > 0.1  # the controller drove the run
     bad = run("bad", (f"plant={tmp_path / 'missing.fmu'}",))
     assert bad["status"] == "failed" and "missing.fmu" in bad["error"], bad
-
-
-@pytest.mark.slow  # builds both native FMUs (gcc)
-def test_transport_refuses_native_pair_for_beyond_paper(capsys) -> None:
-    from benchmarks.transport import main
-
-    err = _refused(main, ["--family", "wall", "--seeds", "1100", "--native", "pair"], capsys)
-    assert "controller.shaper" in err and "native FMUs do not have" in err, err

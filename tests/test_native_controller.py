@@ -171,7 +171,8 @@ def run_scripted(native, mode: int, notch: bool, comm_ticks: int = 1, n_ticks: i
 def test_archive_layout_and_reproducible(native, tmp_path):
     names = set(zipfile.ZipFile(native[0]).namelist())
     assert f"binaries/linux64/{CONTROLLER_IDENTIFIER}.so" in names
-    shipped = {"fmi2_layer.c", "controller_fmu.c", "controller_core.c", "crane_model.c"}
+    shipped = {"fmi2_layer.c", "controller_fmu.c", "controller_core.c", "controller_ext.c"}
+    shipped |= {"crane_model.c"}
     assert {f"sources/{n}" for n in shipped} <= names
     assert "sources/fmu_variables.h" in names
     md = native[1]
@@ -187,17 +188,16 @@ def test_interface_equals_python_controller_fmu(native, tmp_path):
 
     table = variable_table
 
-    # the paper's contract: the Python FMU's parameters beyond the paper (input shapers,
-    # scheduling on L) are not implemented natively
-    contract = {k: v for k, v in table(py).items() if k not in EXTENSION_PARAMETERS}
-    assert table(native[1]) == contract
+    # every variable of the Python FMU, the parameters beyond the paper (input shapers,
+    # scheduling on L, keep_in) included: controller_ext.c (tests/test_native_controller_ext.py)
+    assert table(native[1]) == table(py)
     units = {u.name: str(u.baseUnit) for u in native[1].unitDefinitions}
     assert units == {u.name: str(u.baseUnit) for u in py.unitDefinitions}
     assert [o.variable.name for o in native[1].outputs] == [o.variable.name for o in py.outputs]
     assert {u.variable.name for u in native[1].initialUnknowns} == {
         u.variable.name for u in py.initialUnknowns
     }
-    assert set(table(native[1])) == {v.name for v in Decl.VARIABLES} - set(EXTENSION_PARAMETERS)
+    assert set(table(native[1])) == {v.name for v in Decl.VARIABLES} >= set(EXTENSION_PARAMETERS)
 
 
 # ---- LQR gains ---------------------------------------------------------------------------
