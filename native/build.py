@@ -5,8 +5,8 @@
 variable table ``fmu_variables.h`` and ``modelDescription.xml`` from the Python
 FMU's ``VARIABLES``; gcc compiles the shared FMI 2.0 layer ``native/fmi2_layer.c``
 with the model's part (``plant_fmu.c`` + ``crane_model.c``, or ``controller_fmu.c``
-+ ``controller_core.c`` + ``crane_model.c``) against FMPy's FMI 2.0 headers; the
-archive (``binaries/linux64/<id>.so``, the sources under ``sources/``,
++ ``controller_core.c`` + ``controller_ext.c`` + ``crane_model.c``) against FMPy's FMI 2.0
+headers; the archive (``binaries/linux64/<id>.so``, the sources under ``sources/``,
 ``documentation/``) is packed reproducibly: the GUID is a hash of the sources, the
 generator, the declarations and the compiler flags, zip entries are sorted and
 stamped 1980-01-01. :func:`build_native_plant` and :func:`build_native_controller`
