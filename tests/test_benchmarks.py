@@ -205,3 +205,22 @@ def test_transport_native_swaps_give_the_same_run(built_fmus: Path, tmp_path: Pa
     assert np.ptp(a["controller.u_x"]) > 0.1  # the controller drove the run
     bad = run("bad", (f"plant={tmp_path / 'missing.fmu'}",))
     assert bad["status"] == "failed" and "missing.fmu" in bad["error"], bad
+
+
+@pytest.mark.slow  # builds the native plant (gcc)
+def test_transport_refuses_a_native_fmu_missing_parameters(monkeypatch, capsys) -> None:
+    """``--native``: a swapped FMU without a parameter the combination sets is refused
+    before any run, naming it. The built-in C FMUs now have every parameter
+    ``beyond_paper`` sets, so the C plant stands in for the controller here."""
+    import benchmarks.transport as transport
+
+    def wrong(which: str, out_dir: Path) -> tuple[str, ...]:
+        from native.build import build_native_plant
+
+        return (f"controller={build_native_plant(out_dir).resolve()}",)
+
+    monkeypatch.setattr(transport, "native_swaps", wrong)
+    err = _refused(
+        transport.main, ["--family", "wall", "--seeds", "1100", "--native", "pair"], capsys
+    )
+    assert "controller.shaper" in err and "native FMUs do not have" in err, err
