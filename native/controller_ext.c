@@ -280,6 +280,8 @@ int acx_init(AcxController *c, const AcParams *p, const AcxOptions *o, char *why
     if (!(o->shaper >= ACX_NOTCH && o->shaper <= ACX_EI))
         return fail(why, n, "shaper", o->shaper, "must be 0..4 (notch, none, zv, zvd, ei)");
     if (!(o->design_L >= 0.0)) return fail(why, n, "design_L", o->design_L, "must be > 0 (or 0 for L0)");
+    if (o->design_L != 0.0 && !(o->design_L > 0.1)) /* the design is checked as an L0 */
+        return fail(why, n, "design_L", o->design_L, "must be > L_min = 0.1 m (or 0 for L0)");
     if (!(o->ei_vtol > 0.0 && o->ei_vtol < 1.0)) return fail(why, n, "ei_vtol", o->ei_vtol, "must be in (0, 1)");
     if (!(o->L_scale > 0.0)) return fail(why, n, "L_scale", o->L_scale, "must be > 0");
     L_design = o->design_L == 0.0 ? p->L0 : o->design_L;

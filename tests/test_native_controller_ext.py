@@ -189,6 +189,7 @@ def test_random_targets_match_python(native, legs, mode, shaper, sched, keep):
         ({"keep_in": True, "x_size": 0.0}, "x_size = 0"),
         ({"keep_in": True, "wall_margin": -1.0}, "wall_margin = -1"),
         ({"design_L": -0.5, "shaper": 3}, "design_L = -0.5"),
+        ({"design_L": 0.05}, "design_L = 0.05"),
     ],
 )
 def test_bad_options_are_an_error_at_init(native, params, named):
