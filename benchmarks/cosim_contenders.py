@@ -216,8 +216,10 @@ def _drive_hooks(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def native_cores(sl: dict[str, Any]) -> None:
-    """Swap the plant and controller adapters' cores for the compiled ones (same state)."""
+    """Swap the adapters' cores for the compiled ones (same state): the plant and the
+    controller (``ccore``), the sensor's ray casts and the recognizer (``ccore_sense``)."""
     from crane_cosim.crane_components.ccore import NativeAntiSwayController, NativeCranePlant
+    from crane_cosim.crane_components.ccore_sense import as_native
 
     py_plant, py_ctrl = sl["plant"].core, sl["controller"].core
     plant = NativeCranePlant(py_plant.params, py_plant.linear, py_plant.max_substep)
@@ -226,6 +228,13 @@ def native_cores(sl: dict[str, Any]) -> None:
         raise RuntimeError("native_cores: the controller has already ticked")
     sl["plant"].core = plant
     sl["controller"].core = NativeAntiSwayController(py_ctrl.params, py_ctrl.config, py_ctrl.h)
+    sl["sensor"].core = as_native(sl["sensor"].core)
+    memo = sl["planner"].memo
+    rec = memo["recognizer"]
+    if rec is not None:
+        memo["recognizer"] = as_native(rec)
+        if memo["grid"] is rec.grid:
+            memo["grid"] = memo["recognizer"].grid
 
 
 def _pair_ticks(plant: Any, ctrl: Any, h: float, target: Any, u: Any, po: Any, m: int) -> Any:
@@ -243,9 +252,10 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
     planner every ``k`` ticks (their outputs published at the end of their step).
 
     ``job``: ``ssp`` (path or ``SystemSpec``), ``csv``, ``signals``, ``interval_ticks``;
-    ``core`` 1: the plant and the controller run their compiled C cores, the ticks
-    between two slow steps in one C call (``ccore_pair.run_pair``; with ``shares`` their
-    cost is all in ``plant``).
+    ``core`` 1: every core that has a compiled variant runs it (:func:`native_cores`):
+    the plant and the controller, the ticks between two slow steps in one C call
+    (``ccore_pair.run_pair``; with ``shares`` their cost is all in ``plant``), the
+    sensor's ray casts and the obstacle recognition (``ccore_sense``).
     """
     import numpy as np
     from crane_cosim.master.engine.schedule import Clock

@@ -109,15 +109,16 @@ def _cache_dir() -> Path:
     return Path(base) / "crane-cosim"
 
 
-def _build() -> Path:
-    """Compile the library into the cache (once per source hash); return its path."""
+def _build(stem: str, sources: tuple[str, ...], headers: tuple[str, ...]) -> Path:
+    """Compile ``sources`` of ``native/`` into the cache as ``<stem>-<hash>.so`` (once per
+    hash of the sources, ``headers`` and flags); return its path."""
     digest = hashlib.sha256(" ".join(_CFLAGS).encode())
-    for name in (*_SOURCES, *_HEADERS):
+    for name in (*sources, *headers):
         path = NATIVE_DIR / name
         if not path.is_file():
             raise NativeCoreUnavailable(f"C source {path} not found")
         digest.update(name.encode() + b"\0" + path.read_bytes())
-    lib = _cache_dir() / f"ccore-{digest.hexdigest()[:16]}.so"
+    lib = _cache_dir() / f"{stem}-{digest.hexdigest()[:16]}.so"
     if lib.is_file():
         return lib
     gcc = shutil.which("gcc")
@@ -127,7 +128,7 @@ def _build() -> Path:
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib.parent)
     os.close(fd)
     cmd = [gcc, *_CFLAGS, "-I", str(NATIVE_DIR), "-o", tmp]
-    cmd += [str(NATIVE_DIR / s) for s in _SOURCES] + ["-lm"]
+    cmd += [str(NATIVE_DIR / s) for s in sources] + ["-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
@@ -139,8 +140,52 @@ def _build() -> Path:
     return lib
 
 
-_LIB: ctypes.CDLL | None = None
-_LIB_ERROR: str | None = None
+#: Loaded libraries by stem, or the reason they could not be built or loaded.
+_LIBS: dict[str, ctypes.CDLL | str] = {}
+
+
+def load_library(
+    stem: str,
+    sources: tuple[str, ...],
+    headers: tuple[str, ...],
+    signatures: dict[str, tuple[Any, list[Any]]],
+) -> ctypes.CDLL:
+    """A library of ``native/`` sources, built on first use, its function signatures set.
+
+    Parameters
+    ----------
+    stem : str
+        Name of the library in the cache folder (``<stem>-<hash>.so``).
+    sources, headers : tuple of str
+        File names in ``native/`` compiled (sources) and hashed (both).
+    signatures : dict
+        ``name -> (restype, argtypes)`` of the functions used.
+
+    Returns
+    -------
+    ctypes.CDLL
+
+    Raises
+    ------
+    NativeCoreUnavailable
+        If gcc or the sources are missing or the build fails (remembered: a second
+        call raises the same without trying again).
+    """
+    lib = _LIBS.get(stem)
+    if isinstance(lib, str):
+        raise NativeCoreUnavailable(lib)
+    if lib is not None:
+        return lib
+    try:
+        lib = ctypes.CDLL(str(_build(stem, sources, headers)))
+    except (NativeCoreUnavailable, OSError) as exc:
+        _LIBS[stem] = str(exc)
+        raise NativeCoreUnavailable(str(exc)) from exc
+    for name, (res, args) in signatures.items():
+        fn = getattr(lib, name)
+        fn.restype, fn.argtypes = res, args
+    _LIBS[stem] = lib
+    return lib
 
 
 def library() -> ctypes.CDLL:
@@ -157,21 +202,7 @@ def library() -> ctypes.CDLL:
     NativeCoreUnavailable
         If gcc or the sources are missing or the build fails.
     """
-    global _LIB, _LIB_ERROR
-    if _LIB is not None:
-        return _LIB
-    if _LIB_ERROR is not None:
-        raise NativeCoreUnavailable(_LIB_ERROR)
-    try:
-        lib = ctypes.CDLL(str(_build()))
-    except (NativeCoreUnavailable, OSError) as exc:
-        _LIB_ERROR = str(exc)
-        raise NativeCoreUnavailable(_LIB_ERROR) from exc
-    for name, (res, args) in _SIGNATURES.items():
-        fn = getattr(lib, name)
-        fn.restype, fn.argtypes = res, args
-    _LIB = lib
-    return lib
+    return load_library("ccore", _SOURCES, _HEADERS, _SIGNATURES)
 
 
 def native_available() -> bool:
@@ -189,10 +220,11 @@ def _check_core(core: int) -> int:
     return int(core)
 
 
-def _fallback(kind: str) -> bool:
-    """True if the native core can be used; else log the one line of the fallback."""
+def _fallback(kind: str, load: Any = None) -> bool:
+    """True if the native core can be used (``load()``, default :func:`library`, works);
+    else log the one line of the fallback (once per process)."""
     try:
-        library()
+        (load or library)()
     except NativeCoreUnavailable as exc:
         if not getattr(_fallback, "said", False):
             _log.warning(

@@ -170,8 +170,7 @@ def test_controller_bad_input_and_unsupported_config() -> None:
 
 
 def test_fallback_without_gcc(monkeypatch: pytest.MonkeyPatch, tmp_path: Path, caplog) -> None:
-    monkeypatch.setattr(ccore, "_LIB", None)
-    monkeypatch.setattr(ccore, "_LIB_ERROR", None)
+    monkeypatch.setattr(ccore, "_LIBS", {})
     monkeypatch.setattr(ccore._fallback, "said", False, raising=False)
     monkeypatch.setenv("CRANE_COSIM_CACHE", str(tmp_path))  # nothing cached there
     monkeypatch.setattr(ccore.shutil, "which", lambda name: None)
