@@ -20,7 +20,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 
-__all__ = ["child_main", "drive_direct", "native_cores"]
+__all__ = ["child_main", "drive_direct", "native_cores", "plain_spec"]
 
 CHAIN_SCRIPT = ROOT / "benchmarks" / "chain_fmus" / "crane_cosim_chain_link.py"
 
@@ -54,14 +54,24 @@ def _drive_ours_timed(job: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _adapters(ssp: Any) -> tuple[dict[str, Any], Any]:
+def plain_spec(ssp: str | Path) -> Any:
+    """The system of an SSP as plain data: read and its defaults resolved as
+    ``open_system`` does, without validating it against the FMUs' model descriptions
+    (the direct floor loads no FMU; for a valid system the spec is the same)."""
+    from crane_cosim.master.ssp import load_system
+
+    with load_system(ssp) as loaded:
+        loaded.resolve_defaults()
+        return loaded.spec
+
+
+def _adapters(ssp: Any, validate: bool = True) -> tuple[dict[str, Any], Any]:
     """The four adapters of the SSP's system (a path, or its ``SystemSpec``), initialised
-    as the engine would (no FMI)."""
+    as the engine would (no FMI); ``validate`` False: the path read by :func:`plain_spec`."""
     from crane_cosim.fmus.anti_sway_controller import AntiSwayController
     from crane_cosim.fmus.crane_plant import CranePlant
     from crane_cosim.fmus.path_planner import PathPlanner
     from crane_cosim.fmus.ultrasonic_sensor import UltrasonicSensor
-    from crane_cosim.master.othertools import _load
 
     classes = {
         "plant": CranePlant,
@@ -69,7 +79,11 @@ def _adapters(ssp: Any) -> tuple[dict[str, Any], Any]:
         "planner": PathPlanner,
         "controller": AntiSwayController,
     }
-    if isinstance(ssp, (str, Path)):
+    if isinstance(ssp, (str, Path)) and not validate:
+        spec = plain_spec(ssp)
+    elif isinstance(ssp, (str, Path)):
+        from crane_cosim.master.othertools import _load
+
         with _load(ssp) as loaded:
             spec = loaded.spec
     else:
@@ -260,7 +274,7 @@ def drive_direct(job: dict[str, Any], shares: bool = False, core: int = 0) -> di
     import numpy as np
     from crane_cosim.master.engine.schedule import Clock
 
-    sl, spec = _adapters(job["ssp"])
+    sl, spec = _adapters(job["ssp"], validate=False)
     if core:
         native_cores(sl)
     plant = sl["plant"].core

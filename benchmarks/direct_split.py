@@ -7,13 +7,16 @@ Python loop, no FMI) over the paper SSP twice: once plain, for the CPU time of t
 loop, and once with its block timers switched to process CPU time, for the
 split (the timers add their own cost, about 0.1 us per call, to that run).
 With ``--tree NAME=PATH`` given twice the trees run in alternation, so that
-both see the same load; the report holds medians over ``--runs``.
+both see the same load; the report holds medians over ``--runs``. The modules'
+byte code is cached in the work folder by one untimed run per tree first (as an
+installed package has it, whatever ``PYTHONDONTWRITEBYTECODE`` says); ``--cold``
+compiles every import from source in every run instead.
 
 Usage::
 
     .venv/bin/python -m benchmarks.direct_split --runs 3 --json
     .venv/bin/python -m benchmarks.direct_split --tree before=/tmp/main --tree after=. --runs 3
-    .venv/bin/python -m benchmarks.direct_split --native --runs 3  # compiled plant, controller
+    .venv/bin/python -m benchmarks.direct_split --native --runs 3  # every compiled core
 """
 
 from __future__ import annotations
@@ -67,7 +70,11 @@ def _child(tree: str, ssp: str, sig: str, csv: str, core: str = "0") -> dict[str
     }
 
 
-def _run(tree: Path, ssp: Path, sig: Path, work: Path, core: int = 0) -> dict[str, Any]:
+def _run(
+    tree: Path, ssp: Path, sig: Path, work: Path, core: int = 0, pycache: Path | None = None
+) -> dict[str, Any]:
+    """One child run; ``pycache``: the byte-code cache folder of its imports (None: as the
+    environment says, e.g. ``PYTHONDONTWRITEBYTECODE``)."""
     out = work / "child.json"
     code = (
         "import json,sys; "
@@ -82,6 +89,9 @@ def _run(tree: Path, ssp: Path, sig: Path, work: Path, core: int = 0) -> dict[st
         "OPENBLAS_NUM_THREADS": "1",
         "OMP_NUM_THREADS": "1",
     }
+    if pycache is not None:  # compiled once (the warm-up run), as an installed package is
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(pycache)  # mirrors each source's absolute path
     subprocess.run(
         [
             sys.executable,
@@ -109,6 +119,11 @@ def main(argv: list[str] | None = None) -> int:
         "--fmu-dir", type=Path, default=None, help="crane FMUs for the SSP (default: build)"
     )
     ap.add_argument("--native", action="store_true", help="the compiled plant and controller cores")
+    ap.add_argument(
+        "--cold",
+        action="store_true",
+        help="no byte-code cache: every run compiles the modules it imports from source",
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     trees = source_trees(args.tree)
@@ -117,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {
         "runs": args.runs,
         "core": "native" if args.native else "python",
+        "bytecode_cache": not args.cold,
         "load_average_1min": [os.getloadavg()[0]],
     }
     with tempfile.TemporaryDirectory(prefix="direct-split-") as tmp:
@@ -125,9 +141,13 @@ def main(argv: list[str] | None = None) -> int:
         sig_path = work / "sig.json"
         sig_path.write_text(json.dumps(sig))
         runs: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
+        pycache = None if args.cold else work / "pycache"
+        if pycache is not None:  # one untimed run per tree writes its byte code
+            for tree in trees.values():
+                _run(tree, ssp, sig_path, work, int(args.native), pycache)
         for i in range(args.runs):
             for name, tree in trees.items():
-                runs[name].append(_run(tree, ssp, sig_path, work, int(args.native)))
+                runs[name].append(_run(tree, ssp, sig_path, work, int(args.native), pycache))
                 print(
                     f"  run {i + 1}/{args.runs} {name}: {runs[name][-1]['cpu_s']:.3f} s CPU",
                     file=sys.stderr,

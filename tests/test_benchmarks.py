@@ -194,3 +194,29 @@ def test_transport_refuses_native_pair_for_beyond_paper(capsys) -> None:
 
     err = _refused(main, ["--family", "wall", "--seeds", "1100", "--native", "pair"], capsys)
     assert "controller.shaper" in err and "native FMUs do not have" in err, err
+
+
+def test_direct_floor_reads_the_spec_the_validating_read_gives(tmp_path: Path) -> None:
+    """``cosim_contenders.plain_spec`` (the direct floor's read, no FMU validated) gives the
+    system ``open_system`` gives after validating it, for the paper SSP."""
+    from dataclasses import replace
+
+    from crane_cosim.master.ssp import open_system, write_ssp
+
+    from benchmarks.cosim_contenders import plain_spec
+    from crane_cosim.app.scenario import CraneScenario, crane_system
+
+    ssp = write_ssp(crane_system(CraneScenario(), ROOT / "fmus" / "build"), tmp_path / "p.ssp")
+    with open_system(ssp) as loaded:
+        checked = loaded.spec
+    plain = plain_spec(ssp)
+
+    def comps(spec):  # each archive is extracted into its own temporary folder
+        return [replace(c, fmu=c.fmu.name) for c in spec.components]
+
+    assert comps(plain) == comps(checked) and plain.connections == checked.connections
+    assert (plain.base_step, plain.stop_time, plain.algorithm) == (
+        checked.base_step,
+        checked.stop_time,
+        checked.algorithm,
+    )
