@@ -17,9 +17,10 @@ Cases
     - ``direct``: the same ``crane_components`` cores, built by the adapters'
       own code, called in one Python loop with the same Jacobi semantics and
       the same recording, no FMI at all (the floor);
-    - ``direct_native``: the same loop with the plant and the controller on their
-      compiled C cores (``crane_components.ccore``; same numbers, the difference
-      is reported);
+    - ``direct_native``: the same loop with every core that has a compiled C
+      variant on it: plant and controller (``crane_components.ccore``), the
+      sensor's ray casts and the recognition (``crane_components.ccore_sense``);
+      same numbers, the difference is reported;
     - ``native``: ours with the C plant and controller (``CranePlantNative.fmu``,
       ``AntiSwayControllerNative.fmu``, built by ``native.build``) swapped in;
     - ``adapters`` (diagnostic, not by default): the adapters of ``fmus/*.py``
@@ -46,7 +47,7 @@ Cases
     disk every 10 ms: peak resident memory (``ru_maxrss``) and its growth.
 ``--shares``
     Where the time of the direct floor goes: each block's share, with the Python
-    cores and with the native plant and controller cores.
+    cores and with the native cores (those of ``direct_native``).
 
 Usage::
 
@@ -481,7 +482,7 @@ def _render(report: dict[str, Any]) -> str:
         for k in ("plant", "controller"):
             a, c = hk.get(f"{k}_adapter_us", math.nan), hk.get(f"{k}_core_us", math.nan)
             lines.append(f"| {k} | {a:.2f} | {c:.2f} |")
-    for key, cores in (("shares", "Python"), ("shares_native", "native plant and controller")):
+    for key, cores in (("shares", "Python"), ("shares_native", "native")):
         if key not in report:
             continue
         s = report[key]

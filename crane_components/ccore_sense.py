@@ -46,10 +46,12 @@ _VP, _D, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
 _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "ss_true_ranges": (None, [_VP, _VP, _L, _L, _VP, _VP, _VP, _VP, _L, _VP, _VP]),
     "ss_reading": (None, [_VP, _VP, _VP, _VP, _VP, _VP, _L, _VP, _VP, _VP]),
-    "rc_update": (ctypes.c_int, [_VP, _VP, _VP, _VP, _D, _D, _VP, _VP]),
+    "rc_update": (ctypes.c_int, [_VP, _VP, _VP, _VP, _D, _D, _D, _VP, _VP]),
 }
 #: Largest sensor count of the C update (its per-sensor arrays are on the stack).
 _MAX_COUNT = 64
+#: Entries of the creep reference (``native/sense_core.c``: C_CAP, C_NEED, C_KEY).
+_CREEP_CAP, _CREEP_NEED, _CREEP_KEY = 4, 5, 7
 
 
 def sense_library() -> ctypes.CDLL:
@@ -273,14 +275,15 @@ class NativeObstacleRecognizer(_Transient, ObstacleRecognizer):
             np.empty(nc, dtype=np.dtype(ctypes.c_long)),
         )
         ws = self.workspace
-        geo = (ctypes.c_double * 10)(
+        geo = (ctypes.c_double * 11)(
             self._fine, ws.x_size, ws.y_size, ws.z_size, self.H, self._sin_steep, c.r_max,
-            self.free_margin, self.refute_tol, self.floor_tol,
+            self.free_margin, self.refute_tol, self.floor_tol, self.CREEP,
         )  # fmt: skip
         n_free = len(self._directions(c.heading, FREE_RINGS)[0])
         n_dense = len(self._directions(c.heading, DENSE_RINGS)[0])
         dims = (ctypes.c_long * 7)(c.count, n_free, n_dense, g.nx, g.ny, k, self.floor_in_range)
-        ptrs = (ctypes.c_void_p * 13)(*(_addr(a) for a in (*arrays, *scratch)))
+        creep = np.zeros(_CREEP_KEY + 2 * c.count)  # no creep reference yet
+        ptrs = (ctypes.c_void_p * 18)(*(_addr(a) for a in (*arrays, *scratch, creep)))
         r = np.empty(c.count)
         nat = {
             "fn": sense_library().rc_update,
@@ -293,9 +296,27 @@ class NativeObstacleRecognizer(_Transient, ObstacleRecognizer):
             "r_addr": _addr(r),
             "dirs": {},
             "off": c.mount_offset,
+            "creep": creep,
         }
+        self._grow(nat, c.count * n_free * 64)
         self._nat = nat
         return nat
+
+    @staticmethod
+    def _grow(nat: dict[str, Any], cap: int) -> None:
+        """Room for ``cap`` free-ray samples in the creep reference (x, y, value, margin)."""
+        samples = tuple(np.empty(cap) for _ in range(4))
+        nat["samples"] = samples
+        for k, a in enumerate(samples):
+            nat["ptrs"][14 + k] = _addr(a)
+        nat["creep"][:] = 0.0  # no reference: the next reading is applied in full
+        nat["creep"][_CREEP_CAP] = cap
+
+    def refresh(self) -> None:
+        """As :meth:`ObstacleRecognizer.refresh` (also forgets the creep reference)."""
+        super().refresh()
+        if self._nat is not None:
+            self._nat["creep"][0] = 0.0
 
     def _stale(self, nat: dict[str, Any]) -> bool:
         a, g = nat["arrays"], self.grid
@@ -346,10 +367,13 @@ class NativeObstacleRecognizer(_Transient, ObstacleRecognizer):
         off = nat["off"]
         o0 = x + off * math.cos(h)  # _origin's arithmetic
         o1 = y + off * math.sin(h)
-        rc = nat["fn"](nat["geo"], nat["dims"], nat["ptrs"], nat["r_addr"], o0, o1, *dirs[:2])
+        rc = nat["fn"](nat["geo"], nat["dims"], nat["ptrs"], nat["r_addr"], o0, o1, h, *dirs[:2])
         if rc:  # a range not finite or < 0: nothing changed
             _check_reading(c, ranges, x_t, y_t, heading)
             raise AssertionError("unreachable: the reading was refused above")
+        creep = nat["creep"]
+        if creep[_CREEP_NEED] > creep[_CREEP_CAP]:  # the samples did not fit: more room
+            self._grow(nat, int(creep[_CREEP_NEED]) * 2)
         self.updates += 1
         return self.grid
 

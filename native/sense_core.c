@@ -154,15 +154,19 @@ void ss_reading(const double *t, const double *noise, const double *drop, const 
 /* The recognizer's constants, in this order (rc_update's geo). */
 enum {
     G_FINE, G_X_SIZE, G_Y_SIZE, G_Z_SIZE, G_H, G_SIN_STEEP, G_R_MAX, G_FREE_MARGIN,
-    G_REFUTE_TOL, G_FLOOR_TOL, G_COUNT_
+    G_REFUTE_TOL, G_FLOOR_TOL, G_CREEP, G_COUNT_
 };
 /* The sizes (rc_update's dims). */
 enum { D_COUNT, D_N_FREE, D_N_DENSE, D_NX, D_NY, D_K, D_FLOOR_IN_RANGE, D_COUNT_ };
 /* The arrays (rc_update's arr). */
 enum {
     A_CEIL, A_SOFT, A_NEED, A_OCC, A_HARD, A_STATE, A_HEIGHT, A_BOUND, A_SILENT,
-    A_FINE_MARK, A_FINE_LIST, A_CELL_MARK, A_CELL_LIST, A_COUNT_
+    A_FINE_MARK, A_FINE_LIST, A_CELL_MARK, A_CELL_LIST, A_CREEP, A_PX, A_PY, A_PV, A_PM,
+    A_COUNT_
 };
+/* The creep reference (arr[A_CREEP], doubles): valid, r0, r1, samples stored (-1: not
+ * yet), capacity, samples needed, heading, then free_end and use_free of each sensor. */
+enum { C_VALID, C_R0, C_R1, C_N, C_CAP, C_NEED, C_HEADING, C_KEY };
 
 typedef struct {
     double *ceil, *soft, *need, *occ, *hard;
@@ -203,16 +207,47 @@ static long fine_index(const double *g, const Fine *F, double x, double y) {
     return i * F->nyf + j;
 }
 
-/* Free volume (_free_rays, _fan_rays, the free part of update): every sample
+/* Lower the ceiling of the fine cell of the sample at offset (px, py) from (o0, o1). */
+static void apply_free(const double *g, Fine *F, double o0, double o1, double px, double py,
+                       double v) {
+    const long f = fine_index(g, F, o0 + px, o1 + py);
+    if (f >= 0 && v < F->ceil[f]) {
+        F->ceil[f] = v;
+        changed(F, f);
+    }
+}
+
+/* Distance of (x, y) to the nearest fine-cell boundary or workspace edge [m] (_margins;
+ * outside the workspace the distance to its edge, a lower bound, is enough). */
+static double margin(const double *g, double x, double y) {
+    const double c = g[G_FINE];
+    double m = mn(mn(fabs(x), fabs(x - g[G_X_SIZE])), mn(fabs(y), fabs(y - g[G_Y_SIZE])));
+    if (x >= 0.0) {
+        const double q = x / c;
+        m = mn(m, fabs(q - (double)(long)(q + 0.5)) * c);
+    }
+    if (y >= 0.0) {
+        const double q = y / c;
+        m = mn(m, fabs(q - (double)(long)(q + 0.5)) * c);
+    }
+    return m;
+}
+
+/* Every free-ray sample (_free_rays, _fan_rays, the free part of update):
  * min(t0 + step j, fe) d of every free ray, j up to the first that reaches fe and
- * below the fan-wide count nj; each lowers the ceiling of its fine cell. */
-static void free_rays(const double *g, const long *dims, Fine *F, const double *dfree,
-                      const double *free_end, const unsigned char *use_free, double o0,
-                      double o1) {
+ * below the fan-wide count nj, where it lies below the workspace top. apply: each
+ * lowers the ceiling of its fine cell from the origin (o0, o1); else the samples'
+ * offsets and values are stored in the creep arrays (as many as fit). Returns the
+ * number of samples. */
+static long free_samples(const double *g, const long *dims, Fine *F, void **arr,
+                         const double *dfree, const double *free_end,
+                         const unsigned char *use_free, double o0, double o1, int apply) {
     const long nb = dims[D_COUNT], n = dims[D_N_FREE];
     const double H = g[G_H], zmax = g[G_Z_SIZE] + 1e-9, step = g[G_FINE];
+    double *px = arr[A_PX], *py = arr[A_PY], *pv = arr[A_PV];
+    const long cap = (long)((double *)arr[A_CREEP])[C_CAP];
     double span_max = 0.0;
-    long b, i, j, nj;
+    long b, i, j, nj, q = 0;
     int first = 1;
     /* the fan-wide sample count: ceil(largest span / step) + 1 */
     for (b = 0; b < nb; b++) {
@@ -241,16 +276,76 @@ static void free_rays(const double *g, const long *dims, Fine *F, const double *
                 const double t = mn(tj, fe);
                 const double z = H + t * d[2];
                 if (z <= zmax) {
-                    const long f = fine_index(g, F, o0 + t * d[0], o1 + t * d[1]);
-                    const double v = mx(z, 0.0);
-                    if (f >= 0 && v < F->ceil[f]) {
-                        F->ceil[f] = v;
-                        changed(F, f);
+                    if (apply) {
+                        apply_free(g, F, o0, o1, t * d[0], t * d[1], mx(z, 0.0));
+                    } else if (q < cap) {
+                        px[q] = t * d[0];
+                        py[q] = t * d[1];
+                        pv[q] = mx(z, 0.0);
                     }
+                    q++;
                 }
                 if (t == fe) break; /* the first sample at fe: later ones repeat it */
             }
         }
+    }
+    return q;
+}
+
+/* The creeping shortcut (ObstacleRecognizer._free_points): while the free lengths and
+ * the bearing are those of the reading last applied in full (the reference) and the
+ * sensors have moved by less than G_CREEP since, a sample whose margin (at the
+ * reference) exceeds the shift (+ 1e-12 m for rounding) is in the fine cell, and has
+ * the inside flag, it had then: it cannot lower that cell's ceiling again (ceilings
+ * only go down). Only the others are applied. The reference's samples and margins are
+ * stored at its first creeping reading. Returns 1 if it applied the reading so. */
+static int free_creep(const double *g, const long *dims, Fine *F, void **arr,
+                      const double *dfree, double h, const double *free_end,
+                      const unsigned char *use_free, double o0, double o1) {
+    double *cr = arr[A_CREEP], *pm = arr[A_PM];
+    const double *px = arr[A_PX], *py = arr[A_PY], *pv = arr[A_PV];
+    const long nb = dims[D_COUNT];
+    double shift;
+    long b, q, n;
+    if (cr[C_VALID] == 0.0 || cr[C_HEADING] != h) return 0;
+    for (b = 0; b < nb; b++)
+        if (cr[C_KEY + b] != free_end[b] || cr[C_KEY + nb + b] != (double)use_free[b]) return 0;
+    shift = mx(fabs(o0 - cr[C_R0]), fabs(o1 - cr[C_R1]));
+    if (!(shift < g[G_CREEP])) return 0;
+    if (cr[C_N] < 0.0) { /* the first creeping reading: store the samples, their margins */
+        n = free_samples(g, dims, F, arr, dfree, free_end, use_free, 0.0, 0.0, 0);
+        cr[C_NEED] = (double)n;
+        if (n > (long)cr[C_CAP]) { /* no room (the caller makes more): no shortcut */
+            cr[C_VALID] = 0.0;
+            return 0;
+        }
+        for (q = 0; q < n; q++) pm[q] = margin(g, cr[C_R0] + px[q], cr[C_R1] + py[q]);
+        cr[C_N] = (double)n;
+    }
+    n = (long)cr[C_N];
+    for (q = 0; q < n; q++)
+        if (pm[q] <= shift + 1e-12) apply_free(g, F, o0, o1, px[q], py[q], pv[q]);
+    return 1;
+}
+
+/* Free volume: the creeping shortcut, or every sample applied and this reading the new
+ * reference (its samples not stored yet). */
+static void free_rays(const double *g, const long *dims, Fine *F, void **arr, double h,
+                      const double *dfree, const double *free_end,
+                      const unsigned char *use_free, double o0, double o1) {
+    double *cr = arr[A_CREEP];
+    long b;
+    const long nb = dims[D_COUNT];
+    if (free_creep(g, dims, F, arr, dfree, h, free_end, use_free, o0, o1)) return;
+    free_samples(g, dims, F, arr, dfree, free_end, use_free, o0, o1, 1);
+    cr[C_VALID] = 1.0;
+    cr[C_R0] = o0;
+    cr[C_R1] = o1;
+    cr[C_N] = -1.0;
+    cr[C_HEADING] = h;
+    for (b = 0; b < nb; b++) {
+        cr[C_KEY + b] = free_end[b];
+        cr[C_KEY + nb + b] = (double)use_free[b];
     }
 }
 
@@ -355,12 +450,12 @@ static void refresh_cells(const double *g, const long *dims, Fine *F, void **arr
 }
 
 /* One reading (ObstacleRecognizer.update after its input checks): r, the count
- * ranges [m]; o0, o1 the sensors' origin [m]; dfree, ddense the unit rays of the
- * free and the cap patterns (count x n x 3). Updates the evidence, the silent
+ * ranges [m]; o0, o1 the sensors' origin [m]; h the bearing [rad]; dfree, ddense the
+ * unit rays of the free and the cap patterns (count x n x 3). Updates the evidence, the silent
  * counters and the grid cells that changed. Returns 0, or 1 (nothing changed) if
  * a range is not finite or < 0. */
 int rc_update(const double *geo, const long *dims, void **arr, const double *r, double o0,
-              double o1, const double *dfree, const double *ddense) {
+              double o1, double h, const double *dfree, const double *ddense) {
     const long nb = dims[D_COUNT];
     long b, *silent = arr[A_SILENT];
     double free_end[64];
@@ -388,7 +483,7 @@ int rc_update(const double *geo, const long *dims, void **arr, const double *r, 
     for (b = 0; b < nb && !use_free[b]; b++) {
     }
     if (b < nb) {
-        free_rays(geo, dims, &F, dfree, free_end, use_free, o0, o1);
+        free_rays(geo, dims, &F, arr, h, dfree, free_end, use_free, o0, o1);
         drop_refuted(&F, 0, geo[G_REFUTE_TOL]);
     }
     echo_caps(geo, dims, &F, ddense, r, o0, o1);

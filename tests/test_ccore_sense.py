@@ -256,3 +256,27 @@ def test_paper_run_csv_identical(tmp_path: Path, stop: float) -> None:
     rows = np.loadtxt(py.decode().splitlines()[1:], delimiter=",")
     assert rows.shape[0] == round(stop / 0.05) + 1 and np.ptp(rows[:, 1:], axis=0).max() > 0.1
     assert py == c
+
+
+def test_creeping_shortcut_grows_its_room_and_forgets_on_refresh() -> None:
+    """Creeping readings reuse the stored samples of the last full one; too little room
+    for them is grown (the reading is then applied in full), and refresh() forgets them."""
+    arr = UltrasonicArray([Box(0.45, 0.6, 0.3, 0.5, 0.15)])
+    py_r, c_r = ObstacleRecognizer(), NativeObstacleRecognizer()
+    rng = np.random.default_rng(11)
+    x, y = 0.25, 0.4
+    r = arr.measure(x, y)
+    for rec in (py_r, c_r):
+        rec.update(r, x, y)
+    c_r._grow(c_r._nat, 10)  # room for 10 samples only
+    for k in range(40):
+        x, y = x + float(rng.normal(0.0, 2e-6)), y + float(rng.normal(0.0, 2e-6))
+        if k == 20:
+            for rec in (py_r, c_r):  # evidence edited from outside, then refreshed
+                rec.fine_ceiling[40:50, 30:40] = np.inf
+                rec.refresh()
+        for rec in (py_r, c_r):
+            rec.update(r, x, y)  # the same ranges: the same free-ray samples
+        _same_rec(py_r, c_r, f"creeping reading {k}")
+    creep = c_r._nat["creep"]
+    assert creep[ccore_sense._CREEP_CAP] > 1000 and creep[3] > 1000  # grown, samples stored
