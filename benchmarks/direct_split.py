@@ -10,7 +10,9 @@ With ``--tree NAME=PATH`` given twice the trees run in alternation, so that
 both see the same load; the report holds medians over ``--runs``. The modules'
 byte code is cached in the work folder by one untimed run per tree first (as an
 installed package has it, whatever ``PYTHONDONTWRITEBYTECODE`` says); ``--cold``
-compiles every import from source in every run instead.
+compiles every import from source in every run instead. ``setup`` is the CPU
+spent in the first drive building the adapters and cores (``_adapters``,
+``native_cores``: the SSP read, the modules they import, the cores' design).
 
 Usage::
 
@@ -53,11 +55,27 @@ def _child(tree: str, ssp: str, sig: str, csv: str, core: str = "0") -> dict[str
 
         drive = cs._drive_direct
     cs._preload()
+    setup = [0.0]  # CPU in building the adapters and cores (with the imports they make)
+
+    def timed(fn: Any) -> Any:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            c = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                setup[0] += time.process_time() - c
+
+        return call
+
+    for name in ("_adapters", "native_cores"):
+        if hasattr(cs, name):
+            setattr(cs, name, timed(getattr(cs, name)))
     job = {"ssp": ssp, "csv": csv, **json.loads(Path(sig).read_text())}
     kw = {"core": 1} if core == "1" else {}
     c0 = time.process_time()
     drive(job, **kw)
     cpu = time.process_time() - c0
+    setup_cpu = setup[0]
     with open(csv, "rb") as f:
         data = f.read()
     time.perf_counter = time.process_time  # the block timers count CPU now
@@ -65,6 +83,7 @@ def _child(tree: str, ssp: str, sig: str, csv: str, core: str = "0") -> dict[str
 
     return {
         "cpu_s": cpu,
+        "setup_cpu_s": setup_cpu,
         "blocks_cpu_s": res["blocks_s"],
         "sha256": hashlib.sha256(data).hexdigest(),
     }
@@ -160,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpu_median_s": total,
             "cpu_all_s": [r["cpu_s"] for r in rs],
             "blocks_cpu_median_s": med,
+            "setup_cpu_median_s": statistics.median(r["setup_cpu_s"] for r in rs),
             "sha256": sorted({r["sha256"] for r in rs}),
         }
     if args.json:
@@ -168,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in runs:
             r = report[name]
             split = ", ".join(f"{b} {v:.3f}" for b, v in r["blocks_cpu_median_s"].items())
+            split += f", setup {r['setup_cpu_median_s']:.3f}"
             print(f"{name}: {r['cpu_median_s']:.3f} s CPU (median of {args.runs}); {split}")
     return 0
 
