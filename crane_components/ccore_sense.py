@@ -297,6 +297,7 @@ class NativeObstacleRecognizer(_Transient, ObstacleRecognizer):
             "dirs": {},
             "off": c.mount_offset,
             "creep": creep,
+            "tols": self._tols(),
         }
         self._grow(nat, c.count * n_free * 64)
         self._nat = nat
@@ -318,10 +319,15 @@ class NativeObstacleRecognizer(_Transient, ObstacleRecognizer):
         if self._nat is not None:
             self._nat["creep"][0] = 0.0
 
+    def _tols(self) -> tuple[float, ...]:
+        return (self.free_margin, self.refute_tol, self.floor_tol, self.CREEP)
+
     def _stale(self, nat: dict[str, Any]) -> bool:
+        """True if an array or a tolerance was replaced since :meth:`_bind`."""
         a, g = nat["arrays"], self.grid
         return (
-            a[0] is not self.fine_ceiling
+            nat["tols"] != self._tols()
+            or a[0] is not self.fine_ceiling
             or a[1] is not self.fine_soft
             or a[2] is not self.fine_need
             or a[3] is not self.fine_occ

@@ -174,6 +174,10 @@ def test_state_copies_reset_and_replaced_arrays() -> None:
         rec.refresh()
         rec.update(r, 0.5, 0.3)
     _same_rec(py_r, c_r, "replaced ceiling")
+    for rec in (py_r, c_r):  # a tolerance changed
+        rec.refute_tol = 0.02
+        rec.update(r, 0.52, 0.3)
+    _same_rec(py_r, c_r, "changed tolerance")
     for rec in (py_r, c_r):  # a Fortran-ordered array: the Python update serves it
         rec.fine_soft = np.asfortranarray(rec.fine_soft)
         rec.update(r, 0.55, 0.3)
