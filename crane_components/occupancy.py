@@ -227,7 +227,7 @@ class OccupancyRecognizer:
         h = np.minimum(np.maximum(self.ceiling + self.refute_tol, self.need), self.Z)
         return np.where(occ, h, 0.0)
 
-    def route_heights(self) -> np.ndarray:
+    def route_heights(self, lower: bool = False) -> np.ndarray:
         """The route map [m]: :meth:`heights` of the :attr:`confirmed` cells and of the
         occupied cells named by at least ``route_hits`` echoes, 0 elsewhere.
 
@@ -236,11 +236,22 @@ class OccupancyRecognizer:
         every occupied cell. Hypotheses that many echoes name are kept in: a
         route planned through a tall obstacle's unconfirmed top or face only
         holds the load in front of it (the guard never lets it pass).
+
+        With ``lower=True`` the unconfirmed cells count at their hypothesis
+        ``need`` (the lowest height the echoes that named them show), not at
+        the upper bound: a cell no free cone came down to stands for a column
+        as tall as the workspace in :meth:`heights`, and a few such cells
+        (noise, a cap beside the goal) close passages and the goal that the
+        readings do not close. The route mode searches this map only when the
+        default one holds no route.
         """
         keep = self.confirmed
         if self.route_hits is not None:
             keep = keep | (self.occupied & (self.hits >= self.route_hits))
-        return np.where(keep, self.heights(), 0.0)
+        h = self.heights()
+        if lower:
+            h = np.where(self.confirmed, h, np.minimum(self.need, self.Z))
+        return np.where(keep, h, 0.0)
 
     def bound(self) -> np.ndarray:
         """Tallest obstacle each fine cell may hold [m] (the guard map).

@@ -84,6 +84,15 @@ class RouteSearch:
         Clearance of the load's edge to the side walls [m].
     top_margin : float
         Clearance of the load's top below the workspace top while travelling [m].
+    slack : float, optional
+        Extra clearance the route keeps where it can [m]: nodes passable with
+        ``margin`` but not with ``margin + slack`` ("tight") cost ``tight_cost``
+        more per unit length. A shortest route hugs every convex corner at
+        exactly the margin, so a straight way between two of its points cuts
+        inside the margin there; with the slack the chords of a few cm keep it.
+        Narrow passages stay passable (only dearer).
+    tight_cost : float, optional
+        Cost factor of the tight nodes (0: no slack).
     """
 
     def __init__(
@@ -96,6 +105,8 @@ class RouteSearch:
         margin: float,
         wall_margin: float,
         top_margin: float,
+        slack: float = 0.0,
+        tight_cost: float = 0.0,
     ) -> None:
         self.workspace = ws = workspace
         self.fine = float(fine)
@@ -129,10 +140,24 @@ class RouteSearch:
         self._src = np.concatenate(src)
         self._dst = np.concatenate(dst)
         self._w = np.concatenate(w)
-        r = self.reach / self.fine
-        K = math.ceil(r)
-        self._rects = []
-        for d in range(K + 1):
+        self._rects = self._disc(self.reach / self.fine)
+        self.slack = float(slack)
+        self._rects_slack = self._disc((self.reach + self.slack) / self.fine)
+        self.tight_cost = float(tight_cost)
+        self._node_x = np.repeat(self.xc, self.ny)
+        self._node_y = np.tile(self.yc, self.nx)
+        self.z_req = np.zeros((self.nx, self.ny))
+        self.passable = self.allowed.copy()
+        self.cost = np.full(self.nx * self.ny, np.inf)
+        self._pred = np.full(self.nx * self.ny, -9999)
+        self.goal_node = -1
+
+    @staticmethod
+    def _disc(r: float) -> list[tuple[int, int]]:
+        """The lattice disc of radius ``r`` [cells] (offsets closer than r) as the
+        rectangles ``[-d, d] x [-w(d), w(d)]`` whose union it is."""
+        rects = []
+        for d in range(math.ceil(r) + 1):
             w2 = r * r - d * d
             if w2 <= 0.0:
                 break
@@ -142,14 +167,8 @@ class RouteSearch:
             while w >= 0 and w * w + d * d >= r * r:
                 w -= 1
             if w >= 0:
-                self._rects.append((d, w))
-        self._node_x = np.repeat(self.xc, self.ny)
-        self._node_y = np.tile(self.yc, self.nx)
-        self.z_req = np.zeros((self.nx, self.ny))
-        self.passable = self.allowed.copy()
-        self.cost = np.full(self.nx * self.ny, np.inf)
-        self._pred = np.full(self.nx * self.ny, -9999)
-        self.goal_node = -1
+                rects.append((d, w))
+        return rects
 
     # ------------------------------------------------------------------ fields
     def required_height(self, heights: np.ndarray) -> np.ndarray:
@@ -172,12 +191,13 @@ class RouteSearch:
         j = min(max(int(y / self.fine), 0), self.ny - 1)
         return i, j
 
-    def reach_max(self, values: np.ndarray) -> np.ndarray:
-        """Largest of ``values`` (>= 0) over the cells within reach of each node."""
+    def reach_max(self, values: np.ndarray, slack: bool = False) -> np.ndarray:
+        """Largest of ``values`` (>= 0) over the cells within reach of each node
+        (within reach + ``slack`` with ``slack=True``)."""
         out = np.zeros(values.shape)
         if not np.any(values > 0):
             return out
-        for d, w in self._rects:
+        for d, w in self._rects_slack if slack else self._rects:
             m = scipy.ndimage.maximum_filter(values, size=(2 * d + 1, 2 * w + 1), mode="constant")
             np.maximum(out, m, out=out)
         return out
@@ -209,8 +229,13 @@ class RouteSearch:
         rows = np.concatenate([self._src[keep], link])
         cols = np.concatenate([self._dst[keep], np.full(link.size, n)])
         w_e = self._w[keep]
-        if penalty is not None:
-            pen = np.asarray(penalty, dtype=float).ravel()
+        pen = None if penalty is None else np.asarray(penalty, dtype=float).ravel()
+        if self.tight_cost > 0.0 and self.slack > 0.0 and np.any(heights > 0.0):
+            zs = self.reach_max(np.asarray(heights, dtype=float), slack=True)
+            tight = self.passable & (np.where(zs > 0.0, zs + self.margin, 0.0) > self.z_cap)
+            extra = self.tight_cost * tight.ravel()
+            pen = extra if pen is None else pen + extra
+        if pen is not None:
             w_e = w_e * (1.0 + 0.5 * (pen[self._src[keep]] + pen[self._dst[keep]]))
         w = np.concatenate([w_e, np.maximum(d_goal[link], 1e-9)])
         graph = scipy.sparse.csr_matrix((w, (rows, cols)), shape=(n + 1, n + 1))

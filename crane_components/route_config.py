@@ -93,12 +93,22 @@ class RouteConfig:
         shorter steps and back-offs do not interrupt it, no hand-over is planned,
         and only such steps let viewpoints already chosen be chosen again [m]
         (0: off, every way that opens is taken at once).
+    route_slack, tight_cost : float
+        The route keeps ``route_slack`` more than the margin where it can [m]:
+        route nodes within it cost ``tight_cost`` more per unit length [-]. A
+        shortest route hugs convex corners at exactly the margin, and the
+        straight way to a route point beyond such a corner then cuts inside
+        the margin: the guard refuses every next position and the load is
+        held in known space. 6 mm keeps the margin on chords of up to 6.7 cm
+        around a corner. Narrow passages stay passable (0: off).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
         Time rules as in the paper planner (codes 12, 13) [s]; 0 or inf: off.
     stuck_progress : float
-        Route-length progress that resets the stuck clock [m].
+        Advance along the route beyond the best so far that resets the stuck
+        clock [m] (each period's decrease of the distance to go along the route
+        the load followed; a replaced route counts neither way).
     """
 
     swing_angle_max: float = math.radians(2.0)
@@ -127,6 +137,8 @@ class RouteConfig:
     fan_phases_deg: tuple[float, ...] = (0.0, 10.0, -10.0, 5.0, -5.0, 15.0, -15.0)
     view_offsets_deg: tuple[float, ...] = (0.0, -10.0, 10.0, -5.0, 5.0, -15.0, 15.0)
     held_step_min: float = 0.05
+    route_slack: float = 0.006
+    tight_cost: float = 1.0
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0
@@ -152,6 +164,8 @@ class RouteConfig:
             "descent_slope",
             "unknown_cost",
             "held_step_min",
+            "route_slack",
+            "tight_cost",
         ):
             nonnegative(name, getattr(self, name))
         positive("climb_ratio", self.climb_ratio)

@@ -40,12 +40,17 @@ stays the default). Each planner period:
    cells that hold it are predicted to be seen (``viewpoints``).
 6. **Stuck** only when the route map holds no route (code 4), when unseen
    space has held the load for ``unseen_time`` (code 11), or by the time rules
-   (codes 12, 13).
+   (codes 12, 13). Progress (code 12) is the distance the load has advanced
+   along the routes it followed, each period's decrease of the distance to go
+   along that period's route: a route lengthened by a newly recognised
+   obstacle is a new reference, not a loss, and going back and forth (or a
+   route that changes while the load stands) gains nothing.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from typing import Any
 
@@ -128,7 +133,9 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         wall = (
             cfg.swing(params) + cfg.tracking_margin if cfg.wall_margin is None else cfg.wall_margin
         )
-        self.search = RouteSearch(ws, fine, g, R, h, self.margin, wall, cfg.top_margin)
+        self.search = RouteSearch(
+            ws, fine, g, R, h, self.margin, wall, cfg.top_margin, cfg.route_slack, cfg.tight_cost
+        )
         self.fine = float(fine)
         self.reach = R + self.margin
         K = math.ceil(self.reach / self.fine) + 1
@@ -153,8 +160,10 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         self._look_unknown = False
         self._aims = 0
         self._t0: float | None = None
-        self._best = math.inf
+        self._advance = 0.0  # distance advanced along the routes followed [m]
+        self._best = 0.0  # the largest advance so far [m]
         self._best_t: float | None = None
+        self._togo: float | None = None  # distance to go along the route, last period [m]
         self._held_since: float | None = None
         self._steps = 0
         self._since_full = 0
@@ -252,6 +261,18 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 continue  # not worth a step
             if bool(np.all(self.clearance_ok(self._way(P, Q), bound, extra))):
                 return Q, "step along the route"
+        # every way cuts a margin (the route bends beside an obstacle, and the per-axis
+        # shape of a diagonal step leaves the route): one axis of the step, whose two
+        # shapes coincide, if it brings the load nearer along the route
+        togo = s[last]
+        for k in order:
+            for Q in (np.array([xy[k, 0], P[1], z[k]]), np.array([P[0], xy[k, 1], z[k]])):
+                if np.hypot(*(Q[:2] - P[:2])) < 0.02 or k == last:
+                    continue
+                if self._trim(self._route, Q)[2][-1] > togo - cfg.stuck_progress:
+                    continue
+                if bool(np.all(self.clearance_ok(self._way(P, Q), bound, extra))):
+                    return Q, "step along one axis of the route"
         # no horizontal progress: hoist where the load is, if height is what is missing
         ahead = np.flatnonzero(s <= 0.15)
         pts = np.column_stack([xy[ahead], np.full(ahead.size, self.search.z_cap)])
@@ -303,6 +324,25 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
             blocked = self.guard_map(rec) + self.margin > self.search.z_cap
             pen += cfg.unknown_cost * self.search.reach_max(blocked.astype(float))
         return pen
+
+    def _search(self, P: np.ndarray, rec: OccupancyRecognizer, heights: np.ndarray) -> Route:
+        """The route from P on the route map ``heights``; if it holds none, on the map
+        with the unconfirmed hypotheses at their lowest heights
+        (:meth:`OccupancyRecognizer.route_heights` with ``lower=True``): NO_PATH only
+        when what the readings show closes every way. The guard map is the same
+        either way."""
+        pen = self._penalty(rec)
+        self.search.update(heights, pen)
+        route = self.search.route(P)
+        if not route.found:
+            low = rec.route_heights(lower=True)
+            if np.any(low != heights):
+                self.search.update(low, pen)
+                route = self.search.route(P)
+                if not route.found:
+                    why = f"{route.reason} (unconfirmed echoes at their lowest heights)"
+                    route = dataclasses.replace(route, reason=why)
+        return route
 
     def _route_ok(self, P: np.ndarray, heights: np.ndarray) -> bool:
         """The current route still keeps the margin on the route map ``heights``."""
@@ -392,6 +432,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                     PlanReason.TIME_LIMIT,
                     f"time_limit = {cfg.time_limit:g} s exceeded at t = {t_now:.2f} s",
                 )
+        before = self._route
         new_map = rec.version != self._ver
         held_long = (
             self._step is not None
@@ -407,8 +448,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 or not self._route_ok(P, heights)
             ):
                 self._searched_at = self._tick
-                self.search.update(heights, self._penalty(rec))
-                self._route = self.search.route(P)
+                self._route = self._search(P, rec, heights)
                 self._since_full = 0
             else:
                 self._since_full += 1
@@ -450,7 +490,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 replan, extra = True, cfg.handover_margin
         if replan:
             Q, why = self._choose(P, guard(), extra)
-            if Q is not None and to_view and not self._worth(P, Q, why):
+            if Q is not None and to_view and not (self._worth(P, Q, why) and self._gains(Q, why)):
                 Q = None  # a short step or a back-off does not stop the way to a viewpoint
             if Q is None and extra > 0.0:
                 step = cur  # keep going to the current NP (stop-and-go)
@@ -462,7 +502,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 self._steps += 1
                 self._held_since = None
                 self._view = self._view_heading = None
-                if not commit or self._worth(P, Q, why):
+                if not commit or (self._worth(P, Q, why) and self._gains(Q, why)):
                     self._visited.clear()  # progress: viewpoints may be chosen again
                 step = PlanStep(
                     Q,
@@ -480,11 +520,12 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
             self._aims += 1
             self._look = look if look is not None else self._along(P, cfg.fan_lookahead)
         self._tick += 1
-        # progress (the route length) and the time rules
+        # progress (the distance advanced along the route) and the time rules
         cost = self._trim(self._route, P)[2][-1]
+        self._advanced(before, P, cost)
         if t_now is not None:
-            if cost < self._best - cfg.stuck_progress:
-                self._best, self._best_t = cost, t_now
+            if self._advance > self._best + cfg.stuck_progress:
+                self._best, self._best_t = self._advance, t_now
             held = self._held_since
             if held is not None and _on(cfg.unseen_time) and t_now - held > cfg.unseen_time:
                 return self._stuck(
@@ -501,11 +542,37 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 return self._stuck(
                     P,
                     PlanReason.NO_PROGRESS_TIME,
-                    f"no progress: route length {self._best:.3f} m not shortened by "
-                    f"{cfg.stuck_progress} m in {cfg.stuck_time:g} s",
+                    f"no progress: the load advanced less than {cfg.stuck_progress} m along "
+                    f"its route in {cfg.stuck_time:g} s ({cost:.3f} m to go)",
                 )
         assert self._step is not None
         return self._step
+
+    def _gains(self, Q: np.ndarray, why: str) -> bool:
+        """Q leads beyond the best advance so far along the route by more than
+        ``stuck_progress`` (the goal and a hoist always do): only such a step (of at
+        least ``held_step_min``) interrupts the way to a viewpoint or lets viewpoints
+        already chosen be chosen again. A step back to where the load was held
+        before is not progress."""
+        if self._togo is None or why.startswith("hoist") or np.linalg.norm(Q - self.goal) < 1e-9:
+            return True
+        assert self._route is not None
+        togo_q = float(self._trim(self._route, Q)[2][-1])
+        return self._advance + self._togo - togo_q > self._best + self.config.stuck_progress
+
+    def _advanced(self, before: Route | None, P: np.ndarray, cost: float) -> None:
+        """Add the period's advance along the route the load followed to ``_advance``.
+
+        The advance is the decrease of the distance to go along the route of
+        the previous period (``before``), from where the load was then to P:
+        a route replaced in this period (a newly recognised obstacle lengthens
+        it, or a search finds a shorter one) counts neither way; ``cost`` (the
+        distance to go along the current route) is the next period's reference.
+        """
+        if self._togo is not None and before is not None and before.found:
+            now = cost if self._route is before else float(self._trim(before, P)[2][-1])
+            self._advance += self._togo - now
+        self._togo = cost
 
     def _stuck(self, P: np.ndarray, code: PlanReason, why: str) -> PlanStep:
         return self._finish(PlanStep(P.copy(), PlanStatus.STUCK, 0.0, None, why, int(code)))

@@ -96,11 +96,16 @@ def test_bad_phases_name_the_field(bad: object) -> None:
 
 
 def _on_the_way_to_a_viewpoint(
-    held_step_min: float, step: float, why: str = "step along the route", tick: int = 1
+    held_step_min: float,
+    step: float,
+    why: str = "step along the route",
+    tick: int = 1,
+    been: float = 0.0,
 ) -> tuple[RoutePlanner, np.ndarray, np.ndarray]:
     """A planner whose load is on the way to a viewpoint 0.08 m away (within the
-    hand-over distance), offered a way on of ``step`` m; the plan after one period
-    (``tick`` 1: a hand-over re-plan; a multiple of ``LOOK_EVERY``: the periodic one)."""
+    hand-over distance), offered a way on of ``step`` m along the route; the plan after one period
+    (``tick`` 1: a hand-over re-plan; a multiple of ``LOOK_EVERY``: the periodic one).
+    ``been``: how far along the route beyond P the load has already been [m]."""
     rec = OccupancyRecognizer()
     pl = RoutePlanner(
         np.array([1.05, 0.65, 0.32]),
@@ -113,9 +118,12 @@ def _on_the_way_to_a_viewpoint(
     view = P + np.array([0.0, -0.08, 0.0])
     pl._view, pl._view_heading = view, 0.5
     pl._step = PlanStep(view, PlanStatus.MOVING, 0.08, None, "held: moving to a viewpoint", 0)
-    offer = P + np.array([step, 0.0, 0.0])
+    xy = pl.route.xy  # the offer: ``step`` m along the route's first stretch
+    u = xy[min(10, len(xy) - 1)] - P[:2]
+    offer = P + step * np.append(u / np.hypot(*u), 0.0)
     pl._choose = lambda *a, **k: (offer.copy(), why)  # type: ignore[method-assign]
     pl._tick = tick
+    pl._best = pl._advance + been
     out = pl.update(P, 0.05, rec, t=0.2)
     return pl, out.np, view
 
@@ -138,5 +146,15 @@ def test_without_held_step_min_the_short_step_is_taken() -> None:
 
 def test_a_step_that_makes_progress_is_taken_on_the_way_to_a_viewpoint() -> None:
     pl, np_, _ = _on_the_way_to_a_viewpoint(0.05, 0.10, tick=4)
-    assert np_[0] == pytest.approx(0.40)
+    assert np.hypot(np_[0] - 0.30, np_[1] - 0.30) == pytest.approx(0.10)
     assert pl._view is None
+
+
+def test_a_step_back_to_where_the_load_was_held_does_not_interrupt_the_viewpoint() -> None:
+    """The 10 cm step that is taken above is not, when the load has already been
+    0.10 m farther along the route (held there; it is on its way back to a
+    viewpoint): the step would only lead back (tuning drive pocket 0: held,
+    viewpoint, step back, held, every 0.6 s for 30 s)."""
+    pl, np_, view = _on_the_way_to_a_viewpoint(0.05, 0.10, tick=4, been=0.10)
+    assert np.allclose(np_, view)
+    assert pl._view is not None
