@@ -100,12 +100,12 @@ def test_viewpoint_is_reached_through_seen_space_and_reveals_the_band() -> None:
 
 @pytest.mark.slow
 def test_held_load_goes_to_viewpoints_and_on_through_the_gap() -> None:
-    """A kinematic drive on a tuning layout (block family, seed 0, below 1000): without
+    """A kinematic drive on a tuning layout (pocket family, seed 1, below 1000): without
     viewpoints unseen space holds the load until ``unseen_time`` (code 11); with them
-    it reaches the goal, never touching the true boxes. (Wall seed 0, used before,
-    is now reached without viewpoints too, since the route map keeps echo-named
-    cells.)"""
-    lay = family_layout("block", 0)
+    it reaches the goal, never touching the true boxes. (Wall seed 0 and block seed 0,
+    used before, are now reached without viewpoints too: the route map keeps
+    echo-named cells, and the route keeps slack round corners.)"""
+    lay = family_layout("pocket", 1)
     kw = {"speed": 0.2, "hoist_speed": 0.1, "t_max": 60.0}
     off = kinematic_route_drive(lay.boxes, lay.start, lay.goal, RouteConfig(viewpoints=False), **kw)
     assert off.step.code == int(PlanReason.UNSEEN)
