@@ -249,6 +249,8 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 bx, by = xy[bad, 0], xy[bad, 1]
                 d = np.hypot(xy[cand, 0, None] - bx[None, :], xy[cand, 1, None] - by[None, :])
                 cand = cand[d.min(axis=1) >= cfg.view_min]
+        # the nearest route point lies behind the load (it is between two of them)
+        behind = last > 0 and float(np.dot(P[:2] - xy[0], xy[1] - xy[0])) > 1e-9
         # from the farthest, at most 8 tries spread over the candidates
         order = cand[::-1]
         if order.size > 8:
@@ -259,6 +261,8 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                 continue
             if k < last and s[k] < 0.02 and Q[2] <= P[2] + 1e-3:
                 continue  # not worth a step
+            if k == 0 and behind:
+                continue  # back (and up the descent) to the route point the load has passed
             if bool(np.all(self.clearance_ok(self._way(P, Q), bound, extra))):
                 return Q, "step along the route"
         # every way cuts a margin (the route bends beside an obstacle, and the per-axis

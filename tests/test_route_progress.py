@@ -10,9 +10,13 @@ back and forth still stops with code 12.
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from crane_cosim.crane_components.kinematic import kinematic_route_drive
 from crane_cosim.crane_components.occupancy import OccupancyRecognizer
 from crane_cosim.crane_components.planner import PlanReason, PlanStatus
 from crane_cosim.crane_components.route_policy import RouteConfig, RoutePlanner
+
+from crane_cosim.app.families import family_layout
 
 START = np.array([0.05, 0.1, 0.0])
 GOAL = np.array([1.05, 0.65, 0.32])
@@ -234,3 +238,18 @@ def test_echoes_that_close_the_way_even_at_their_lowest_heights_are_no_route() -
     assert step.status == PlanStatus.STUCK
     assert step.code == int(PlanReason.NO_PATH)
     assert "lowest heights" in step.reason
+
+
+@pytest.mark.slow
+def test_no_step_back_up_the_descent_to_a_route_point_passed() -> None:
+    """A kinematic drive on a tuning layout (pocket family, seed 0, below 1000). On the
+    descent into the pocket the load lay between two route points, a little below
+    the profile at the one it had passed, which was taken as a step: 5 mm back and
+    up, 5 mm on and down, every 0.1 s until code 12. Now the route point behind is
+    no step and the load reaches the goal, never touching the true boxes."""
+    lay = family_layout("pocket", 0)
+    r = kinematic_route_drive(
+        lay.boxes, lay.start, lay.goal, speed=0.2, hoist_speed=0.1, t_max=60.0
+    )
+    assert r.step.code == int(PlanReason.REACHED), r.step.reason
+    assert r.min_clearance > 0.0
