@@ -222,6 +222,8 @@ def feasibility(
     needed: float | None = None,
     params: CraneParameters = DEFAULT_PARAMETERS,
     step: float = 0.005,
+    wall_margin: float = 0.0,
+    top_margin: float = 0.0,
 ) -> Feasibility:
     """Narrowest passage of the best route on the true map, against ``needed``.
 
@@ -236,6 +238,13 @@ def feasibility(
         Load radius and height [m].
     step : float
         Lattice spacing in X-Y [m] (see the module docstring for its error).
+    wall_margin : float
+        Clearance the load's edge must keep to the workspace's side walls [m]
+        (default 0: the load may touch them). The route mode keeps
+        :meth:`RouteConfig.wall_clearance` (32.7 mm for the paper's crane).
+    top_margin : float
+        How far below its highest position the load travels [m] (default 0; the
+        route mode keeps ``RouteConfig.top_margin``, 10 mm).
 
     Returns
     -------
@@ -244,11 +253,14 @@ def feasibility(
     need = planner_clearance(params) if needed is None else float(needed)
     if not (math.isfinite(step) and step > 0.0):
         raise ParameterError("step", step, "must be > 0 [m]")
+    for name, v in (("wall_margin", wall_margin), ("top_margin", top_margin)):
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ParameterError(name, v, "must be >= 0 [m]")
     R, h = params.load_radius, params.load_height
     ws = layout.workspace
     # the load's highest bottom: its top at the ceiling, or the hoist's shortest rope
     # (load centre at suspension height - L_min), whichever is lower
-    z_top = min(ws.z_size - h, params.suspension_height - params.L_min - 0.5 * h)
+    z_top = min(ws.z_size - h, params.suspension_height - params.L_min - 0.5 * h) - top_margin
     res = step / math.sqrt(2.0)
     lo, hi = boxes_array(layout.boxes)
     start = np.asarray(layout.start, dtype=float)
@@ -257,8 +269,12 @@ def feasibility(
         return Feasibility(True, math.inf, math.inf, need, res, None, "passage")
     gs = float(load_gap(start[None, :], lo, hi, R, h)[0])
     gg = float(load_gap(goal[None, :], lo, hi, R, h)[0])
-    xs = np.linspace(R, ws.x_size - R, max(2, round((ws.x_size - 2 * R) / step) + 1))
-    ys = np.linspace(R, ws.y_size - R, max(2, round((ws.y_size - 2 * R) / step) + 1))
+    # the load axis keeps R + wall_margin from the side walls
+    e = R + float(wall_margin)
+    if 2.0 * e >= min(ws.x_size, ws.y_size):
+        return Feasibility(False, 0.0, -math.inf, need, res, None, "passage")
+    xs = np.linspace(e, ws.x_size - e, max(2, round((ws.x_size - 2 * e) / step) + 1))
+    ys = np.linspace(e, ws.y_size - e, max(2, round((ws.y_size - 2 * e) / step) + 1))
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     pts = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z_top)])
     c = np.concatenate(
@@ -267,8 +283,8 @@ def feasibility(
     nx, ny = xs.size, ys.size
 
     def node(p: np.ndarray) -> int:
-        i = int(np.clip(round((p[0] - R) / (xs[1] - xs[0])), 0, nx - 1))
-        j = int(np.clip(round((p[1] - R) / (ys[1] - ys[0])), 0, ny - 1))
+        i = int(np.clip(round((p[0] - e) / (xs[1] - xs[0])), 0, nx - 1))
+        j = int(np.clip(round((p[1] - e) / (ys[1] - ys[0])), 0, ny - 1))
         return i * ny + j
 
     # start and goal join the lattice at their nearest nodes (at z_top); a start or

@@ -194,3 +194,10 @@ class RouteConfig:
     def swing(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
         """Swing chord ``2 L0 sin(swing_angle_max / 2)`` [m]."""
         return 2.0 * params.L0 * math.sin(0.5 * self.swing_angle_max)
+
+    def wall_clearance(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
+        """Clearance of the load's edge to the side walls [m]: ``wall_margin``, or
+        swing chord + tracking when it is None."""
+        if self.wall_margin is not None:
+            return float(self.wall_margin)
+        return self.swing(params) + self.tracking_margin

@@ -130,9 +130,7 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
             )
         self.goal = g.copy()
         self.margin = cfg.margin(params)
-        wall = (
-            cfg.swing(params) + cfg.tracking_margin if cfg.wall_margin is None else cfg.wall_margin
-        )
+        wall = cfg.wall_clearance(params)
         self.search = RouteSearch(
             ws, fine, g, R, h, self.margin, wall, cfg.top_margin, cfg.route_slack, cfg.tight_cost
         )

@@ -194,3 +194,39 @@ def test_a_short_hoist_lowers_the_top_of_the_route() -> None:
     f = feasibility(field, params=params)
     assert f.clearance == pytest.approx(0.15 - 0.05, abs=1e-9) and f.where[2] == pytest.approx(0.15)
     assert feasibility(field).clearance == pytest.approx(Z_TOP - 0.05, abs=1e-9)
+
+
+def test_the_wall_margin_narrows_the_way_between_a_box_and_the_side_wall() -> None:
+    # one tall wall from y = g to the far side: the only way is the gap of width g
+    # along the y = 0 side wall; the load's axis needs R + wall_margin from the
+    # wall and R + M from the box, so the gap needs 2 R + wall_margin + M
+    from crane_cosim.crane_components.route_config import RouteConfig
+
+    from crane_cosim.app.families import route_feasibility
+
+    wall = RouteConfig().wall_clearance()
+    assert wall == pytest.approx(2 * 0.65 * math.sin(math.radians(1.0)) + 0.01, abs=1e-12)
+
+    def gap(g: float) -> Layout:
+        return Layout((Box(0.5, 0.58, g, WS.y_size, 0.35),), PAPER_START, PAPER_GOAL)
+
+    need = 2.0 * R + wall + M
+    assert feasibility(gap(need - 0.010)).feasible  # the load may touch the wall
+    assert not feasibility(gap(need - 0.010), wall_margin=wall).feasible
+    assert not route_feasibility(gap(need - 0.010)).feasible
+    assert feasibility(gap(need + 0.010), wall_margin=wall).feasible
+    assert route_feasibility(gap(need + 0.010)).feasible
+    with pytest.raises(ParameterError, match="wall_margin"):
+        feasibility(gap(0.2), wall_margin=-0.01)
+
+
+def test_the_top_margin_lowers_the_travel_over_a_low_field() -> None:
+    # a field the load clears by M + 5 mm at its highest position: passable there,
+    # not 10 mm lower (the route mode's top_margin)
+    from crane_cosim.app.families import route_feasibility
+
+    lay = Layout((Box(0.5, 0.7, 0.0, WS.y_size, Z_TOP - M - 0.005),), PAPER_START, PAPER_GOAL)
+    assert feasibility(lay).feasible
+    low = feasibility(lay, top_margin=0.010)
+    assert not low.feasible and low.clearance == pytest.approx(M - 0.005, abs=1e-9)
+    assert not route_feasibility(lay).feasible

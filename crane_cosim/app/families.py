@@ -38,8 +38,10 @@ Rules that every family keeps (``tests/test_families.py`` checks them):
   start, nothing taller than 0.15 m within 0.29 m);
 - gaps are drawn wider than the 185 mm the load and the planner's margin
   need (most seeds have 20-70 mm to spare), but whether a route exists is
-  decided by :func:`crane_cosim.crane_components.layout.feasibility` on the true map,
-  not promised here.
+  decided on the true map with the route mode's margins (:func:`route_feasibility`:
+  42.7 mm to every box, the load's edge 32.7 mm from the side walls, travel
+  10 mm below the load's highest position), not
+  promised here.
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from crane_cosim.crane_components.geometry import Box, Workspace
-from crane_cosim.crane_components.layout import Layout, feasibility
+from crane_cosim.crane_components.layout import Feasibility, Layout, feasibility
+from crane_cosim.crane_components.route_config import RouteConfig
 
 from .layouts import footprint_distance, random_layout
 from .scenario import PAPER_GOAL, PAPER_START
@@ -61,6 +64,7 @@ __all__ = [
     "family_names",
     "feasible_seeds",
     "parse_seeds",
+    "route_feasibility",
     "success_cell",
 ]
 
@@ -323,8 +327,29 @@ def success_cell(row: Mapping[str, Any]) -> str:
     return f"{row['success']}/{n} ({100 * row['success_rate']:.0f} %)" if n else "-"
 
 
+def route_feasibility(layout: Layout) -> Feasibility:
+    """:func:`feasibility` with the route mode's margins (``RouteConfig()``): its
+    clearance to every box, its clearance of the load's edge to the side walls and
+    its travel height ``top_margin`` below the load's highest position.
+
+    Parameters
+    ----------
+    layout : Layout
+        The true world.
+
+    Returns
+    -------
+    Feasibility
+    """
+    cfg = RouteConfig()
+    return feasibility(
+        layout, cfg.margin(), wall_margin=cfg.wall_clearance(), top_margin=cfg.top_margin
+    )
+
+
 def feasible_seeds(family: str, seeds: list[int]) -> tuple[list[int], list[dict[str, object]]]:
-    """The feasibility filter: seeds whose layout has a route with the planner's margin.
+    """The feasibility filter: seeds whose layout has a route with the route mode's
+    margins (:func:`route_feasibility`).
 
     Returns
     -------
@@ -334,7 +359,7 @@ def feasible_seeds(family: str, seeds: list[int]) -> tuple[list[int], list[dict[
     ok: list[int] = []
     bad: list[dict[str, object]] = []
     for seed in seeds:
-        f = feasibility(family_layout(family, seed))
+        f = route_feasibility(family_layout(family, seed))
         if f.feasible:
             ok.append(seed)
         else:

@@ -406,7 +406,10 @@ def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, lis
     ----------
     layout : Layout
     needed : float, optional
-        Clearance needed beyond the load radius [m]; default the planner's margin.
+        Clearance needed beyond the load radius [m]; default the route mode's
+        margin (``RouteConfig().margin()``, 42.7 mm). The load's edge keeps the
+        route mode's wall clearance (32.7 mm) from the side walls and travels its
+        ``top_margin`` (10 mm) below its highest position.
 
     Returns
     -------
@@ -414,8 +417,12 @@ def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, lis
         Feasible, and the report lines (lengths in mm).
     """
     from crane_cosim.crane_components.layout import feasibility
+    from crane_cosim.crane_components.route_config import RouteConfig
 
-    f = feasibility(layout, needed)
+    cfg = RouteConfig()
+    wall = cfg.wall_clearance()
+    need = cfg.margin() if needed is None else needed
+    f = feasibility(layout, need, wall_margin=wall, top_margin=cfg.top_margin)
     R = DEFAULT_PARAMETERS.load_radius
     name = layout.name or "layout"
     lines = [
@@ -435,7 +442,8 @@ def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, lis
     lines.append(
         f"{verdict}: needed {1e3 * f.needed:.1f} mm (load radius {1e3 * R:.0f} mm + "
         f"{1e3 * f.needed:.1f} mm margin = {1e3 * (R + f.needed):.1f} mm from the load's axis), "
-        f"spare {1e3 * f.spare:+.1f} mm"
+        f"spare {1e3 * f.spare:+.1f} mm; the load's edge keeps {1e3 * wall:.1f} mm "
+        f"from the side walls and travels {1e3 * cfg.top_margin:.0f} mm below its top"
     )
     return f.feasible, lines
 
