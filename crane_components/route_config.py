@@ -120,12 +120,22 @@ class RouteConfig:
         is blocked (cells beside the way seen free only higher than needed), those
         cells are the held load's holding cells: the fan looks at them and the
         viewpoints are chosen to see them (False: nothing is looked for).
+    route_slack, tight_cost : float
+        The route keeps ``route_slack`` more than the margin where it can [m]:
+        route nodes within it cost ``tight_cost`` more per unit length [-]. A
+        shortest route hugs convex corners at exactly the margin, and the
+        straight way to a route point beyond such a corner then cuts inside
+        the margin: the guard refuses every next position and the load is
+        held in known space. 6 mm keeps the margin on chords of up to 6.7 cm
+        around a corner. Narrow passages stay passable (0: off).
     unseen_time : float
         STUCK (code 11) when unseen space has held the load this long [s].
     stuck_time, time_limit : float
         Time rules as in the paper planner (codes 12, 13) [s]; 0 or inf: off.
     stuck_progress : float
-        Route-length progress that resets the stuck clock [m].
+        Advance along the route beyond the best so far that resets the stuck
+        clock [m] (each period's decrease of the distance to go along the route
+        the load followed; a replaced route counts neither way).
     """
 
     swing_angle_max: float = math.radians(2.0)
@@ -158,6 +168,8 @@ class RouteConfig:
     every_candidate: bool = True
     level_first: bool = True
     way_cells: bool = True
+    route_slack: float = 0.006
+    tight_cost: float = 1.0
     unseen_time: float = 20.0
     stuck_time: float = 30.0
     time_limit: float = 300.0
@@ -183,6 +195,8 @@ class RouteConfig:
             "descent_slope",
             "unknown_cost",
             "held_step_min",
+            "route_slack",
+            "tight_cost",
         ):
             nonnegative(name, getattr(self, name))
         positive("climb_ratio", self.climb_ratio)
@@ -211,3 +225,10 @@ class RouteConfig:
     def swing(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
         """Swing chord ``2 L0 sin(swing_angle_max / 2)`` [m]."""
         return 2.0 * params.L0 * math.sin(0.5 * self.swing_angle_max)
+
+    def wall_clearance(self, params: CraneParameters = DEFAULT_PARAMETERS) -> float:
+        """Clearance of the load's edge to the side walls [m]: ``wall_margin``, or
+        swing chord + tracking when it is None."""
+        if self.wall_margin is not None:
+            return float(self.wall_margin)
+        return self.swing(params) + self.tracking_margin

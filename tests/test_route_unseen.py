@@ -49,10 +49,11 @@ def test_a_nearer_route_point_is_taken_when_the_spread_candidates_are_blocked() 
     assert np.all(pl.clearance_ok(pl._way(P, Q), bound))  # through seen space only
 
 
-def test_without_every_candidate_the_load_is_held() -> None:
+def test_without_every_candidate_no_route_point_is_taken() -> None:
     pl, bound = _bend_planner(False)
-    Q, _ = pl._choose(P, bound, 0.0)
-    assert Q is None
+    Q, why = pl._choose(P, bound, 0.0)
+    # held, or (approach D's corner rule) a step along one axis only
+    assert Q is None or why == "step along one axis of the route"
 
 
 # ---------------------------------------------------------------- view_by_height
