@@ -3,8 +3,9 @@
 :class:`GuardMixin` holds what :class:`~crane_cosim.crane_components.route_policy.RoutePlanner`
 checks before the load may go anywhere: the guard map (the recognizer's
 bound with the start-zone and shadow preconditions), the clearance of load
-positions to its columns, the shapes of a way (straight and per-axis) and the
-cells that block a position. Kept apart so that the policy module stays short.
+positions to its columns, the shapes of a way (straight and per-axis), the
+cells that block a position or a way, and the distance from which the fan sees
+what a load at a given height needs (approach D2, docs/route_mode.md). Kept apart so that the policy module stays short.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ import scipy.ndimage
 from .occupancy import OccupancyRecognizer
 
 if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Callable
+
+    from .route import Route
     from .route_config import RouteConfig
 
 __all__ = ["GuardMixin"]
@@ -27,8 +31,9 @@ class GuardMixin:
     """Guard map and clearance tests of the route planner (module docstring).
 
     The host class sets ``config``, ``fine``, ``reach``, ``margin``, the lattice
-    offsets ``_oi``, ``_oj`` and the start-zone state (``_start``, ``_zone``,
-    ``_pad``, ``_shadow_at``, ``_shadow``).
+    offsets ``_oi``, ``_oj``, the start-zone state (``_start``, ``_zone``,
+    ``_pad``, ``_shadow_at``, ``_shadow``), the fan's geometry ``_geo``, the
+    route ``_route`` and its ``_trim``.
     """
 
     config: RouteConfig
@@ -42,6 +47,9 @@ class GuardMixin:
     _pad: np.ndarray | None
     _shadow_at: int
     _shadow: np.ndarray
+    _geo: tuple[float, float] | None
+    _route: Route | None
+    _trim: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
     def guard_map(self, rec: OccupancyRecognizer) -> np.ndarray:
         """The recognizer's bound with the two preconditions applied [m].
@@ -132,3 +140,39 @@ class GuardMixin:
         hb = bound[bi, bj]
         blocks = near & (hb > 0.0) & (hb + self.margin > pt[2] + 1e-9)
         return np.column_stack([cx[blocks], cy[blocks]])
+
+    def _view_dist(self, z: np.ndarray, base: float) -> np.ndarray:
+        """Horizontal distance [m] from which the fan's steepest ray comes down to what
+        the load at height ``z`` [m] needs (``z - margin``, at least the floor), at
+        least ``base``; ``base`` alone without ``view_by_height`` or before a reading."""
+        z = np.asarray(z, dtype=float)
+        if self._geo is None or not self.config.view_by_height:
+            return np.full(z.shape, base)
+        H, steep = self._geo
+        return np.maximum(base, (H - np.maximum(z - self.margin, 0.0)) / steep)
+
+    def way_holding(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray:
+        """Fine-cell indices (i, j) of the cells that block the way to the nearest route
+        point ahead (at least 2 cm on) while that point itself keeps the margin, with
+        the height each must be seen below [m], shape (n, 3): what holds a load whose
+        route points are all known (``way_cells``)."""
+        out = np.zeros((0, 3))
+        if self._route is None or not self.config.way_cells:
+            return out
+        xy, z, s = self._trim(self._route, P)
+        ahead = np.flatnonzero((s >= 0.02) & (s <= self.config.step))
+        if ahead.size == 0:
+            return out
+        k = int(ahead[0])
+        Q = np.array([xy[k, 0], xy[k, 1], z[k]])
+        if not bool(self.clearance_ok(Q[None, :], bound)[0]):
+            return out  # the point itself is held: holding_cells names its cells
+        W = self._way(P, Q)
+        rows: dict[tuple[int, int], float] = {}
+        for pt in W[~self.clearance_ok(W, bound)]:
+            for cx, cy in self.blocking_cells(pt, bound):
+                key = (math.floor(cx / self.fine), math.floor(cy / self.fine))
+                rows[key] = min(rows.get(key, math.inf), float(pt[2]) - self.margin)
+        if rows:
+            out = np.array([(i, j, v) for (i, j), v in rows.items()])
+        return out

@@ -323,16 +323,6 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
                         return Q, "backing off to look at the unseen route ahead"
         return None, "unseen or unsafe space ahead: holding while the fan looks"
 
-    def _view_dist(self, z: np.ndarray, base: float) -> np.ndarray:
-        """Horizontal distance [m] from which the fan's steepest ray comes down to what
-        the load at height ``z`` [m] needs (``z - margin``, at least the floor), at
-        least ``base``; ``base`` alone without ``view_by_height`` or before a reading."""
-        z = np.asarray(z, dtype=float)
-        if self._geo is None or not self.config.view_by_height:
-            return np.full(z.shape, base)
-        H, steep = self._geo
-        return np.maximum(base, (H - np.maximum(z - self.margin, 0.0)) / steep)
-
     def _penalty(self, rec: OccupancyRecognizer) -> np.ndarray | None:
         """Cost factor per node: ``hypothesis_cost`` per echo that named the
         most-named unconfirmed hypothesis within reach (the route prefers what
@@ -398,32 +388,6 @@ class RoutePlanner(OnlinePlanner, GuardMixin, HeldMixin):
         md = self._view_dist(pts[bad, 2], self.config.view_near) if min_dist is None else min_dist
         far = bad[np.hypot(pts[bad, 0] - P[0], pts[bad, 1] - P[1]) >= md]
         return pts[far[0]] if far.size else pts[bad[0]]
-
-    def way_holding(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray:
-        """Fine-cell indices (i, j) of the cells that block the way to the nearest route
-        point ahead (at least 2 cm on) while that point itself keeps the margin, with
-        the height each must be seen below [m], shape (n, 3): what holds a load whose
-        route points are all known (``way_cells``)."""
-        out = np.zeros((0, 3))
-        if self._route is None or not self.config.way_cells:
-            return out
-        xy, z, s = self._trim(self._route, P)
-        ahead = np.flatnonzero((s >= 0.02) & (s <= self.config.step))
-        if ahead.size == 0:
-            return out
-        k = int(ahead[0])
-        Q = np.array([xy[k, 0], xy[k, 1], z[k]])
-        if not bool(self.clearance_ok(Q[None, :], bound)[0]):
-            return out  # the point itself is held: holding_cells names its cells
-        W = self._way(P, Q)
-        rows: dict[tuple[int, int], float] = {}
-        for pt in W[~self.clearance_ok(W, bound)]:
-            for cx, cy in self.blocking_cells(pt, bound):
-                key = (math.floor(cx / self.fine), math.floor(cy / self.fine))
-                rows[key] = min(rows.get(key, math.inf), float(pt[2]) - self.margin)
-        if rows:
-            out = np.array([(i, j, v) for (i, j), v in rows.items()])
-        return out
 
     def _look_target(self, P: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
         """Where the fan should look: the cells that block the first unknown route
