@@ -5,7 +5,8 @@ checks before the load may go anywhere: the guard map (the recognizer's
 bound with the start-zone and shadow preconditions), the clearance of load
 positions to its columns, the shapes of a way (straight and per-axis), the
 cells that block a position or a way, and the distance from which the fan sees
-what a load at a given height needs (approach D2, docs/route_mode.md). Kept apart so that the policy module stays short.
+what a load at a given height needs (approach D2, docs/route_mode.md). Kept
+apart so that the policy module stays short.
 """
 
 from __future__ import annotations
