@@ -226,8 +226,9 @@ def _family_main(a: argparse.Namespace) -> int:
 
 def main_cost(seeds: str, family: str) -> int:
     """``--cost``: CPU time of recognition + planning per 50 ms period, both planners,
-    same process, on ``family`` and ``seeds`` (3 mm noise). The route mode's
-    recognition (``OccupancyRecognizer.update``) is also timed on its own."""
+    same process, on ``family`` (a name, a comma list or ``all``) and ``seeds``
+    (3 mm noise). The route mode's recognition (``OccupancyRecognizer.update``) is
+    also timed on its own."""
     from crane_cosim.crane_components.occupancy import OccupancyRecognizer
 
     tot = {"srinivas (beyond_paper options)": [0.0, 0], "route mode": [0.0, 0]}
@@ -241,8 +242,9 @@ def main_cost(seeds: str, family: str) -> int:
         rec_cpu[0] += time.process_time() - c0
 
     OccupancyRecognizer.update = timed  # type: ignore[method-assign]
-    for seed in parse_seeds(seeds):
-        lay = family_layout(family, seed)
+    jobs = [(f, seed) for seed in parse_seeds(seeds) for f in family_names(family)]
+    for fam, seed in jobs:
+        lay = family_layout(fam, seed)
         sensor = SensorConfig(noise_std=NOISE, seed=seed)
         r0 = kinematic_drive(
             lay.boxes, lay.start, lay.goal, PlannerConfig(**opts), sensor, steer=True, t_max=60.0
