@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import statistics
 import sys
 import tempfile
@@ -32,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import source_trees
+from benchmarks.common import print_report, source_trees
 
 _DEFAULT = "/tmp/baseline/paper_2dof_case2/results.csv"
 
@@ -137,16 +136,15 @@ def main(argv: list[str] | None = None) -> int:
             "rows_per_s_median": rows / med,
             "us_per_row_median": 1e6 * med / rows,
         }
-    if args.json:
-        print(json.dumps(report, indent=1))
-    else:
-        for name in runs:
-            r = report[name]
-            print(
-                f"{name}: {rows} rows, median {r['median_cpu_s']:.3f} s CPU, "
-                f"{r['rows_per_s_median']:,.0f} rows/s (best {r['best_cpu_s']:.3f} s)"
-            )
-    return 0
+    return print_report(
+        report,
+        args.json,
+        list(runs),
+        lambda name, r: (
+            f"{name}: {rows} rows, median {r['median_cpu_s']:.3f} s CPU, "
+            f"{r['rows_per_s_median']:,.0f} rows/s (best {r['best_cpu_s']:.3f} s)"
+        ),
+    )
 
 
 if __name__ == "__main__":

@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import add_tree_arguments, source_trees
+from benchmarks.common import add_tree_arguments, print_report, source_trees
 
 _BLOCKS = ("plant", "controller", "sensor", "planner", "recording")
 
@@ -182,15 +182,12 @@ def main(argv: list[str] | None = None) -> int:
             "setup_cpu_median_s": statistics.median(r["setup_cpu_s"] for r in rs),
             "sha256": sorted({r["sha256"] for r in rs}),
         }
-    if args.json:
-        print(json.dumps(report, indent=1))
-    else:
-        for name in runs:
-            r = report[name]
-            split = ", ".join(f"{b} {v:.3f}" for b, v in r["blocks_cpu_median_s"].items())
-            split += f", setup {r['setup_cpu_median_s']:.3f}"
-            print(f"{name}: {r['cpu_median_s']:.3f} s CPU (median of {args.runs}); {split}")
-    return 0
+    def line(name: str, r: dict[str, Any]) -> str:
+        split = ", ".join(f"{b} {v:.3f}" for b, v in r["blocks_cpu_median_s"].items())
+        split += f", setup {r['setup_cpu_median_s']:.3f}"
+        return f"{name}: {r['cpu_median_s']:.3f} s CPU (median of {args.runs}); {split}"
+
+    return print_report(report, args.json, list(runs), line)
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import add_tree_arguments, source_trees
+from benchmarks.common import add_tree_arguments, print_report, source_trees
 
 
 def _child(scenario: str, out: str, swaps: tuple[str, ...] = ()) -> dict[str, Any]:
@@ -180,18 +180,15 @@ def main(argv: list[str] | None = None) -> int:
             "ended": sorted({r["ended"] for r in rs}),
             "sha256": sorted({r["sha256"] for r in rs}),
         }
-    if args.json:
-        print(json.dumps(report, indent=1))
-    else:
-        for name in runs:
-            r = report[name]
-            print(
-                f"{name}: loaded to last row {r['loaded_to_last_row_cpu_s_median']:.3f} s CPU, "
-                f"{r['loaded_to_last_row_wall_s_median']:.3f} s wall; whole call "
-                f"{r['run_scenario_cpu_s_median']:.3f} s CPU (medians of {args.runs}); "
-                f"results.csv {', '.join(h[:8] for h in r['sha256'])}"
-            )
-    return 0
+    def line(name: str, r: dict[str, Any]) -> str:
+        return (
+            f"{name}: loaded to last row {r['loaded_to_last_row_cpu_s_median']:.3f} s CPU, "
+            f"{r['loaded_to_last_row_wall_s_median']:.3f} s wall; whole call "
+            f"{r['run_scenario_cpu_s_median']:.3f} s CPU (medians of {args.runs}); "
+            f"results.csv {', '.join(h[:8] for h in r['sha256'])}"
+        )
+
+    return print_report(report, args.json, list(runs), line)
 
 
 if __name__ == "__main__":
