@@ -55,7 +55,7 @@ from .geometry import Box, Workspace, boxes_array
 from .params import DEFAULT_PARAMETERS, CraneParameters
 from .search import load_gap
 
-__all__ = ["Feasibility", "Layout", "feasibility", "planner_clearance"]
+__all__ = ["Feasibility", "Layout", "feasibility", "planner_clearance", "route_feasibility"]
 
 
 def _vec3(name: str, v: Sequence[float]) -> tuple[float, float, float]:
@@ -171,6 +171,9 @@ class Feasibility:
         ``(x, y, z)`` of the narrowest point of the route (None: no boxes).
     limited_by : str
         ``"start"``, ``"goal"`` or ``"passage"``: what sets ``clearance``.
+    wall_margin, top_margin : float
+        The clearance of the load's edge to the side walls and the travel height
+        below the load's highest position the check was made with.
     """
 
     feasible: bool
@@ -180,6 +183,8 @@ class Feasibility:
     resolution: float
     where: tuple[float, float, float] | None
     limited_by: str
+    wall_margin: float = 0.0
+    top_margin: float = 0.0
 
     @property
     def spare(self) -> float:
@@ -256,6 +261,7 @@ def feasibility(
     for name, v in (("wall_margin", wall_margin), ("top_margin", top_margin)):
         if not (math.isfinite(v) and v >= 0.0):
             raise ParameterError(name, v, "must be >= 0 [m]")
+    margins = (float(wall_margin), float(top_margin))
     R, h = params.load_radius, params.load_height
     ws = layout.workspace
     # the load's highest bottom: its top at the ceiling, or the hoist's shortest rope
@@ -266,13 +272,13 @@ def feasibility(
     start = np.asarray(layout.start, dtype=float)
     goal = np.asarray(layout.goal, dtype=float)
     if lo.shape[0] == 0:
-        return Feasibility(True, math.inf, math.inf, need, res, None, "passage")
+        return Feasibility(True, math.inf, math.inf, need, res, None, "passage", *margins)
     gs = float(load_gap(start[None, :], lo, hi, R, h)[0])
     gg = float(load_gap(goal[None, :], lo, hi, R, h)[0])
     # the load axis keeps R + wall_margin from the side walls
-    e = R + float(wall_margin)
+    e = R + margins[0]
     if 2.0 * e >= min(ws.x_size, ws.y_size):
-        return Feasibility(False, 0.0, -math.inf, need, res, None, "passage")
+        return Feasibility(False, 0.0, -math.inf, need, res, None, "passage", *margins)
     xs = np.linspace(e, ws.x_size - e, max(2, round((ws.x_size - 2 * e) / step) + 1))
     ys = np.linspace(e, ws.y_size - e, max(2, round((ws.y_size - 2 * e) / step) + 1))
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
@@ -302,4 +308,35 @@ def feasibility(
     if gg <= value + 1e-12 and gg < gs:
         limited, value, where = "goal", gg, layout.goal
     cert = min(certified, gs, gg)
-    return Feasibility(bool(cert >= need), max(value, 0.0), cert, need, res, tuple(where), limited)
+    return Feasibility(
+        bool(cert >= need), max(value, 0.0), cert, need, res, tuple(where), limited, *margins
+    )
+
+
+def route_feasibility(
+    layout: Layout, needed: float | None = None, params: CraneParameters = DEFAULT_PARAMETERS
+) -> Feasibility:
+    """:func:`feasibility` with the route mode's margins (``RouteConfig()``): its
+    clearance to every box (or ``needed``), its clearance of the load's edge to
+    the side walls and its travel ``top_margin`` below the load's highest position.
+
+    Parameters
+    ----------
+    layout : Layout
+        The true world.
+    needed : float, optional
+        Clearance beyond the load's radius [m]; default ``RouteConfig().margin()``
+        (42.7 mm for the paper's crane).
+    params : CraneParameters
+        The crane.
+
+    Returns
+    -------
+    Feasibility
+    """
+    from .route_config import RouteConfig
+
+    cfg = RouteConfig()
+    need = cfg.margin(params) if needed is None else float(needed)
+    wall = cfg.wall_clearance(params)
+    return feasibility(layout, need, params, wall_margin=wall, top_margin=cfg.top_margin)

@@ -14,7 +14,12 @@ import numpy as np
 import pytest
 from crane_cosim.crane_components.errors import ParameterError
 from crane_cosim.crane_components.geometry import Box, Workspace, boxes_array
-from crane_cosim.crane_components.layout import Layout, feasibility, planner_clearance
+from crane_cosim.crane_components.layout import (
+    Layout,
+    feasibility,
+    planner_clearance,
+    route_feasibility,
+)
 from crane_cosim.crane_components.params import DEFAULT_PARAMETERS
 from crane_cosim.crane_components.search import load_gap
 
@@ -202,8 +207,6 @@ def test_the_wall_margin_narrows_the_way_between_a_box_and_the_side_wall() -> No
     # wall and R + M from the box, so the gap needs 2 R + wall_margin + M
     from crane_cosim.crane_components.route_config import RouteConfig
 
-    from crane_cosim.app.families import route_feasibility
-
     wall = RouteConfig().wall_clearance()
     assert wall == pytest.approx(2 * 0.65 * math.sin(math.radians(1.0)) + 0.01, abs=1e-12)
 
@@ -223,8 +226,6 @@ def test_the_wall_margin_narrows_the_way_between_a_box_and_the_side_wall() -> No
 def test_the_top_margin_lowers_the_travel_over_a_low_field() -> None:
     # a field the load clears by M + 5 mm at its highest position: passable there,
     # not 10 mm lower (the route mode's top_margin)
-    from crane_cosim.app.families import route_feasibility
-
     lay = Layout((Box(0.5, 0.7, 0.0, WS.y_size, Z_TOP - M - 0.005),), PAPER_START, PAPER_GOAL)
     assert feasibility(lay).feasible
     low = feasibility(lay, top_margin=0.010)

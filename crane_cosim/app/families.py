@@ -38,10 +38,10 @@ Rules that every family keeps (``tests/test_families.py`` checks them):
   start, nothing taller than 0.15 m within 0.29 m);
 - gaps are drawn wider than the 185 mm the load and the planner's margin
   need (most seeds have 20-70 mm to spare), but whether a route exists is
-  decided on the true map with the route mode's margins (:func:`route_feasibility`:
-  42.7 mm to every box, the load's edge 32.7 mm from the side walls, travel
-  10 mm below the load's highest position), not
-  promised here.
+  decided on the true map with the route mode's margins
+  (:func:`~crane_cosim.crane_components.layout.route_feasibility`: 42.7 mm to
+  every box, the load's edge 32.7 mm from the side walls, travel 10 mm below
+  the load's highest position), not promised here.
 """
 
 from __future__ import annotations
@@ -52,8 +52,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from crane_cosim.crane_components.geometry import Box, Workspace
-from crane_cosim.crane_components.layout import Feasibility, Layout, feasibility
-from crane_cosim.crane_components.route_config import RouteConfig
+from crane_cosim.crane_components.layout import Layout, route_feasibility
 
 from .layouts import footprint_distance, random_layout
 from .scenario import PAPER_GOAL, PAPER_START
@@ -64,7 +63,6 @@ __all__ = [
     "family_names",
     "feasible_seeds",
     "parse_seeds",
-    "route_feasibility",
     "success_cell",
 ]
 
@@ -327,29 +325,9 @@ def success_cell(row: Mapping[str, Any]) -> str:
     return f"{row['success']}/{n} ({100 * row['success_rate']:.0f} %)" if n else "-"
 
 
-def route_feasibility(layout: Layout) -> Feasibility:
-    """:func:`feasibility` with the route mode's margins (``RouteConfig()``): its
-    clearance to every box, its clearance of the load's edge to the side walls and
-    its travel height ``top_margin`` below the load's highest position.
-
-    Parameters
-    ----------
-    layout : Layout
-        The true world.
-
-    Returns
-    -------
-    Feasibility
-    """
-    cfg = RouteConfig()
-    return feasibility(
-        layout, cfg.margin(), wall_margin=cfg.wall_clearance(), top_margin=cfg.top_margin
-    )
-
-
 def feasible_seeds(family: str, seeds: list[int]) -> tuple[list[int], list[dict[str, object]]]:
     """The feasibility filter: seeds whose layout has a route with the route mode's
-    margins (:func:`route_feasibility`).
+    margins (:func:`~crane_cosim.crane_components.layout.route_feasibility`).
 
     Returns
     -------

@@ -416,13 +416,9 @@ def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, lis
     (bool, list of str)
         Feasible, and the report lines (lengths in mm).
     """
-    from crane_cosim.crane_components.layout import feasibility
-    from crane_cosim.crane_components.route_config import RouteConfig
+    from crane_cosim.crane_components.layout import route_feasibility
 
-    cfg = RouteConfig()
-    wall = cfg.wall_clearance()
-    need = cfg.margin() if needed is None else needed
-    f = feasibility(layout, need, wall_margin=wall, top_margin=cfg.top_margin)
+    f = route_feasibility(layout, needed)
     R = DEFAULT_PARAMETERS.load_radius
     name = layout.name or "layout"
     lines = [
@@ -442,8 +438,8 @@ def check_report(layout: Layout, needed: float | None = None) -> tuple[bool, lis
     lines.append(
         f"{verdict}: needed {1e3 * f.needed:.1f} mm (load radius {1e3 * R:.0f} mm + "
         f"{1e3 * f.needed:.1f} mm margin = {1e3 * (R + f.needed):.1f} mm from the load's axis), "
-        f"spare {1e3 * f.spare:+.1f} mm; the load's edge keeps {1e3 * wall:.1f} mm "
-        f"from the side walls and travels {1e3 * cfg.top_margin:.0f} mm below its top"
+        f"spare {1e3 * f.spare:+.1f} mm; the load's edge keeps {1e3 * f.wall_margin:.1f} mm "
+        f"from the side walls and travels {1e3 * f.top_margin:.0f} mm below its top"
     )
     return f.feasible, lines
 
