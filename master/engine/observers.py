@@ -147,9 +147,9 @@ class CsvObserver(Observer):
         names = self.variables if self.variables is not None else execution.output_names()
         self._probe = execution.probe(names)
         # rows wait in preallocated blocks (one per type) and are formatted together
-        self._rows = self._probe.rows(min(self._flush_every, _BLOCK_ROWS))
-        self._read = self._rows.read
         self._capacity = min(self._flush_every, _BLOCK_ROWS)
+        self._rows = self._probe.rows(self._capacity)
+        self._read = self._rows.read
         self._columns = [c + 1 for c in self._rows.columns]  # after "time"
         self._width = len(names) + 1
         self._times: list[float] = []
